@@ -1,0 +1,1 @@
+"""Readers and writers for MOTChallenge, KITTI tracking and the synthetic scenes."""

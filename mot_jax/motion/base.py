@@ -1,0 +1,28 @@
+"""The motion-model contract the tracker is written against.
+
+A motion model is three pure functions of ONE track, which the tracker vmaps over its slots:
+
+* ``init(params, box[4], score[], image_size[2]) -> mstate``
+* ``predict(params, mstate, image_size) -> (mstate, pred_box[4], spread[4])``
+* ``update(params, mstate, box[4], score[], matched[] bool, image_size) -> mstate``
+
+Boxes are (cx, cy, w, h) in pixels; ``image_size`` is (W, H). ``spread`` is a per-parameter
+standard deviation in pixels that the association may use to widen its gate. ``mstate`` is a
+fixed-shape pytree, so a tracker state of T slots holds it with a leading [T] axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionModel:
+  """A motion model: a name, its parameters and three per-track pure functions."""
+  name: str
+  params: Any  # pytree passed as the first argument of init/predict/update
+  init: Callable
+  predict: Callable
+  update: Callable
