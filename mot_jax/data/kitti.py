@@ -89,6 +89,12 @@ class KittiCalib:
   Tr_imu_velo: np.ndarray  # [3, 4]
 
 
+# The tracking benchmark's files spell the keys R_rect / Tr_velo_cam; AB3DMOT's copies use the
+# object benchmark's names. Both are accepted.
+_CALIB_ALIASES = {"R0_rect": "R_rect", "Tr_velo_to_cam": "Tr_velo_cam",
+                  "Tr_imu_to_velo": "Tr_imu_velo"}
+
+
 def read_calib(path: str | os.PathLike) -> KittiCalib:
   """Reads a KITTI tracking calib file (lines ``P0: 12 numbers`` ... ``Tr_imu_velo: 12``)."""
   want = {"P0": 12, "P1": 12, "P2": 12, "P3": 12, "R_rect": 9, "Tr_velo_cam": 12,
@@ -96,7 +102,7 @@ def read_calib(path: str | os.PathLike) -> KittiCalib:
   got = {}
   for lineno, line in read_lines(path):
     fields = split_fields(line, None)
-    key = fields[0].rstrip(":")
+    key = _CALIB_ALIASES.get(fields[0].rstrip(":"), fields[0].rstrip(":"))
     if key not in want:
       raise DataFormatError(path, lineno, f"expected one of {sorted(want)}, got {key!r}")
     try:
