@@ -9,6 +9,9 @@ A motion model is three pure functions of ONE track, which the tracker vmaps ove
 Boxes are (cx, cy, w, h) in pixels; ``image_size`` is (W, H). ``spread`` is a per-parameter
 standard deviation in pixels that the association may use to widen its gate. ``mstate`` is a
 fixed-shape pytree, so a tracker state of T slots holds it with a leading [T] axis.
+
+Optionally ``output(params, mstate) -> box[4]`` gives the filtered box to report after an update
+(the Kalman posterior); without it the tracker reports the matched detection box.
 """
 
 from __future__ import annotations
@@ -26,3 +29,4 @@ class MotionModel:
   init: Callable
   predict: Callable
   update: Callable
+  output: Callable | None = None

@@ -1,0 +1,72 @@
+"""Box conversions and pairwise overlaps, written once for NumPy and JAX (``xp`` argument).
+
+Conventions: ``xywh`` = top-left x, y, width, height (MOTChallenge files); ``cxcywh`` = centre x,
+y, width, height (tracker state); ``xyxy`` = corners. Pairwise functions broadcast (T, 1, 4)
+against (1, D, 4) (SORT's ``iou_batch``) and return [T, D].
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def xywh_to_cxcywh(b, xp=np):
+  return xp.concatenate([b[..., :2] + b[..., 2:] / 2, b[..., 2:]], axis=-1)
+
+
+def cxcywh_to_xywh(b, xp=np):
+  return xp.concatenate([b[..., :2] - b[..., 2:] / 2, b[..., 2:]], axis=-1)
+
+
+def cxcywh_to_xyxy(b, xp=np):
+  return xp.concatenate([b[..., :2] - b[..., 2:] / 2, b[..., :2] + b[..., 2:] / 2], axis=-1)
+
+
+def xyxy_to_cxcywh(b, xp=np):
+  return xp.concatenate([(b[..., :2] + b[..., 2:]) / 2, b[..., 2:] - b[..., :2]], axis=-1)
+
+
+def _intersection(a, b, xp):
+  """Pairwise intersection areas of cxcywh boxes a [T, 4] and b [D, 4] -> [T, D]."""
+  a = cxcywh_to_xyxy(a, xp)[:, None, :]
+  b = cxcywh_to_xyxy(b, xp)[None, :, :]
+  iw = xp.clip(xp.minimum(a[..., 2], b[..., 2]) - xp.maximum(a[..., 0], b[..., 0]), 0, None)
+  ih = xp.clip(xp.minimum(a[..., 3], b[..., 3]) - xp.maximum(a[..., 1], b[..., 1]), 0, None)
+  return iw * ih
+
+
+def area(b):
+  return b[..., 2] * b[..., 3]
+
+
+def iou_matrix(a, b, xp=jnp):
+  """Intersection over union of cxcywh boxes a [T, 4] against b [D, 4] -> [T, D].
+
+  Degenerate (zero-area) pairs give 0 rather than NaN.
+  """
+  inter = _intersection(a, b, xp)
+  union = area(a)[:, None] + area(b)[None, :] - inter
+  return xp.where(union > 0, inter / xp.where(union > 0, union, 1), 0)
+
+
+def ioa_matrix(a, b, xp=jnp):
+  """Intersection over the area of a: [T, D] with entry (i, j) = |a_i ∩ b_j| / |a_i|."""
+  inter = _intersection(a, b, xp)
+  ar = area(a)[:, None]
+  return xp.where(ar > 0, inter / xp.where(ar > 0, ar, 1), 0)
+
+
+def occluded_fraction(boxes, valid, xp=jnp):
+  """Occluded fraction of each box by the others (eq. 6's gamma): max_j IOA(i, j), j != i.
+
+  Args:
+    boxes: [D, 4] cxcywh.
+    valid: [D] bool; padded boxes neither occlude nor are reported (0).
+  Returns:
+    [D] in [0, 1].
+  """
+  ioa = ioa_matrix(boxes, boxes, xp)
+  n = boxes.shape[0]
+  keep = valid[:, None] & valid[None, :] & ~xp.eye(n, dtype=bool)
+  return xp.max(xp.where(keep, ioa, 0), axis=1, initial=0)

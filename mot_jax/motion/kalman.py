@@ -1,0 +1,108 @@
+"""Constant-velocity Kalman motion model (the paper's "Kalman Filter (Ours)" baseline).
+
+Deep SORT's filter: state (cx, cy, a, h, vcx, vcy, va, vh) with a = w / h, observation
+(cx, cy, a, h), process and observation noise proportional to the box height, so the filter is
+scale-free. Written for one track; the tracker vmaps it over slots (see `motion/base.py`).
+
+F, H, Q and R of this model couple each observed coordinate only with its own velocity, and the
+initial covariance is diagonal, so the 8x8 covariance stays block-diagonal in four 2x2 blocks
+(position_i, velocity_i) forever. We therefore carry the four blocks as (p_pp, p_pv, p_vv) and
+do the predict/update in closed form: the same numbers as the 8x8 filter (tested against it),
+elementwise instead of a batched Cholesky, which keeps a frame well inside its CPU budget.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+
+from mot_jax.motion.base import MotionModel
+
+
+@dataclasses.dataclass(frozen=True)
+class KalmanConfig:
+  std_weight_position: float = 1.0 / 20  # Deep SORT's defaults
+  std_weight_velocity: float = 1.0 / 160
+  std_aspect: float = 1e-2
+  std_aspect_velocity: float = 1e-5
+  std_aspect_measurement: float = 1e-1
+
+
+def _xyah(box):
+  return jnp.stack([box[0], box[1], box[2] / box[3], box[3]])
+
+
+def _cxcywh(z):
+  return jnp.stack([z[0], z[1], z[2] * z[3], z[3]])
+
+
+def _params(cfg: KalmanConfig):
+  return {k: jnp.float32(v) for k, v in dataclasses.asdict(cfg).items()}
+
+
+def _pos_vel_std(params, h):
+  sp, sv = params["std_weight_position"], params["std_weight_velocity"]
+  pos = jnp.stack([sp * h, sp * h, params["std_aspect"], sp * h])
+  vel = jnp.stack([sv * h, sv * h, params["std_aspect_velocity"], sv * h])
+  return pos, vel
+
+
+def _measurement_var(params, h):
+  sp = params["std_weight_position"]
+  return jnp.stack([sp * h, sp * h, params["std_aspect_measurement"], sp * h])**2
+
+
+def init(params, box, score, image_size):
+  """New track from a detection box (cx, cy, w, h): zero velocity, broad velocity prior."""
+  del score, image_size
+  z = _xyah(box)
+  pos, vel = _pos_vel_std(params, z[3])
+  # Deep SORT's initial spread: 2 sp h and 10 sv h, except the aspect ratio (1e-2, 1e-5).
+  pos = (2 * pos).at[2].set(params["std_aspect"])
+  vel = (10 * vel).at[2].set(params["std_aspect_velocity"])
+  return {"pos": z, "vel": jnp.zeros(4), "p_pp": pos**2, "p_pv": jnp.zeros(4), "p_vv": vel**2}
+
+
+def _projected(params, mstate):
+  return mstate["pos"], mstate["p_pp"] + _measurement_var(params, mstate["pos"][3])
+
+
+def predict(params, mstate, image_size):
+  """One constant-velocity step; returns the predicted box and its 1-sigma spread (pixels)."""
+  del image_size
+  q_pos, q_vel = _pos_vel_std(params, mstate["pos"][3])
+  pos = mstate["pos"] + mstate["vel"]
+  pos = pos.at[3].set(jnp.maximum(pos[3], 1.0))  # keep coasting boxes non-degenerate
+  p_pp = mstate["p_pp"] + 2 * mstate["p_pv"] + mstate["p_vv"] + q_pos**2
+  p_pv = mstate["p_pv"] + mstate["p_vv"]
+  p_vv = mstate["p_vv"] + q_vel**2
+  new = {"pos": pos, "vel": mstate["vel"], "p_pp": p_pp, "p_pv": p_pv, "p_vv": p_vv}
+  z, s = _projected(params, new)
+  std = jnp.sqrt(s)
+  spread = jnp.stack([std[0], std[1], z[2] * std[3] + z[3] * std[2], std[3]])
+  return new, _cxcywh(z), spread
+
+
+def update(params, mstate, box, score, matched, image_size):
+  """Kalman correction with the matched box; unmatched tracks keep the prediction."""
+  del score, image_size
+  z, s = _projected(params, mstate)
+  k_p, k_v = mstate["p_pp"] / s, mstate["p_pv"] / s  # gain of each 2x2 block
+  innovation = _xyah(box) - z
+  new = {"pos": mstate["pos"] + k_p * innovation, "vel": mstate["vel"] + k_v * innovation,
+         "p_pp": mstate["p_pp"] - k_p * mstate["p_pp"],
+         "p_pv": mstate["p_pv"] - k_p * mstate["p_pv"],
+         "p_vv": mstate["p_vv"] - k_v * mstate["p_pv"]}
+  return {k: jnp.where(matched, new[k], mstate[k]) for k in new}
+
+
+def output(params, mstate):
+  """The filtered box (cx, cy, w, h) after an update."""
+  del params
+  return _cxcywh(mstate["pos"])
+
+
+def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:
+  return MotionModel(name="kalman", params=_params(config), init=init, predict=predict,
+                     update=update, output=output)

@@ -1,0 +1,1 @@
+"""Tracking: fixed-capacity state, host association, lifecycle and the frame loop."""

@@ -1,0 +1,187 @@
+"""The online tracker: one jitted step per frame around a thin NumPy/SciPy host loop.
+
+Per frame k the host makes ONE jitted call, which
+  1. applies frame k-1's association (motion update for matched slots, coasting for the rest,
+     births in free slots, lifecycle: hits, confirmation, deletion), and reports frame k-1;
+  2. predicts every slot into frame k and computes the [T, D] IoU of predictions against
+     frame k's detections (padded to a bucketed D);
+then ONE ``device_get`` brings the packed result to the host, where the Hungarian matching
+cascade runs. Fusing the update of k-1 with the prediction of k halves the dispatches per frame
+(see DESIGN.md, "Measuring"). Shapes depend only on (capacity, D bucket), so nothing recompiles
+in steady state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mot_jax import boxes as bx
+from mot_jax.motion.base import MotionModel
+from mot_jax.tracking import association
+from mot_jax.tracking.state import TrackerState, empty_state, grow
+
+# Columns of the packed per-slot block returned with the cost matrix.
+_BOX, _EMIT, _ID, _SCORE, _ALIVE, _CONF, _TSU = slice(0, 4), 4, 5, 6, 7, 8, 9
+_NCOLS = 10
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackerConfig:
+  """Association and lifecycle settings (Deep SORT's names where they exist)."""
+  capacity: int = 128  # initial track slots; doubles when full
+  min_det_bucket: int = 32  # detections are padded to the next power of two >= this
+  det_score_threshold: float = 0.5  # detections below are dropped before association
+  iou_gate: float = 0.7  # T of eq. 5: a pair is admissible iff IoU distance < T
+  gating_constant: float = association.INFTY_COST  # K of eq. 5
+  n_init: int = 3  # matches before a tentative track is confirmed
+  max_age: int = 30  # missed frames before a confirmed track is deleted
+  cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
+  output_box: str = "filtered"  # "filtered" (motion model's posterior) or "detection"
+  output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
+
+  def __post_init__(self):
+    if self.output_box not in ("filtered", "detection"):
+      raise ValueError(f"tracker.output_box must be 'filtered' or 'detection', "
+                       f"got {self.output_box!r}")
+    if self.capacity < 1 or self.min_det_bucket < 1:
+      raise ValueError("tracker.capacity and tracker.min_det_bucket must be >= 1")
+
+
+def det_bucket(n: int, minimum: int) -> int:
+  """The padded detection count for n detections: a power of two >= max(n, minimum)."""
+  return max(minimum, 1 << max(0, int(n - 1).bit_length()))
+
+
+def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: MotionModel,
+          cfg: TrackerConfig):
+  """Update with frame k-1's association, report k-1, predict into k, cost against k.
+
+  Args:
+    slot_in: [T, 8] per slot: observed box (cx, cy, w, h), score, matched, birth, new id.
+    det_in: [D, 5] frame k's detections (cx, cy, w, h) and valid flag, zero-padded.
+  Returns:
+    (state, packed [T, 10 + D]): per slot the reported box of frame k-1, emit flag, id, score,
+    then alive, confirmed and time_since_update after predicting into k, then IoU with frame
+    k's detections. Inputs and outputs are packed so a frame costs one transfer each way.
+  """
+  obs_box, obs_score = slot_in[:, :4], slot_in[:, 4]
+  matched, birth = slot_in[:, 5] > 0, slot_in[:, 6] > 0
+  birth_ids = slot_in[:, 7].astype(jnp.int32)
+  next_boxes, next_valid = det_in[:, :4], det_in[:, 4] > 0
+  vmapped = functools.partial(jax.vmap, in_axes=(None, 0, 0, 0, 0, None))
+  obs_box = jnp.where((matched | birth)[:, None], obs_box, state.pred)
+  upd = vmapped(model.update)(params, state.motion, obs_box, obs_score, matched, image_size)
+  new = jax.vmap(model.init, in_axes=(None, 0, 0, None))(params, obs_box, obs_score,
+                                                         image_size)
+  motion = jax.tree.map(lambda n, u: jnp.where(birth.reshape((-1,) + (1,) * (n.ndim - 1)), n, u),
+                        new, upd)
+  alive = state.alive | birth
+  hits = jnp.where(birth, 1, state.hits + matched.astype(jnp.int32))
+  tsu = jnp.where(birth | matched, 0, state.time_since_update)
+  confirmed = alive & (state.confirmed | (hits >= cfg.n_init))
+  if cfg.output_box == "filtered" and model.output is not None:
+    post = jax.vmap(model.output, in_axes=(None, 0))(params, motion)
+  else:
+    post = obs_box
+  box = jnp.where((matched | birth)[:, None], post, state.pred)
+  score = jnp.where(matched | birth, obs_score, state.score)
+  track_id = jnp.where(birth, birth_ids, state.track_id)
+  emit = alive & confirmed & (tsu <= cfg.output_max_misses)
+  # Deep SORT's mark_missed: tentative tracks die on their first miss, confirmed ones after
+  # max_age consecutive misses.
+  missed = alive & ~matched & ~birth
+  dead = (missed & ~confirmed) | (tsu > cfg.max_age)
+  alive = alive & ~dead
+  report = jnp.concatenate([box, emit[:, None], track_id[:, None], score[:, None]], axis=1)
+
+  motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params, motion,
+                                                                          image_size)
+  alive_i = alive.astype(jnp.int32)
+  state = TrackerState(motion=motion, box=box, pred=pred, spread=spread, alive=alive,
+                       confirmed=confirmed & alive, hits=hits, time_since_update=tsu + alive_i,
+                       age=state.age * alive_i + alive_i,
+                       track_id=jnp.where(alive, track_id, TrackerState.EMPTY), score=score)
+  iou = bx.iou_matrix(pred, next_boxes)
+  iou = jnp.where(alive[:, None] & next_valid[None, :], iou, 0.0)
+  info = jnp.concatenate([report, state.alive[:, None], state.confirmed[:, None],
+                          state.time_since_update[:, None]], axis=1).astype(jnp.float32)
+  return state, jnp.concatenate([info, iou], axis=1)
+
+
+class Tracker:
+  """Online multi-object tracker over one sequence at a time.
+
+  Usage: ``tracker.run(frames)`` where ``frames`` is a list of (boxes_xywh [n, 4], scores [n])
+  per frame, frame 1 first. Returns result rows (frame, id, x, y, w, h, score).
+  """
+
+  def __init__(self, model: MotionModel, cfg: TrackerConfig = TrackerConfig()):
+    self.model = model
+    self.cfg = cfg
+    # Built once; jax.jit caches one executable per (capacity, detection bucket).
+    self._step = jax.jit(functools.partial(_step, model=model, cfg=cfg), donate_argnums=(1,))
+
+  def run(self, frames, image_size) -> np.ndarray:
+    """Tracks a whole sequence.
+
+    Args:
+      frames: list over frames 1..N of (boxes [n, 4] top-left x, y, w, h pixels, scores [n]).
+      image_size: (W, H) of the sequence.
+    Returns:
+      [R, 7] float64 rows: frame, id, x, y, w, h, score (MOTChallenge order, frame from 1).
+    """
+    cfg = self.cfg
+    size = jnp.asarray(image_size, jnp.float32)
+    cap = cfg.capacity
+    state = empty_state(self.model, cap, size)
+    slot_in = np.zeros((cap, 8), np.float32)
+    next_id = 1
+    rows = []
+    num_frames = len(frames)
+    for k in range(num_frames + 1):
+      if k < num_frames:
+        b, s = frames[k]
+        keep = s >= cfg.det_score_threshold
+        b, s = np.asarray(b, np.float32)[keep], np.asarray(s, np.float32)[keep]
+      else:  # one last call reports the final frame
+        b, s = np.zeros((0, 4), np.float32), np.zeros((0,), np.float32)
+      n = len(b)
+      det_in = np.zeros((det_bucket(n, cfg.min_det_bucket), 5), np.float32)
+      det_in[:n, :4] = bx.xywh_to_cxcywh(b)
+      det_in[:n, 4] = 1.0
+      state, packed = self._step(self.model.params, state, slot_in, det_in, size)
+      packed = jax.device_get(packed)
+      if k > 0:
+        out = packed[packed[:, _EMIT] > 0]
+        xywh = bx.cxcywh_to_xywh(out[:, _BOX].astype(np.float64))
+        rows.append(np.column_stack([np.full(len(out), k), out[:, _ID], xywh, out[:, _SCORE]]))
+      if k == num_frames:
+        break
+      alive = packed[:, _ALIVE] > 0
+      matches, unmatched = association.associate(
+          packed[:, _NCOLS:], alive, packed[:, _CONF] > 0, packed[:, _TSU].astype(np.int64), n,
+          iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age,
+          gating_constant=cfg.gating_constant)
+      free = np.nonzero(~alive)[0]
+      if len(unmatched) > len(free):  # grow by doubling; never drop a track
+        new_cap = cap
+        while new_cap - cap + len(free) < len(unmatched):
+          new_cap *= 2
+        state = grow(state, self.model, new_cap, size)
+        free = np.concatenate([free, np.arange(cap, new_cap)])
+        cap = new_cap
+      slot_in = np.zeros((cap, 8), np.float32)
+      slots, di = matches[:, 0], matches[:, 1]
+      slot_in[slots, :4], slot_in[slots, 4], slot_in[slots, 5] = det_in[di, :4], s[di], 1.0
+      new = free[:len(unmatched)]
+      slot_in[new, :4], slot_in[new, 4], slot_in[new, 6] = det_in[unmatched, :4], s[unmatched], 1.0
+      slot_in[new, 7] = np.arange(next_id, next_id + len(unmatched))
+      next_id += len(unmatched)
+    if not rows:
+      return np.zeros((0, 7))
+    return np.concatenate(rows)
