@@ -1,0 +1,12 @@
+"""The Kalman/IoU tracker: the paper's "Kalman Filter (Ours)" baseline (Table I).
+
+Run: ``mot-jax track ../shared/data/MOT17/train/MOT17-* --out runs/kalman --config kalman``
+then ``mot-jax eval --gt ../shared/data/MOT17/train/MOT17-* --results runs/kalman``.
+Expected result and run time: see README.md, "Baselines" (about a minute for MOT17 + MOT15).
+"""
+
+from mot_jax.config import Config
+
+
+def get_config() -> Config:
+  return Config(name="kalman", motion="kalman")

@@ -1,0 +1,141 @@
+"""Library side of the command line: batch tracking, evaluation and the demo."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mot_jax.data import motchallenge as mc
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackStats:
+  name: str
+  frames: int
+  seconds: float  # tracker-only time (no file reading or writing)
+
+
+def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True) -> TrackStats:
+  """Tracks one sequence folder and writes OUT_DIR/<name>.txt atomically."""
+  seq = mc.load_sequence(seq_dir)
+  frames = seq.det.split_by_frame(seq.info.seq_length)
+  size = (seq.info.im_width, seq.info.im_height)
+  if warmup:
+    tracker.warmup(frames, size)
+  t0 = time.perf_counter()
+  rows = tracker.run(frames, size)
+  seconds = time.perf_counter() - t0
+  mc.write_results(Path(out_dir) / f"{seq.name}.txt", rows[:, 0], rows[:, 1], rows[:, 2:6],
+                   rows[:, 6])
+  return TrackStats(seq.name, seq.info.seq_length, seconds)
+
+
+_WORKER_TRACKER = None
+
+
+def _worker_init(config_name, overrides):
+  global _WORKER_TRACKER
+  from mot_jax.config import build_tracker, load_config
+  _WORKER_TRACKER = build_tracker(load_config(config_name, overrides))
+
+
+def _worker_track(seq_dir, out_dir):
+  return track_sequence(_WORKER_TRACKER, seq_dir, out_dir)
+
+
+def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
+               progress=True) -> list[TrackStats]:
+  """Tracks sequences (in ``workers`` processes when > 1) and returns their timings."""
+  from tqdm import tqdm
+  from mot_jax.config import build_tracker, load_config
+  cfg = load_config(config_name, overrides)  # fail fast on a bad config, before any work
+  for d in seq_dirs:  # and on a bad sequence folder
+    mc.read_seqinfo(d)
+  Path(out_dir).mkdir(parents=True, exist_ok=True)
+  bar = tqdm(total=len(seq_dirs), desc=f"track [{cfg.name}]", unit="seq", disable=not progress)
+  stats = []
+  if workers <= 1 or len(seq_dirs) == 1:
+    tracker = build_tracker(cfg)
+    for d in seq_dirs:
+      stats.append(track_sequence(tracker, d, out_dir))
+      bar.update()
+  else:
+    # spawn, not fork: XLA's thread pools do not survive a fork.
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(min(workers, len(seq_dirs)), mp_context=ctx,
+                                initializer=_worker_init,
+                                initargs=(config_name, list(overrides))) as pool:
+      futures = [pool.submit(_worker_track, str(d), str(out_dir)) for d in seq_dirs]
+      for f in cf.as_completed(futures):
+        stats.append(f.result())
+        bar.update()
+  bar.close()
+  order = {Path(d).name: i for i, d in enumerate(seq_dirs)}
+  return sorted(stats, key=lambda s: order.get(s.name, 0))
+
+
+def format_speed(stats: list[TrackStats]) -> str:
+  lines = [f"  {s.name}: {s.frames} frames, {s.frames / max(s.seconds, 1e-9):.0f} frames/s"
+           for s in stats]
+  frames = sum(s.frames for s in stats)
+  seconds = sum(s.seconds for s in stats)
+  lines.append(f"tracker-only speed: {frames / max(seconds, 1e-9):.0f} frames/s "
+               f"({frames} frames in {seconds:.2f} s)")
+  return "\n".join(lines)
+
+
+def track_command(seq_dirs, out_dir, config_name, overrides, workers):
+  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers)
+  print(format_speed(stats))
+
+
+def eval_command(gt_dirs, results_dir, json_path=None, print_table=True):
+  from mot_jax import metrics
+  if not Path(results_dir).is_dir():
+    raise FileNotFoundError(f"{results_dir}: no such results folder")
+  per_seq, combined = metrics.evaluate_folders(gt_dirs, results_dir)
+  table = metrics.format_table(per_seq, combined)
+  if print_table:
+    print(f"Evaluator: {metrics.EVALUATOR_NAME}\n")
+    print(table)
+  if json_path:
+    data = {"evaluator": metrics.EVALUATOR_NAME, "sequences": per_seq, "combined": combined}
+    mc.write_atomic(json_path, json.dumps(_jsonable(data), indent=1))
+  return per_seq, combined
+
+
+def _jsonable(x):
+  if isinstance(x, dict):
+    return {k: _jsonable(v) for k, v in x.items()}
+  if isinstance(x, (list, tuple)):
+    return [_jsonable(v) for v in x]
+  if isinstance(x, np.ndarray):
+    return x.tolist()
+  if isinstance(x, np.generic):
+    return x.item()
+  return x
+
+
+def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
+  """Synthetic scene -> track -> evaluate -> contact sheet and video."""
+  from mot_jax import synthetic, visualize
+  out = Path(out_dir)
+  t0 = time.perf_counter()
+  seq_dir = synthetic.generate_sequence(out / "data", synthetic.SceneConfig(seed=seed),
+                                        name=f"synthetic-{seed:02d}")
+  print(f"generated {seq_dir} in {time.perf_counter() - t0:.1f} s")
+  results = out / "results"
+  stats = track_many([seq_dir], results, config_name, overrides, progress=False)
+  print(format_speed(stats))
+  eval_command([seq_dir], results, out / "metrics.json")
+  rows = mc.read_results(results / f"{seq_dir.name}.txt")
+  tracks = np.column_stack([rows.frame, rows.ids, rows.boxes])
+  sheet = visualize.render_tracks(seq_dir, tracks, out / "tracks.jpg")
+  video = visualize.render_tracks(seq_dir, tracks, out / "tracks.mp4")
+  print(f"wrote {sheet} and {video} (total {time.perf_counter() - t0:.1f} s)")
