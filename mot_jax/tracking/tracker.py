@@ -126,6 +126,24 @@ class Tracker:
     # Built once; jax.jit caches one executable per (capacity, detection bucket).
     self._step = jax.jit(functools.partial(_step, model=model, cfg=cfg), donate_argnums=(1,))
 
+  def warmup(self, frames, image_size) -> None:
+    """Compiles the step for every detection bucket these frames need (at the initial capacity).
+
+    Benchmarks call this first so that the frames per second they report measure tracking,
+    not compilation; the results do not depend on it.
+    """
+    cfg = self.cfg
+    size = jnp.asarray(image_size, jnp.float32)
+    state = empty_state(self.model, cfg.capacity, size)
+    buckets = {det_bucket(int(np.sum(np.asarray(s) >= cfg.det_score_threshold)),
+                          cfg.min_det_bucket) for _, s in frames}
+    buckets.add(cfg.min_det_bucket)
+    for d in sorted(buckets):
+      state, packed = self._step(self.model.params, state,
+                                 np.zeros((cfg.capacity, 8), np.float32),
+                                 np.zeros((d, 5), np.float32), size)
+    jax.block_until_ready(packed)
+
   def run(self, frames, image_size) -> np.ndarray:
     """Tracks a whole sequence.
 

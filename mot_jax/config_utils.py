@@ -1,0 +1,153 @@
+"""Command-line overrides and JSON round trips for nested frozen-dataclass configs.
+
+``apply_overrides(cfg, ["loss.lambda_c=0.5", "model.anchors=[-0.1,0,0.1]"])`` returns a new
+config. Values are parsed with ``ast.literal_eval`` (a bare word is kept as a string) and must
+match the type of the field's current value: bool for bool, int for int (not bool), float for
+float (ints accepted), str for str, tuple for tuple (lists accepted, elements checked against
+the current elements' type when there are any), anything for a field that is currently None.
+An unknown key fails with the list of valid keys.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from collections.abc import Iterable
+from typing import Any
+
+
+class ConfigError(ValueError):
+  """A bad override: unknown key, malformed ``key=value``, or a value of the wrong type."""
+
+
+def config_keys(cfg: Any, prefix: str = "") -> list[str]:
+  """All dotted leaf keys of a nested dataclass config."""
+  keys = []
+  for f in dataclasses.fields(cfg):
+    value = getattr(cfg, f.name)
+    if dataclasses.is_dataclass(value):
+      keys += config_keys(value, f"{prefix}{f.name}.")
+    else:
+      keys.append(f"{prefix}{f.name}")
+  return keys
+
+
+def _parse(text: str) -> Any:
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    return text  # a bare word, e.g. reg_mask=true -> "true"
+
+
+def _coerce(key: str, current: Any, value: Any) -> Any:
+  def fail(want):
+    raise ConfigError(f"{key}: expected {want} (like the current value {current!r}), got "
+                      f"{value!r} ({type(value).__name__})")
+
+  if current is None:
+    return value
+  if isinstance(current, bool):
+    if not isinstance(value, bool):
+      fail("a bool (True/False)")
+    return value
+  if isinstance(current, int):
+    if isinstance(value, bool) or not isinstance(value, int):
+      fail("an int")
+    return value
+  if isinstance(current, float):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+      fail("a number")
+    return float(value)
+  if isinstance(current, str):
+    if not isinstance(value, str):
+      fail("a string")
+    return value
+  if isinstance(current, tuple):
+    if not isinstance(value, (list, tuple)):
+      fail("a list or tuple")
+    if current:
+      # Heterogeneous tuples (("mot17", 1.0)) are records: check position by position.
+      # Homogeneous ones are sequences of any length, checked against their first element.
+      record = len({type(c) for c in current}) > 1
+      if record and len(value) != len(current):
+        fail(f"a sequence of {len(current)} items")
+      return tuple(_coerce(f"{key}[{i}]", current[i] if record else current[0], v)
+                   for i, v in enumerate(value))
+    return tuple(tuple(v) if isinstance(v, list) else v for v in value)
+  if type(value) is not type(current):
+    fail(type(current).__name__)
+  return value
+
+
+def _set(cfg: Any, path: list[str], value: Any, full_key: str, root: Any) -> Any:
+  names = {f.name for f in dataclasses.fields(cfg)}
+  if path[0] not in names:
+    raise ConfigError(f"unknown config key {full_key!r}; valid keys: "
+                      f"{', '.join(config_keys(root))}")
+  current = getattr(cfg, path[0])
+  if len(path) > 1:
+    if not dataclasses.is_dataclass(current):
+      raise ConfigError(f"unknown config key {full_key!r}: {path[0]!r} is a value, not a group; "
+                        f"valid keys: {', '.join(config_keys(root))}")
+    return dataclasses.replace(cfg, **{path[0]: _set(current, path[1:], value, full_key, root)})
+  if dataclasses.is_dataclass(current):
+    raise ConfigError(f"{full_key!r} is a config group; set one of its fields: "
+                      f"{', '.join(config_keys(current, full_key + '.'))}")
+  try:
+    return dataclasses.replace(cfg, **{path[0]: _coerce(full_key, current, value)})
+  except (TypeError, ValueError) as e:
+    if isinstance(e, ConfigError):
+      raise
+    raise ConfigError(f"{full_key}: {e}") from None
+
+
+def apply_overrides(cfg: Any, overrides: Iterable[str]) -> Any:
+  """Returns ``cfg`` with each ``"a.b=value"`` override applied, left to right.
+
+  Raises:
+    ConfigError: malformed override, unknown key (the message lists the valid keys), a value
+      of the wrong type, or a value the config's own validation rejects.
+  """
+  for item in overrides:
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+      raise ConfigError(f"override {item!r} is not of the form key=value")
+    cfg = _set(cfg, key.split("."), _parse(text.strip()), key, cfg)
+  return cfg
+
+
+def to_dict(cfg: Any) -> dict:
+  """A JSON-ready dict of a nested dataclass config (tuples become lists)."""
+  return dataclasses.asdict(cfg)
+
+
+def from_dict(cls: type, d: dict) -> Any:
+  """Rebuilds a nested frozen-dataclass config of type ``cls`` from :func:`to_dict` output.
+
+  Types come from the default instance ``cls()``: lists become tuples where the default is a
+  tuple, nested groups recurse. Unknown keys raise ConfigError.
+  """
+  default = cls()
+  return _from_dict(default, d, "")
+
+
+def _from_dict(default: Any, d: dict, prefix: str) -> Any:
+  names = {f.name for f in dataclasses.fields(default)}
+  unknown = set(d) - names
+  if unknown:
+    raise ConfigError(f"unknown config keys {sorted(prefix + k for k in unknown)}")
+  kw = {}
+  for k, v in d.items():
+    cur = getattr(default, k)
+    if dataclasses.is_dataclass(cur):
+      kw[k] = _from_dict(cur, v, f"{prefix}{k}.")
+    elif isinstance(cur, tuple):
+      kw[k] = _deep_tuple(v)
+    else:
+      kw[k] = v
+  return dataclasses.replace(default, **kw)
+
+
+def _deep_tuple(v):
+  return tuple(_deep_tuple(x) for x in v) if isinstance(v, (list, tuple)) else v
