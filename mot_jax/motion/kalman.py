@@ -9,6 +9,8 @@ initial covariance is diagonal, so the 8x8 covariance stays block-diagonal in fo
 (position_i, velocity_i) forever. We therefore carry the four blocks as (p_pp, p_pv, p_vv) and
 do the predict/update in closed form: the same numbers as the 8x8 filter (tested against it),
 elementwise instead of a batched Cholesky, which keeps a frame well inside its CPU budget.
+The per-track state is one [5, 4] array (rows: position, velocity, p_pp, p_pv, p_vv; columns:
+cx, cy, a, h): one buffer per track field keeps the fused tracker step to few XLA kernels.
 """
 
 from __future__ import annotations
@@ -61,7 +63,19 @@ def init(params, box, score, image_size):
   # Deep SORT's initial spread: 2 sp h and 10 sv h, except the aspect ratio (1e-2, 1e-5).
   pos = (2 * pos).at[2].set(params["std_aspect"])
   vel = (10 * vel).at[2].set(params["std_aspect_velocity"])
-  return {"pos": z, "vel": jnp.zeros(4), "p_pp": pos**2, "p_pv": jnp.zeros(4), "p_vv": vel**2}
+  return _pack({"pos": z, "vel": jnp.zeros(4), "p_pp": pos**2, "p_pv": jnp.zeros(4),
+                "p_vv": vel**2})
+
+
+_FIELDS = ("pos", "vel", "p_pp", "p_pv", "p_vv")
+
+
+def _pack(d):
+  return jnp.stack([d[k] for k in _FIELDS])
+
+
+def _unpack(x):
+  return dict(zip(_FIELDS, x))
 
 
 def _projected(params, mstate):
@@ -71,6 +85,7 @@ def _projected(params, mstate):
 def predict(params, mstate, image_size):
   """One constant-velocity step; returns the predicted box and its 1-sigma spread (pixels)."""
   del image_size
+  mstate = _unpack(mstate)
   q_pos, q_vel = _pos_vel_std(params, mstate["pos"][3])
   pos = mstate["pos"] + mstate["vel"]
   pos = pos.at[3].set(jnp.maximum(pos[3], 1.0))  # keep coasting boxes non-degenerate
@@ -81,12 +96,13 @@ def predict(params, mstate, image_size):
   z, s = _projected(params, new)
   std = jnp.sqrt(s)
   spread = jnp.stack([std[0], std[1], z[2] * std[3] + z[3] * std[2], std[3]])
-  return new, _cxcywh(z), spread
+  return _pack(new), _cxcywh(z), spread
 
 
 def update(params, mstate, box, score, matched, image_size):
   """Kalman correction with the matched box; unmatched tracks keep the prediction."""
   del score, image_size
+  packed, mstate = mstate, _unpack(mstate)
   z, s = _projected(params, mstate)
   k_p, k_v = mstate["p_pp"] / s, mstate["p_pv"] / s  # gain of each 2x2 block
   innovation = _xyah(box) - z
@@ -94,13 +110,13 @@ def update(params, mstate, box, score, matched, image_size):
          "p_pp": mstate["p_pp"] - k_p * mstate["p_pp"],
          "p_pv": mstate["p_pv"] - k_p * mstate["p_pv"],
          "p_vv": mstate["p_vv"] - k_v * mstate["p_pv"]}
-  return {k: jnp.where(matched, new[k], mstate[k]) for k in new}
+  return jnp.where(matched, _pack(new), packed)
 
 
 def output(params, mstate):
   """The filtered box (cx, cy, w, h) after an update."""
   del params
-  return _cxcywh(mstate["pos"])
+  return _cxcywh(mstate[0])
 
 
 def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:

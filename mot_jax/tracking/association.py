@@ -22,22 +22,36 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
                       det_idx: np.ndarray):
   """Hungarian assignment on cost[track_idx][:, det_idx]; drops pairs with cost >= max_cost.
 
+  Rows and columns without a single admissible (< max_cost) cell cannot take part in a match,
+  so they are dropped before the assignment: it keeps the per-level matrices of the cascade
+  tiny, which is most of the host's time per frame.
+
   Returns:
     (matches [M, 2] int (track, det), unmatched_tracks [int], unmatched_dets [int]) in the
     indices of the full matrix.
   """
   if len(track_idx) == 0 or len(det_idx) == 0:
-    return np.zeros((0, 2), np.int64), track_idx, det_idx
-  sub = cost[np.ix_(track_idx, det_idx)]
+    return _NO_MATCHES, track_idx, det_idx
+  sub = cost[track_idx][:, det_idx]
+  admissible = sub < max_cost
+  rows_ok = admissible.any(axis=1)
+  cols_ok = admissible.any(axis=0)
+  if not rows_ok.any():
+    return _NO_MATCHES, track_idx, det_idx
+  r_idx, c_idx = np.nonzero(rows_ok)[0], np.nonzero(cols_ok)[0]
+  sub = sub[r_idx][:, c_idx]
   rows, cols = linear_sum_assignment(sub)
   ok = sub[rows, cols] < max_cost
-  rows, cols = rows[ok], cols[ok]
+  rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
   matches = np.stack([track_idx[rows], det_idx[cols]], axis=1)
   t_left = np.ones(len(track_idx), bool)
   t_left[rows] = False
   d_left = np.ones(len(det_idx), bool)
   d_left[cols] = False
   return matches, track_idx[t_left], det_idx[d_left]
+
+
+_NO_MATCHES = np.zeros((0, 2), np.int64)
 
 
 def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.ndarray,
@@ -50,19 +64,21 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
     track_idx, det_idx: the candidate rows and columns.
     cascade_depth: the oldest level considered (max_age).
   """
-  matches = [np.zeros((0, 2), np.int64)]
+  matches = []
   unmatched_dets = det_idx
-  tsu = time_since_update[track_idx]
+  # Levels whose tracks have no admissible detection at all cannot match: skip them.
+  candidates = track_idx[(cost[track_idx][:, det_idx] < max_cost).any(axis=1)]
+  tsu = time_since_update[candidates]
   for level in np.unique(tsu):
     if level > cascade_depth or len(unmatched_dets) == 0:
       break
-    m, _, unmatched_dets = min_cost_matching(cost, max_cost, track_idx[tsu == level],
+    m, _, unmatched_dets = min_cost_matching(cost, max_cost, candidates[tsu == level],
                                              unmatched_dets)
     matches.append(m)
-  matches = np.concatenate(matches)
-  unmatched_tracks = np.setdiff1d(track_idx, matches[:, 0], assume_unique=True)
-  return matches, unmatched_tracks, unmatched_dets
-
+  matches = np.concatenate(matches) if matches else _NO_MATCHES
+  left = np.ones(cost.shape[0], bool)
+  left[matches[:, 0]] = False
+  return matches, track_idx[left[track_idx]], unmatched_dets
 
 def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
               time_since_update: np.ndarray, num_dets: int, *, iou_gate: float,
@@ -82,20 +98,26 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
   Returns:
     (matches [M, 2] (slot, det), unmatched_dets [int]).
   """
-  dist = 1.0 - iou[:, :num_dets]
-  cost1 = dist if appearance_cost is None else appearance_cost[:, :num_dets]
-  gated = gate_cost_matrix(cost1, dist, iou_gate, gating_constant)
-  slots = np.nonzero(alive)[0]
-  conf = slots[confirmed[slots]]
+  # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
+  slots = np.flatnonzero(alive)
+  dist = 1.0 - iou[slots, :num_dets]
+  tsu = time_since_update[slots]
+  conf = confirmed[slots]
+  iou_cost = gate_cost_matrix(dist, dist, iou_gate, gating_constant)
+  if appearance_cost is None:
+    cost1 = iou_cost
+  else:
+    cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], dist, iou_gate, gating_constant)
+  rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:
-    m1, um_tracks, um_dets = matching_cascade(gated, gating_constant, time_since_update, conf,
-                                              dets, max_age)
+    m1, um_tracks, um_dets = matching_cascade(cost1, gating_constant, tsu, rows[conf], dets,
+                                              max_age)
   else:
-    m1, um_tracks, um_dets = min_cost_matching(gated, gating_constant, conf, dets)
+    m1, um_tracks, um_dets = min_cost_matching(cost1, gating_constant, rows[conf], dets)
   # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once.
-  recent = um_tracks[time_since_update[um_tracks] == 1]
-  stage2 = np.concatenate([slots[~confirmed[slots]], recent])
-  iou_cost = gate_cost_matrix(dist, dist, iou_gate, gating_constant)
+  stage2 = np.concatenate([rows[~conf], um_tracks[tsu[um_tracks] == 1]])
   m2, _, um_dets = min_cost_matching(iou_cost, gating_constant, stage2, um_dets)
-  return np.concatenate([m1, m2]), um_dets
+  matches = np.concatenate([m1, m2])
+  matches[:, 0] = slots[matches[:, 0]]
+  return matches, um_dets

@@ -22,7 +22,6 @@ class TrackerState:
   EMPTY: ClassVar[int] = -1
 
   motion: Any  # motion-model state, every leaf [T, ...]
-  box: jax.Array  # [T, 4] cx, cy, w, h (pixels) reported after the last update
   pred: jax.Array  # [T, 4] predicted box for the current frame
   spread: jax.Array  # [T, 4] 1-sigma spread of the prediction (pixels)
   alive: jax.Array  # [T] bool
@@ -31,7 +30,6 @@ class TrackerState:
   time_since_update: jax.Array  # [T] int32 frames since the last match
   age: jax.Array  # [T] int32 frames since birth
   track_id: jax.Array  # [T] int32, EMPTY for free slots
-  score: jax.Array  # [T] float32 score of the last matched detection
 
   @property
   def capacity(self) -> int:
@@ -49,11 +47,10 @@ def empty_state(model: MotionModel, capacity: int, image_size) -> TrackerState:
   motion = jax.vmap(model.init, in_axes=(None, 0, 0, None))(
       model.params, box, score, jnp.asarray(image_size, jnp.float32))
   zeros_i = lambda: jnp.zeros((capacity,), jnp.int32)
-  return TrackerState(motion=motion, box=box, pred=jnp.tile(jnp.asarray(_DUMMY_BOX), (capacity, 1)),
-                      spread=jnp.zeros_like(box), alive=jnp.zeros((capacity,), bool),
-                      confirmed=jnp.zeros((capacity,), bool), hits=zeros_i(),
-                      time_since_update=zeros_i(), age=zeros_i(),
-                      track_id=jnp.full((capacity,), TrackerState.EMPTY, jnp.int32), score=score)
+  return TrackerState(motion=motion, pred=box, spread=jnp.zeros_like(box),
+                      alive=jnp.zeros((capacity,), bool), confirmed=jnp.zeros((capacity,), bool),
+                      hits=zeros_i(), time_since_update=zeros_i(), age=zeros_i(),
+                      track_id=jnp.full((capacity,), TrackerState.EMPTY, jnp.int32))
 
 
 def grow(state: TrackerState, model: MotionModel, capacity: int, image_size) -> TrackerState:

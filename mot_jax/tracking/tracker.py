@@ -89,7 +89,7 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
   else:
     post = obs_box
   box = jnp.where((matched | birth)[:, None], post, state.pred)
-  score = jnp.where(matched | birth, obs_score, state.score)
+  score = jnp.where(matched | birth, obs_score, 0.0)
   track_id = jnp.where(birth, birth_ids, state.track_id)
   emit = alive & confirmed & (tsu <= cfg.output_max_misses)
   # Deep SORT's mark_missed: tentative tracks die on their first miss, confirmed ones after
@@ -102,10 +102,10 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params, motion,
                                                                           image_size)
   alive_i = alive.astype(jnp.int32)
-  state = TrackerState(motion=motion, box=box, pred=pred, spread=spread, alive=alive,
+  state = TrackerState(motion=motion, pred=pred, spread=spread, alive=alive,
                        confirmed=confirmed & alive, hits=hits, time_since_update=tsu + alive_i,
                        age=state.age * alive_i + alive_i,
-                       track_id=jnp.where(alive, track_id, TrackerState.EMPTY), score=score)
+                       track_id=jnp.where(alive, track_id, TrackerState.EMPTY))
   iou = bx.iou_matrix(pred, next_boxes)
   iou = jnp.where(alive[:, None] & next_valid[None, :], iou, 0.0)
   info = jnp.concatenate([report, state.alive[:, None], state.confirmed[:, None],
@@ -159,33 +159,22 @@ class Tracker:
     state = empty_state(self.model, cap, size)
     slot_in = np.zeros((cap, 8), np.float32)
     next_id = 1
-    rows = []
-    num_frames = len(frames)
-    for k in range(num_frames + 1):
-      if k < num_frames:
-        b, s = frames[k]
-        keep = s >= cfg.det_score_threshold
-        b, s = np.asarray(b, np.float32)[keep], np.asarray(s, np.float32)[keep]
-      else:  # one last call reports the final frame
-        b, s = np.zeros((0, 4), np.float32), np.zeros((0,), np.float32)
-      n = len(b)
-      det_in = np.zeros((det_bucket(n, cfg.min_det_bucket), 5), np.float32)
-      det_in[:n, :4] = bx.xywh_to_cxcywh(b)
-      det_in[:n, 4] = 1.0
+    reports = []
+    inputs = self._prepare(frames)
+    for k, (det_in, s) in enumerate(inputs):
       state, packed = self._step(self.model.params, state, slot_in, det_in, size)
       packed = jax.device_get(packed)
       if k > 0:
-        out = packed[packed[:, _EMIT] > 0]
-        xywh = bx.cxcywh_to_xywh(out[:, _BOX].astype(np.float64))
-        rows.append(np.column_stack([np.full(len(out), k), out[:, _ID], xywh, out[:, _SCORE]]))
-      if k == num_frames:
+        reports.append((k, packed[packed[:, _EMIT] > 0, :_ALIVE]))
+      if k == len(frames):
         break
+      n = len(s)
       alive = packed[:, _ALIVE] > 0
       matches, unmatched = association.associate(
           packed[:, _NCOLS:], alive, packed[:, _CONF] > 0, packed[:, _TSU].astype(np.int64), n,
           iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age,
           gating_constant=cfg.gating_constant)
-      free = np.nonzero(~alive)[0]
+      free = np.flatnonzero(~alive)
       if len(unmatched) > len(free):  # grow by doubling; never drop a track
         new_cap = cap
         while new_cap - cap + len(free) < len(unmatched):
@@ -200,6 +189,29 @@ class Tracker:
       slot_in[new, :4], slot_in[new, 4], slot_in[new, 6] = det_in[unmatched, :4], s[unmatched], 1.0
       slot_in[new, 7] = np.arange(next_id, next_id + len(unmatched))
       next_id += len(unmatched)
-    if not rows:
-      return np.zeros((0, 7))
-    return np.concatenate(rows)
+    return _rows(reports)
+
+  def _prepare(self, frames):
+    """Per frame: (det_in [D, 5] padded cx, cy, w, h, valid; scores [n]) after the score
+    threshold, plus one empty frame at the end whose call reports the last real frame."""
+    cfg = self.cfg
+    out = []
+    for b, s in list(frames) + [(np.zeros((0, 4)), np.zeros((0,)))]:
+      keep = np.asarray(s) >= cfg.det_score_threshold
+      b = np.asarray(b, np.float32)[keep]
+      n = len(b)
+      det_in = np.zeros((det_bucket(n, cfg.min_det_bucket), 5), np.float32)
+      det_in[:n, :2] = b[:, :2] + b[:, 2:] / 2
+      det_in[:n, 2:4] = b[:, 2:]
+      det_in[:n, 4] = 1.0
+      out.append((det_in, np.asarray(s, np.float32)[keep]))
+    return out
+
+
+def _rows(reports) -> np.ndarray:
+  """(frame, packed report rows) pairs -> [R, 7] frame, id, x, y, w, h, score."""
+  if not reports:
+    return np.zeros((0, 7))
+  frame = np.concatenate([np.full(len(r), k) for k, r in reports])
+  rep = np.concatenate([r for _, r in reports]).astype(np.float64)
+  return np.column_stack([frame, rep[:, _ID], bx.cxcywh_to_xywh(rep[:, _BOX]), rep[:, _SCORE]])

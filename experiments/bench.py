@@ -1,0 +1,74 @@
+"""Tracker-only speed: mot_jax trackers next to SORT (`trackers` package) on MOT17.
+
+Run: ``make bench`` (= ``python experiments/bench.py --data-root ../shared/data``).
+Prints, per tracker, the median over ``--repeats`` runs of frames per second over the five
+MOT17 FRCNN sequences (tracking only: detections are read and compilation is warmed up before
+the clock starts), and each tracker's speed as a ratio to SORT measured in the same run.
+Expected: a few minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mot_jax import external  # noqa: E402
+from mot_jax.config import build_tracker, default_data_root, load_config  # noqa: E402
+from mot_jax.data import motchallenge as mc  # noqa: E402
+
+
+def main():
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--data-root", default=None)
+  ap.add_argument("--repeats", type=int, default=5)
+  ap.add_argument("--configs", nargs="+", default=["kalman"])
+  ap.add_argument("--external", nargs="*", default=["sort"])
+  args = ap.parse_args()
+  root = Path(args.data_root) if args.data_root else default_data_root()
+  if root is None or not (root / "MOT17").is_dir():
+    sys.exit("bench: no MOT17 data (set --data-root or MOT_JAX_DATA)")
+  seqs = [mc.load_sequence(d) for d in sorted((root / "MOT17" / "train").glob("MOT17-*"))]
+  inputs = [(s.det.split_by_frame(s.info.seq_length), (s.info.im_width, s.info.im_height),
+             s.info.frame_rate) for s in seqs]
+  total = sum(len(f) for f, _, _ in inputs)
+
+  runners = {}
+  for name in args.configs:
+    tracker = build_tracker(load_config(name))
+    for frames, size, _ in inputs:
+      tracker.warmup(frames, size)
+    runners[f"mot_jax:{name}"] = (lambda t: lambda f, sz, fr: t.run(f, sz))(tracker)
+  for name in args.external:
+    runners[f"trackers:{name}"] = (lambda n: lambda f, sz, fr: external.run_external(
+        n, f, fr, 0.5)[1])(name)
+
+  times = {k: [] for k in runners}
+  for _ in range(args.repeats):  # interleaved, so machine noise hits every tracker alike
+    for key, run in runners.items():
+      seconds = 0.0
+      for frames, size, rate in inputs:
+        if key.startswith("trackers:"):
+          seconds += run(frames, size, rate)
+        else:
+          t0 = time.perf_counter()
+          run(frames, size, rate)
+          seconds += time.perf_counter() - t0
+      times[key].append(seconds)
+  base = f"trackers:{args.external[0]}" if args.external else None
+  print(f"MOT17 train, 5 FRCNN sequences, {total} frames; median of {args.repeats} runs\n")
+  print("| tracker | frames/s (median) | min..max | ratio to " + (base or "-") + " |")
+  print("|---|---:|---:|---:|")
+  for key, ts in times.items():
+    fps = total / np.array(ts)
+    ratio = (np.median(np.array(times[base]) / np.array(ts))) if base else float("nan")
+    print(f"| {key} | {np.median(fps):.0f} | {fps.min():.0f}..{fps.max():.0f} | {ratio:.2f} |")
+
+
+if __name__ == "__main__":
+  main()
