@@ -9,6 +9,11 @@ then ONE ``device_get`` brings the packed result to the host, where the Hungaria
 cascade runs. Fusing the update of k-1 with the prediction of k halves the dispatches per frame
 (see DESIGN.md, "Measuring"). Shapes depend only on (capacity, D bucket), so nothing recompiles
 in steady state.
+
+Host to device, the two packed NumPy inputs go straight into the jitted call: jit's argument
+path is about 70 us per frame cheaper on these CPUs than a separate ``jax.device_put``. Device
+to host, the loop reads only the packed result, through one explicit ``jax.device_get``
+(tests/test_tracker.py proves it under ``jax.transfer_guard_device_to_host("disallow")``).
 """
 
 from __future__ import annotations

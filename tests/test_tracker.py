@@ -1,0 +1,274 @@
+"""Tracker core: Kalman maths, association against oracles, lifecycle, no recompilation."""
+
+from __future__ import annotations
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from mot_jax import boxes as bx
+from mot_jax.motion import kalman
+from mot_jax.tracking import association
+from mot_jax.tracking.state import empty_state, grow
+from mot_jax.tracking.tracker import Tracker, TrackerConfig, det_bucket
+
+
+# ---------------------------------------------------------------- boxes
+def test_iou_ioa_against_shapely():
+  shapely = pytest.importorskip("shapely")
+  rng = np.random.default_rng(0)
+  a = np.column_stack([rng.uniform(0, 50, (20, 2)), rng.uniform(1, 30, (20, 2))])
+  b = np.column_stack([rng.uniform(0, 50, (15, 2)), rng.uniform(1, 30, (15, 2))])
+  b[0] = a[0]  # identical
+  b[1] = [a[1, 0] + a[1, 2], a[1, 1], 5, 5]  # touching edge-on (centre on the edge)
+
+  def poly(r):
+    x0, y0, x1, y1 = bx.cxcywh_to_xyxy(r)
+    return shapely.box(x0, y0, x1, y1)
+
+  want_iou = np.array([[poly(p).intersection(poly(q)).area / poly(p).union(poly(q)).area
+                        for q in b] for p in a])
+  want_ioa = np.array([[poly(p).intersection(poly(q)).area / poly(p).area for q in b]
+                       for p in a])
+  np.testing.assert_allclose(bx.iou_matrix(a, b, np), want_iou, atol=1e-12)
+  np.testing.assert_allclose(bx.ioa_matrix(a, b, np), want_ioa, atol=1e-12)
+  np.testing.assert_allclose(np.asarray(bx.iou_matrix(jnp.asarray(a, jnp.float32),
+                                                      jnp.asarray(b, jnp.float32))),
+                             want_iou, atol=1e-5)
+
+
+def test_occluded_fraction():
+  boxes = jnp.array([[10., 10, 10, 10], [15, 10, 10, 10], [100, 100, 4, 4], [0, 0, 1, 1]])
+  valid = jnp.array([True, True, True, False])
+  np.testing.assert_allclose(bx.occluded_fraction(boxes, valid), [0.5, 0.5, 0, 0], atol=1e-6)
+
+
+# ---------------------------------------------------------------- Kalman
+def _full_kalman(cfg, boxes):
+  """Deep SORT's 8x8 filter in NumPy (the oracle for the block-diagonal form)."""
+  sp, sv = cfg.std_weight_position, cfg.std_weight_velocity
+  F = np.eye(8)
+  F[:4, 4:] = np.eye(4)
+  H = np.eye(4, 8)
+  def xyah(b):
+    return np.array([b[0], b[1], b[2] / b[3], b[3]])
+  z = xyah(boxes[0])
+  h = z[3]
+  mean = np.r_[z, np.zeros(4)]
+  cov = np.diag(np.array([2 * sp * h, 2 * sp * h, cfg.std_aspect, 2 * sp * h, 10 * sv * h,
+                          10 * sv * h, cfg.std_aspect_velocity, 10 * sv * h])**2)
+  preds = []
+  for b in boxes[1:]:
+    h = mean[3]
+    q = np.diag(np.array([sp * h, sp * h, cfg.std_aspect, sp * h, sv * h, sv * h,
+                          cfg.std_aspect_velocity, sv * h])**2)
+    mean, cov = F @ mean, F @ cov @ F.T + q
+    preds.append(mean[:4].copy())
+    if b is None:
+      continue
+    h = mean[3]
+    r = np.diag(np.array([sp * h, sp * h, cfg.std_aspect_measurement, sp * h])**2)
+    s = H @ cov @ H.T + r
+    k = cov @ H.T @ np.linalg.inv(s)
+    mean = mean + k @ (xyah(b) - H @ mean)
+    cov = cov - k @ s @ k.T
+  return np.array(preds), mean
+
+
+def test_block_kalman_equals_full_filter():
+  cfg = kalman.KalmanConfig()
+  model = kalman.make_kalman_motion_model(cfg)
+  rng = np.random.default_rng(1)
+  boxes = [np.array([100., 200, 40, 90])]
+  for _ in range(12):
+    boxes.append(boxes[-1] + np.r_[rng.normal(3, 1, 2), rng.normal(0, 0.5, 2)])
+  boxes[5] = boxes[6] = None  # two missed frames: coasting
+  want_preds, want_mean = _full_kalman(cfg, boxes)
+  size = jnp.array([1920., 1080.])
+  st = model.init(model.params, jnp.asarray(boxes[0], jnp.float32), 1.0, size)
+  preds = []
+  for b in boxes[1:]:
+    st, pred, spread = model.predict(model.params, st, size)
+    preds.append(np.asarray(pred))
+    assert np.all(np.asarray(spread) > 0)
+    matched = b is not None
+    st = model.update(model.params, st, jnp.asarray(b if matched else pred, jnp.float32), 1.0,
+                      jnp.asarray(matched), size)
+  want_cx = np.column_stack([want_preds[:, 0], want_preds[:, 1],
+                             want_preds[:, 2] * want_preds[:, 3], want_preds[:, 3]])
+  np.testing.assert_allclose(np.array(preds), want_cx, rtol=1e-5, atol=1e-3)
+  np.testing.assert_allclose(np.asarray(st[0]), want_mean[:4], rtol=1e-5, atol=1e-3)
+  np.testing.assert_allclose(np.asarray(st[1]), want_mean[4:], rtol=1e-4, atol=1e-3)
+
+
+def test_kalman_jit_vmap_shapes():
+  model = kalman.make_kalman_motion_model()
+  size = jnp.array([640., 480.])
+  b = jnp.tile(jnp.array([[50., 60, 20, 40]]), (7, 1))
+  st = jax.jit(jax.vmap(model.init, in_axes=(None, 0, 0, None)))(model.params, b, jnp.ones(7),
+                                                                   size)
+  st2, pred, spread = jax.jit(jax.vmap(model.predict, in_axes=(None, 0, None)))(model.params, st,
+                                                                                size)
+  assert st2.shape == st.shape == (7, 5, 4) and pred.shape == spread.shape == (7, 4)
+  assert pred.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(spread)))
+
+
+# ---------------------------------------------------------------- association
+def test_min_cost_matching_against_scipy_oracle():
+  rng = np.random.default_rng(2)
+  for _ in range(50):
+    t, d = rng.integers(0, 7, 2)
+    cost = rng.uniform(0, 1, (t, d))
+    cost[rng.uniform(size=(t, d)) < 0.4] = association.INFTY_COST
+    m, ut, ud = association.min_cost_matching(cost, association.INFTY_COST, np.arange(t),
+                                              np.arange(d))
+    # Oracle: SciPy on the full matrix, then drop gated pairs.
+    r, c = linear_sum_assignment(cost) if t and d else (np.zeros(0, int), np.zeros(0, int))
+    keep = cost[r, c] < association.INFTY_COST
+    assert sorted(map(tuple, m.tolist())) == sorted(zip(r[keep].tolist(), c[keep].tolist()))
+    assert set(ut.tolist()) == set(range(t)) - set(m[:, 0].tolist())
+    assert set(ud.tolist()) == set(range(d)) - set(m[:, 1].tolist())
+
+
+def test_gate_eq5():
+  cost = np.array([[0.2, 0.3]])
+  dist = np.array([[0.5, 0.8]])
+  np.testing.assert_array_equal(association.gate_cost_matrix(cost, dist, 0.7, 99.0),
+                                [[0.2, 99.0]])
+
+
+def test_cascade_prefers_recent_tracks():
+  # Two tracks compete for one detection; the older one has the lower cost but the recently
+  # seen one chooses first.
+  cost = np.array([[0.6], [0.1]])
+  tsu = np.array([1, 5])
+  m, ut, ud = association.matching_cascade(cost, 1.0, tsu, np.arange(2), np.arange(1), 30)
+  assert m.tolist() == [[0, 0]] and ut.tolist() == [1] and ud.tolist() == []
+  m, _, _ = association.min_cost_matching(cost, 1.0, np.arange(2), np.arange(1))
+  assert m.tolist() == [[1, 0]]  # plain Hungarian takes the cheaper one
+
+
+def test_associate_stage2_tentative():
+  iou = np.array([[0.9, 0.0], [0.0, 0.8], [0.0, 0.0]])
+  alive = np.array([True, True, False])
+  confirmed = np.array([True, False, False])
+  tsu = np.array([1, 1, 0])
+  m, ud = association.associate(iou, alive, confirmed, tsu, 2, iou_gate=0.7, cascade=True,
+                                max_age=30)
+  assert sorted(m.tolist()) == [[0, 0], [1, 1]] and ud.tolist() == []
+
+
+# ---------------------------------------------------------------- tracker
+def _line_frames(n_frames, n_obj=3, miss=()):
+  frames = []
+  for k in range(n_frames):
+    boxes = np.array([[50 + 3 * k + 150 * i, 100 + 40 * i, 30, 60] for i in range(n_obj)], float)
+    keep = [i for i in range(n_obj) if (k, i) not in miss]
+    frames.append((boxes[keep], np.full(len(keep), 0.9)))
+  return frames
+
+
+def test_lifecycle_confirm_coast_delete():
+  cfg = TrackerConfig(n_init=3, max_age=4, capacity=8)
+  tr = Tracker(kalman.make_kalman_motion_model(), cfg)
+  # Object 0 disappears after frame 10 (k=9); objects 1 and 2 stay.
+  frames = _line_frames(20, miss={(k, 0) for k in range(10, 20)})
+  rows = tr.run(frames, (640, 480))
+  ids_by_frame = {k: set(rows[rows[:, 0] == k, 1].astype(int)) for k in range(1, 21)}
+  # Tentative for the first n_init - 1 frames: nothing reported before frame n_init.
+  assert ids_by_frame[1] == set() and ids_by_frame[2] == set()
+  assert ids_by_frame[3] == {1, 2, 3}
+  assert ids_by_frame[10] == {1, 2, 3} and ids_by_frame[11] == {2, 3}
+  assert ids_by_frame[20] == {2, 3}  # stable ids, no switches
+  # The track of object 0 is deleted after max_age misses: a new object there gets a new id.
+  frames2 = _line_frames(20, miss={(k, 0) for k in range(10, 16)})
+  rows2 = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames2, (640, 480))
+  late = set(rows2[rows2[:, 0] >= 19, 1].astype(int))
+  assert 1 not in late and len(late) == 3
+
+
+def test_reidentify_within_max_age():
+  cfg = TrackerConfig(n_init=3, max_age=30, capacity=8)
+  frames = _line_frames(30, miss={(k, 0) for k in range(10, 15)})
+  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (640, 480))
+  assert set(rows[rows[:, 0] == 30, 1].astype(int)) == {1, 2, 3}
+
+
+def test_capacity_grows_never_drops():
+  cfg = TrackerConfig(n_init=1, capacity=4, min_det_bucket=4)
+  rng = np.random.default_rng(0)
+  xy = rng.uniform(0, 2000, (40, 2))
+  frames = [(np.column_stack([xy + k, np.full((40, 2), 20.0)]), np.full(40, 0.9))
+            for k in range(5)]
+  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (2100, 2100))
+  for k in range(1, 6):
+    assert (rows[:, 0] == k).sum() == 40
+  assert len(np.unique(rows[:, 1])) == 40
+
+
+def test_det_bucket():
+  assert [det_bucket(n, 32) for n in (0, 1, 17, 32, 33, 300)] == [32, 32, 32, 32, 64, 512]
+
+
+def test_no_recompilation_in_steady_state():
+  """Frames with 0, 1, 17 and 300 detections: one compile per (capacity, bucket), no more."""
+  cfg = TrackerConfig(capacity=512, n_init=2)
+  tr = Tracker(kalman.make_kalman_motion_model(), cfg)
+  rng = np.random.default_rng(0)
+
+  def frame(n):
+    xy = rng.uniform(0, 1800, (n, 2))
+    return np.column_stack([xy, rng.uniform(20, 60, (n, 2))]), rng.uniform(0.6, 1, n)
+
+  counts = [0, 1, 17, 300, 17, 1, 0, 300, 0, 17]
+  frames = [frame(n) for n in counts]
+  tr.run(frames, (1920, 1080))  # warm-up: compiles buckets 32 and 512
+  before = tr._step._cache_size()
+  frames2 = [frame(n) for n in counts[::-1] + counts]
+  tr.run(frames2, (1920, 1080))
+  assert tr._step._cache_size() == before == 2
+
+
+def test_no_implicit_device_to_host_transfers():
+  """The host loop reads device values only through its one explicit device_get per frame.
+
+  (Host-to-device, the loop passes its two packed NumPy inputs straight to the jitted step:
+  jit's argument path is about 70 us per frame cheaper than a separate device_put, see
+  tracker.py.)
+  """
+  tr = Tracker(kalman.make_kalman_motion_model(), TrackerConfig(capacity=8))
+  frames = _line_frames(6)
+  tr.run(frames, (640, 480))
+  with jax.transfer_guard_device_to_host("disallow"):
+    rows = tr.run(frames, (640, 480))
+  assert len(rows) > 0
+
+
+def test_grow_keeps_slots():
+  model = kalman.make_kalman_motion_model()
+  st = empty_state(model, 4, jnp.array([100., 100.]))
+  st = st.replace(alive=st.alive.at[1].set(True), track_id=st.track_id.at[1].set(7))
+  g = grow(st, model, 8, jnp.array([100., 100.]))
+  assert g.capacity == 8 and g.alive.tolist() == [False, True] + [False] * 6
+  assert int(g.track_id[1]) == 7
+  for leaf in jax.tree.leaves(g):
+    assert leaf.shape[0] == 8
+
+
+def test_tracker_on_synthetic_scene(synthetic_seq):
+  from mot_jax import metrics
+  from mot_jax.data import motchallenge as mc
+  seq = mc.load_sequence(synthetic_seq, need_gt=True)
+  frames = seq.det.split_by_frame(seq.info.seq_length)
+  rows = Tracker(kalman.make_kalman_motion_model()).run(frames, (seq.info.im_width,
+                                                                 seq.info.im_height))
+  hyp = mc.TrackRows(frame=rows[:, 0].astype(int), ids=rows[:, 1].astype(int),
+                     boxes=rows[:, 2:6], scores=rows[:, 6])
+  res = metrics.evaluate_sequence(seq.gt, hyp, seq.info.seq_length)
+  # The simulated detector misses occluded people, so MOTA is bounded well below 100; a broken
+  # tracker (no association, id churn) lands far below these floors.
+  assert res["MOTA"] > 40 and res["IDF1"] > 45, res
