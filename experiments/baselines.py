@@ -1,0 +1,67 @@
+"""Baseline table: our trackers next to SORT (and other `trackers` packages) on MOT17 + MOT15.
+
+Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shared/data
+--out runs/baselines``). Every tracker sees the same public detections; SORT and ours drop
+detections below score 0.5; all results are scored by `mot-jax eval` (mot_jax.metrics, which
+follows TrackEval). Writes OUT/<tracker>/<seq>.txt, OUT/table.md and OUT/baselines.json.
+Expected run time: about two minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mot_jax import external, metrics, runner  # noqa: E402
+from mot_jax.config import default_data_root  # noqa: E402
+from mot_jax.data.motchallenge import write_atomic  # noqa: E402
+
+
+def main():
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--data-root", default=None)
+  ap.add_argument("--out", default="runs/baselines")
+  ap.add_argument("--configs", nargs="+", default=["kalman"])
+  ap.add_argument("--external", nargs="*", default=["sort", "sort_default", "bytetrack", "ocsort"])
+  ap.add_argument("--set", action="append", default=[], help="override for our configs")
+  ap.add_argument("--workers", type=int, default=2)
+  args = ap.parse_args()
+  root = Path(args.data_root) if args.data_root else default_data_root()
+  if root is None:
+    sys.exit("baselines: no data root (set --data-root or MOT_JAX_DATA)")
+  benchmarks = {"MOT17": sorted((root / "MOT17" / "train").glob("MOT17-*")),
+                "MOT15": sorted(p for p in (root / "MOT15" / "train").iterdir() if p.is_dir())}
+  all_seqs = [s for seqs in benchmarks.values() for s in seqs]
+  out = Path(args.out)
+  results = {}
+  for name in args.configs:
+    runner.track_many(all_seqs, out / name, name, args.set, args.workers)
+    results[f"mot_jax {name}"] = out / name
+  for name in args.external:
+    for s in all_seqs:
+      external.track_sequence_external(name, s, out / name)
+    results[f"trackers {name}"] = out / name
+
+  keys = ["MOTA", "IDF1", "HOTA", "MOTP", "MT", "ML", "IDsw", "FP", "FN", "Frag"]
+  lines = [f"Evaluator: {metrics.EVALUATOR_NAME}", "",
+           "| benchmark | tracker | " + " | ".join(keys) + " |",
+           "|---|---|" + "---:|" * len(keys)]
+  summary = {}
+  for bench, seqs in benchmarks.items():
+    for label, res_dir in results.items():
+      _, comb = metrics.evaluate_folders(seqs, res_dir)
+      summary[f"{bench}/{label}"] = {k: comb[k] for k in keys}
+      vals = [f"{comb[k]:.1f}" if isinstance(comb[k], float) else str(comb[k]) for k in keys]
+      lines.append(f"| {bench} ({len(seqs)} seqs) | {label} | " + " | ".join(vals) + " |")
+  table = "\n".join(lines)
+  print(table)
+  write_atomic(out / "table.md", table + "\n")
+  write_atomic(out / "baselines.json", json.dumps(runner._jsonable(summary), indent=1))
+
+
+if __name__ == "__main__":
+  main()
