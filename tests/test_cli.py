@@ -1,0 +1,92 @@
+"""The command-line contract: track, eval, configs and overrides, workers, demo."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from mot_jax import cli
+from mot_jax.config import load_config
+
+
+def test_track_then_eval(synthetic_seq, tmp_path, capsys):
+  out = tmp_path / "res"
+  assert cli.main(["track", str(synthetic_seq), "--out", str(out)]) == 0
+  printed = capsys.readouterr().out
+  assert "tracker-only speed:" in printed and "frames/s" in printed
+  assert (out / "synthetic-03.txt").stat().st_size > 0
+  js = tmp_path / "m.json"
+  assert cli.main(["eval", "--gt", str(synthetic_seq), "--results", str(out), "--json",
+                   str(js)]) == 0
+  table = capsys.readouterr().out
+  header = table.splitlines()[2]
+  for col in ("MOTA", "MOTP", "IDF1", "HOTA", "MT", "ML", "IDsw", "FP", "FN", "Frag"):
+    assert col in header
+  data = json.loads(js.read_text())
+  assert data["combined"]["MOTA"] == data["sequences"]["synthetic-03"]["MOTA"]
+  assert "TrackEval" in data["evaluator"]
+
+
+def test_set_overrides_and_unknown_key(synthetic_seq, tmp_path, capsys):
+  cfg = load_config("kalman", ["tracker.max_age=50", "tracker.iou_gate=0.6"])
+  assert cfg.tracker.max_age == 50 and cfg.tracker.iou_gate == 0.6
+  rc = cli.main(["track", str(synthetic_seq), "--out", str(tmp_path), "--set",
+                 "tracker.max_agee=3"])
+  err = capsys.readouterr().err
+  assert rc == 2 and "tracker.max_agee" in err
+
+
+def test_config_files(tmp_path):
+  p = tmp_path / "mine.json"
+  p.write_text(json.dumps({"tracker": {"n_init": 1, "cascade": False}}))
+  cfg = load_config(str(p))
+  assert cfg.tracker.n_init == 1 and cfg.tracker.cascade is False
+  q = tmp_path / "mine.py"
+  q.write_text("from mot_jax.config import Config\nimport dataclasses\n"
+               "def get_config():\n  c = Config()\n"
+               "  return dataclasses.replace(c, name='mine')\n")
+  assert load_config(str(q), ["tracker.max_age=5"]).name == "mine"
+  with pytest.raises(ValueError, match="expected one of"):
+    load_config("no-such-config")
+
+
+def test_bad_sequence_folder_is_a_clear_error(tmp_path, capsys):
+  seq = tmp_path / "seq"
+  (seq / "det").mkdir(parents=True)
+  (seq / "seqinfo.ini").write_text("[Sequence]\nname=seq\nframeRate=10\nseqLength=3\n"
+                                   "imWidth=100\nimHeight=100\n")
+  (seq / "det" / "det.txt").write_text("1,-1,1,1,5,5,0.9\n2,-1,1,1,5\n")
+  rc = cli.main(["track", str(seq), "--out", str(tmp_path / "o")])
+  err = capsys.readouterr().err
+  assert rc == 2 and "det.txt:2:" in err and "7 columns" in err
+
+
+@pytest.mark.slow
+def test_workers_give_identical_results(synthetic_seq, tmp_path):
+  seq2 = tmp_path / "synthetic-04"
+  shutil.copytree(synthetic_seq, seq2)
+  (seq2 / "seqinfo.ini").write_text((seq2 / "seqinfo.ini").read_text().replace(
+      "synthetic-03", "synthetic-04"))
+  a, b = tmp_path / "a", tmp_path / "b"
+  assert cli.main(["track", str(synthetic_seq), str(seq2), "--out", str(a)]) == 0
+  assert cli.main(["track", str(synthetic_seq), str(seq2), "--out", str(b), "--workers",
+                   "2"]) == 0
+  for name in ("synthetic-03.txt", "synthetic-04.txt"):
+    assert (a / name).read_text() == (b / name).read_text()
+
+
+@pytest.mark.slow
+def test_console_script_and_demo(tmp_path):
+  exe = shutil.which("mot-jax") or str((__import__("pathlib").Path(sys.executable).parent
+                                        / "mot-jax"))
+  r = subprocess.run([exe, "demo", "--out", str(tmp_path / "demo")], capture_output=True,
+                     text=True, timeout=300)
+  assert r.returncode == 0, r.stderr
+  assert "COMBINED" in r.stdout
+  assert (tmp_path / "demo" / "tracks.jpg").stat().st_size > 10_000
+  assert (tmp_path / "demo" / "tracks.mp4").stat().st_size > 10_000
+  assert (tmp_path / "demo" / "metrics.json").is_file()
