@@ -50,6 +50,27 @@ def iou_matrix(a, b, xp=jnp):
   return xp.where(union > 0, inter / xp.where(union > 0, union, 1), 0)
 
 
+def iou_within_reach(a, b, reach, xp=jnp):
+  """The best IoU of each b_j with a_i moved by at most ``reach`` per axis: [T, D].
+
+  With ``reach`` = k sigma of a prediction's centre this is the IoU over the prediction's
+  "possible region of object presence" (the paper, Sec. III-A); reach 0 gives ``iou_matrix``.
+
+  Args:
+    a: [T, 4] cxcywh; b: [D, 4] cxcywh; reach: [T, 2] non-negative (x, y) slack.
+  """
+  offset = b[None, :, :2] - a[:, None, :2]
+  shift = xp.clip(offset, -reach[:, None, :], reach[:, None, :])
+  centre = a[:, None, :2] + shift
+  half_a, half_b = a[:, None, 2:] / 2, b[None, :, 2:] / 2
+  lo = xp.maximum(centre - half_a, b[None, :, :2] - half_b)
+  hi = xp.minimum(centre + half_a, b[None, :, :2] + half_b)
+  wh = xp.clip(hi - lo, 0, None)
+  inter = wh[..., 0] * wh[..., 1]
+  union = area(a)[:, None] + area(b)[None, :] - inter
+  return xp.where(union > 0, inter / xp.where(union > 0, union, 1), 0)
+
+
 def ioa_matrix(a, b, xp=jnp):
   """Intersection over the area of a: [T, D] with entry (i, j) = |a_i ∩ b_j| / |a_i|."""
   inter = _intersection(a, b, xp)

@@ -272,3 +272,31 @@ def test_tracker_on_synthetic_scene(synthetic_seq):
   # The simulated detector misses occluded people, so MOTA is bounded well below 100; a broken
   # tracker (no association, id churn) lands far below these floors.
   assert res["MOTA"] > 40 and res["IDF1"] > 45, res
+
+
+def test_iou_within_reach():
+  rng = np.random.default_rng(5)
+  a = np.column_stack([rng.uniform(0, 40, (6, 2)), rng.uniform(5, 20, (6, 2))])
+  b = np.column_stack([rng.uniform(0, 40, (5, 2)), rng.uniform(5, 20, (5, 2))])
+  np.testing.assert_allclose(bx.iou_within_reach(a, b, np.zeros((6, 2)), np), bx.iou_matrix(a, b, np))
+  reach = rng.uniform(0, 6, (6, 2))
+  got = bx.iou_within_reach(a, b, reach, np)
+  # Oracle: the best IoU over a fine grid of shifts inside the reach box.
+  for i in range(6):
+    sx, sy = np.meshgrid(np.linspace(-reach[i, 0], reach[i, 0], 61),
+                         np.linspace(-reach[i, 1], reach[i, 1], 61))
+    moved = np.column_stack([a[i, 0] + sx.ravel(), a[i, 1] + sy.ravel(),
+                             np.full(sx.size, a[i, 2]), np.full(sx.size, a[i, 3])])
+    best = bx.iou_matrix(moved, b, np).max(axis=0)
+    assert np.all(got[i] >= best - 1e-9)
+    assert np.all(got[i] <= best + 0.02)
+
+
+def test_spread_gate_admits_more():
+  iou = np.array([[0.2]])
+  kw = dict(alive=np.array([True]), confirmed=np.array([True]), time_since_update=np.array([1]),
+            num_dets=1, iou_gate=0.7, cascade=True, max_age=30)
+  m, _ = association.associate(iou, **kw)
+  assert len(m) == 0
+  m, _ = association.associate(iou, gate_iou=np.array([[0.5]]), **kw)
+  assert m.tolist() == [[0, 0]]

@@ -83,7 +83,7 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
 def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
               time_since_update: np.ndarray, num_dets: int, *, iou_gate: float,
               cascade: bool, max_age: int, appearance_cost: np.ndarray | None = None,
-              gating_constant: float = INFTY_COST):
+              gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None):
   """Matches detections to live tracks, Deep SORT style.
 
   Stage 1 matches confirmed tracks (by age level when ``cascade``) on the association cost:
@@ -95,19 +95,24 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     iou: [T, D] IoU of each slot's predicted box with each detection (D >= num_dets).
     alive, confirmed: [T] bool masks; time_since_update: [T] int (after this frame's predict).
     num_dets: the number of real (unpadded) detections.
+    appearance_cost: [T, D] stage-1 cost c_ij (eq. 4) in place of the IoU distance.
+    gate_iou: [T, D] IoU used for gating only (e.g. against spread-grown predictions);
+      defaults to ``iou``.
   Returns:
     (matches [M, 2] (slot, det), unmatched_dets [int]).
   """
   # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
   slots = np.flatnonzero(alive)
   dist = 1.0 - iou[slots, :num_dets]
+  gate_dist = dist if gate_iou is None else 1.0 - gate_iou[slots, :num_dets]
   tsu = time_since_update[slots]
   conf = confirmed[slots]
-  iou_cost = gate_cost_matrix(dist, dist, iou_gate, gating_constant)
+  iou_cost = gate_cost_matrix(dist, gate_dist, iou_gate, gating_constant)
   if appearance_cost is None:
     cost1 = iou_cost
   else:
-    cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], dist, iou_gate, gating_constant)
+    cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
+                             gating_constant)
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:

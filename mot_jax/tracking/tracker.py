@@ -48,6 +48,7 @@ class TrackerConfig:
   cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
   output_box: str = "filtered"  # "filtered" (motion model's posterior) or "detection"
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
+  gate_spread_scale: float = 0.0  # k > 0: gate on IoU with the prediction grown by k sigma
 
   def __post_init__(self):
     if self.output_box not in ("filtered", "detection"):
@@ -70,9 +71,9 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
     slot_in: [T, 8] per slot: observed box (cx, cy, w, h), score, matched, birth, new id.
     det_in: [D, 5] frame k's detections (cx, cy, w, h) and valid flag, zero-padded.
   Returns:
-    (state, packed [T, 10 + D]): per slot the reported box of frame k-1, emit flag, id, score,
-    then alive, confirmed and time_since_update after predicting into k, then IoU with frame
-    k's detections. Inputs and outputs are packed so a frame costs one transfer each way.
+    (state, packed [T, 10 + D] or [T, 10 + 2D]): per slot the reported box of frame k-1, emit
+    flag, id, score, then alive, confirmed and time_since_update after predicting into k, then
+    IoU with frame k's detections (and, with gate_spread_scale > 0, the gating IoU). Inputs and outputs are packed so a frame costs one transfer each way.
   """
   obs_box, obs_score = slot_in[:, :4], slot_in[:, 4]
   matched, birth = slot_in[:, 5] > 0, slot_in[:, 6] > 0
@@ -111,11 +112,17 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
                        confirmed=confirmed & alive, hits=hits, time_since_update=tsu + alive_i,
                        age=state.age * alive_i + alive_i,
                        track_id=jnp.where(alive, track_id, TrackerState.EMPTY))
-  iou = bx.iou_matrix(pred, next_boxes)
-  iou = jnp.where(alive[:, None] & next_valid[None, :], iou, 0.0)
+  pair_ok = alive[:, None] & next_valid[None, :]
+  mats = [jnp.where(pair_ok, bx.iou_matrix(pred, next_boxes), 0.0)]
+  if cfg.gate_spread_scale > 0:
+    # The predictive spread widens the gate ("a possible region of object presence"): gate on
+    # the best IoU of the detection with the prediction moved by up to k sigma of its centre;
+    # the matching cost stays the plain IoU distance.
+    reach = cfg.gate_spread_scale * spread[:, :2]
+    mats.append(jnp.where(pair_ok, bx.iou_within_reach(pred, next_boxes, reach), 0.0))
   info = jnp.concatenate([report, state.alive[:, None], state.confirmed[:, None],
                           state.time_since_update[:, None]], axis=1).astype(jnp.float32)
-  return state, jnp.concatenate([info, iou], axis=1)
+  return state, jnp.concatenate([info] + mats, axis=1)
 
 
 class Tracker:
@@ -175,10 +182,12 @@ class Tracker:
         break
       n = len(s)
       alive = packed[:, _ALIVE] > 0
+      d = len(det_in)
+      gate_iou = packed[:, _NCOLS + d:] if cfg.gate_spread_scale > 0 else None
       matches, unmatched = association.associate(
-          packed[:, _NCOLS:], alive, packed[:, _CONF] > 0, packed[:, _TSU].astype(np.int64), n,
-          iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age,
-          gating_constant=cfg.gating_constant)
+          packed[:, _NCOLS:_NCOLS + d], alive, packed[:, _CONF] > 0,
+          packed[:, _TSU].astype(np.int64), n, iou_gate=cfg.iou_gate, cascade=cfg.cascade,
+          max_age=cfg.max_age, gating_constant=cfg.gating_constant, gate_iou=gate_iou)
       free = np.flatnonzero(~alive)
       if len(unmatched) > len(free):  # grow by doubling; never drop a track
         new_cap = cap
