@@ -49,6 +49,9 @@ def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Conf
   """Returns a named or file config with ``key=value`` overrides applied."""
   path = Path(name_or_file)
   if name_or_file in NAMED_CONFIGS:
+    if importlib.util.find_spec(f"mot_jax.configs.{name_or_file}") is None:
+      raise ValueError(f"--config {name_or_file!r} is reserved for a part that is not built "
+                       f"yet (see README.md, 'What works now')")
     module = importlib.import_module(f"mot_jax.configs.{name_or_file}")
     cfg = module.get_config()
   elif path.suffix == ".py" and path.is_file():
