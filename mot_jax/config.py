@@ -83,8 +83,7 @@ def build_motion_model(cfg: Config):
     from mot_jax.motion.kalman import make_kalman_motion_model
     return make_kalman_motion_model(cfg.kalman)
   from mot_jax.motion import lstm
-  params, model_cfg = lstm.load_default_lstm(cfg.lstm_weights or None)
-  return lstm.make_lstm_motion_model(params, model_cfg)
+  return lstm.load_default_lstm(cfg.lstm_weights or None)
 
 
 def build_tracker(cfg: Config) -> Tracker:

@@ -47,10 +47,13 @@ def empty_state(model: MotionModel, capacity: int, image_size) -> TrackerState:
   motion = jax.vmap(model.init, in_axes=(None, 0, 0, None))(
       model.params, box, score, jnp.asarray(image_size, jnp.float32))
   zeros_i = lambda: jnp.zeros((capacity,), jnp.int32)
-  return TrackerState(motion=motion, pred=box, spread=jnp.zeros_like(box),
+  state = TrackerState(motion=motion, pred=box, spread=jnp.zeros_like(box),
                       alive=jnp.zeros((capacity,), bool), confirmed=jnp.zeros((capacity,), bool),
                       hits=zeros_i(), time_since_update=zeros_i(), age=zeros_i(),
                       track_id=jnp.full((capacity,), TrackerState.EMPTY, jnp.int32))
+  # The jitted step donates the state, and XLA may hand back one buffer for equal outputs
+  # (a motion model's init can return the same box twice): give every leaf its own buffer.
+  return jax.tree.map(lambda x: jnp.array(x, copy=True), state)
 
 
 def grow(state: TrackerState, model: MotionModel, capacity: int, image_size) -> TrackerState:

@@ -1,0 +1,17 @@
+"""The LSTM tracker: the paper's anchor LSTM (Sec. III-A) as the motion model, IoU association.
+
+Uses the default weights committed in ``mot_jax/weights/lstm_2d.{msgpack,json}`` (reproduce
+them with ``make train-2d``). Run:
+``mot-jax track ../shared/data/MOT17/train/MOT17-* --out runs/lstm --config lstm``.
+Expected result and run time: README.md, "LSTM motion model".
+"""
+
+import dataclasses
+
+from mot_jax.config import Config
+from mot_jax.tracking.tracker import TrackerConfig
+
+
+def get_config() -> Config:
+  return Config(name="lstm", motion="lstm",
+                tracker=dataclasses.replace(TrackerConfig(), output_box="detection"))
