@@ -12,6 +12,11 @@ fixed-shape pytree, so a tracker state of T slots holds it with a leading [T] ax
 
 Optionally ``output(params, mstate) -> box[4]`` gives the filtered box to report after an update
 (the Kalman posterior); without it the tracker reports the matched detection box.
+
+Optionally ``update_or_init(params, mstate, box, score, matched, birth, image_size) -> mstate``
+does both in one pass (``birth`` selects a fresh track on ``box``). The tracker needs both every
+frame for every slot; a model whose init and update share their expensive part (the LSTM cell)
+provides it so the cell runs once per slot, not twice. :func:`update_or_init` gives the default.
 """
 
 from __future__ import annotations
@@ -19,6 +24,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from typing import Any
+
+import jax
+import jax.numpy as jnp
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,3 +38,17 @@ class MotionModel:
   predict: Callable
   update: Callable
   output: Callable | None = None
+  update_or_init: Callable | None = None
+
+
+def update_or_init(model: MotionModel) -> Callable:
+  """The model's fused update/birth function, or the default: both, then select."""
+  if model.update_or_init is not None:
+    return model.update_or_init
+
+  def fn(params, mstate, box, score, matched, birth, image_size):
+    upd = model.update(params, mstate, box, score, matched, image_size)
+    new = model.init(params, box, score, image_size)
+    return jax.tree.map(lambda n, u: jnp.where(birth, n, u), new, upd)
+
+  return fn

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import boxes as bx
-from mot_jax.motion.base import MotionModel
+from mot_jax.motion.base import MotionModel, update_or_init
 from mot_jax.tracking import association
 from mot_jax.tracking.state import TrackerState, empty_state, grow
 
@@ -73,19 +73,16 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
   Returns:
     (state, packed [T, 10 + D] or [T, 10 + 2D]): per slot the reported box of frame k-1, emit
     flag, id, score, then alive, confirmed and time_since_update after predicting into k, then
-    IoU with frame k's detections (and, with gate_spread_scale > 0, the gating IoU). Inputs and outputs are packed so a frame costs one transfer each way.
+    IoU with frame k's detections (and, with gate_spread_scale > 0, the gating IoU). Inputs
+    and outputs are packed so a frame costs one transfer each way.
   """
   obs_box, obs_score = slot_in[:, :4], slot_in[:, 4]
   matched, birth = slot_in[:, 5] > 0, slot_in[:, 6] > 0
   birth_ids = slot_in[:, 7].astype(jnp.int32)
   next_boxes, next_valid = det_in[:, :4], det_in[:, 4] > 0
-  vmapped = functools.partial(jax.vmap, in_axes=(None, 0, 0, 0, 0, None))
   obs_box = jnp.where((matched | birth)[:, None], obs_box, state.pred)
-  upd = vmapped(model.update)(params, state.motion, obs_box, obs_score, matched, image_size)
-  new = jax.vmap(model.init, in_axes=(None, 0, 0, None))(params, obs_box, obs_score,
-                                                         image_size)
-  motion = jax.tree.map(lambda n, u: jnp.where(birth.reshape((-1,) + (1,) * (n.ndim - 1)), n, u),
-                        new, upd)
+  step_fn = jax.vmap(update_or_init(model), in_axes=(None, 0, 0, 0, 0, 0, None))
+  motion = step_fn(params, state.motion, obs_box, obs_score, matched, birth, image_size)
   alive = state.alive | birth
   hits = jnp.where(birth, 1, state.hits + matched.astype(jnp.int32))
   tsu = jnp.where(birth | matched, 0, state.time_since_update)
