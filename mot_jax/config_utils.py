@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import importlib.util
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 
@@ -151,3 +153,22 @@ def _from_dict(default: Any, d: dict, prefix: str) -> Any:
 
 def _deep_tuple(v):
   return tuple(_deep_tuple(x) for x in v) if isinstance(v, (list, tuple)) else v
+
+
+def load_config_file(spec: str) -> Any:
+  """Loads a config module and returns its ``get_config(...)``.
+
+  Args:
+    spec: ``path/to/config.py`` or ``path/to/config.py:variant``; the variant string is passed
+      to ``get_config(variant)`` (big_vision's ``config.py:arg`` convention).
+  """
+  path, _, variant = spec.partition(":")
+  file = Path(path)
+  if not file.is_file():
+    raise ConfigError(f"config file {path!r} not found")
+  module_spec = importlib.util.spec_from_file_location(f"_config_{file.stem}", file)
+  module = importlib.util.module_from_spec(module_spec)
+  module_spec.loader.exec_module(module)
+  if not hasattr(module, "get_config"):
+    raise ConfigError(f"{path} defines no get_config()")
+  return module.get_config(variant) if variant else module.get_config()

@@ -1,0 +1,74 @@
+"""Default config of the 2D LSTM anchor motion model (paper Sec. III-A).
+
+Command (from the project root; ``make train-2d ARGS="..."`` forwards here)::
+
+    python experiments/train_2d.py --workdir runs/lstm_2d --export mot_jax/weights/lstm_2d
+
+Variants: ``--config experiments/configs/lstm_2d.py:paper`` is the paper's literal setting
+(anchors {0, 0.1, 0.5, 0.8} on deltas normalised by the image size, no target scaling, the
+Huber term masked by argmax(C_pred) as in eq. 2). Override any field with
+``--set loss.lambda_c=0.5 --set model.anchors=[-0.1,0,0.1]``.
+
+Data: gt tracklets of MOT17-02/04/05, MOT15 ADL-Rundle-6, ETH-Bahnhof, KITTI-17, PETS09-S2L1,
+Venice-2 and KITTI tracking train.seqmap; held out (every reported number): MOT17-10/13, MOT15
+ETH-Sunnyday, KITTI-13, TUD-Campus and KITTI val.seqmap.
+
+Expected result (held-out next-frame prediction from exact gt boxes, see
+``mot_jax/motion/predict_eval.py``; Kalman = Deep SORT's constant-velocity filter), as
+trained for the committed ``mot_jax/weights/lstm_2d``:
+
+    set          predictor  avg IoU %  AP@0.5  centre err 1-step  5-step (px)
+    KITTI val    LSTM         89.2     0.977        3.0            15.2
+                 Kalman       79.0     0.858        7.8            27.8
+    MOT17-10/13  LSTM         90.1     0.990        2.3            11.9
+                 Kalman       84.6     0.973        3.6            13.2
+
+Training ends at loss ~2.36 (held-out windows, clean observations: ~2.40). A run is a
+deterministic function of the config on one machine; two code revisions that compiled the
+same maths differently gave IoUs 0.03 points apart.
+
+Expected run time: 3000 steps of batch 512 at ~11-14 steps/s on 2 CPU cores: ~4-5 minutes
+training, ~10 s data loading, ~10 s evaluation.
+"""
+
+from mot_jax.motion.lstm import LossConfig, LSTMConfig
+from mot_jax.motion.tracklets import DataConfig
+from mot_jax.training.train_motion import OptimConfig, TrainConfig
+
+
+def get_config(variant: str = "default") -> TrainConfig:
+  """The default run, or the "paper" variant (the paper's literal anchors and scaling)."""
+  if variant not in ("default", "paper"):
+    raise ValueError(f"unknown variant {variant!r} (default, paper)")
+  model = LSTMConfig(
+      hidden_size=64,
+      head_hidden=32,
+      # Data-driven signed anchors: 7 per-parameter 1-D k-means centres of the training deltas in
+      # units of 1 % of the image size (target_scale=100): anchors and Huber delta are O(1).
+      anchor_mode="kmeans",
+      num_anchors=7,
+      target_scale=100.0,
+      features=("delta", "conf", "missed", "size", "position"),
+      # The predictive mean sum_p softmax(C)_p (a_p + R_p); the paper's argmax decoding is an
+      # ablation (it is worse here: 1-2 IoU points on the held-out sets).
+      point_estimate="mean",
+  )
+  loss = LossConfig(lambda_c=1.0, lambda_r=1.0, huber_delta=1.0, reg_mask="true")
+  if variant == "paper":
+    model = LSTMConfig(hidden_size=64, head_hidden=32, anchors=(0.0, 0.1, 0.5, 0.8),
+                       anchor_mode="fixed", target_scale=1.0,
+                       features=("delta", "conf", "missed", "size"), point_estimate="argmax")
+    loss = LossConfig(lambda_c=1.0, lambda_r=1.0, huber_delta=1.0, reg_mask="pred")
+  return TrainConfig(
+      model=model,
+      loss=loss,
+      data=DataConfig(window_len=20, window_stride=5),
+      optim=OptimConfig(learning_rate=3e-3, warmup_steps=100, weight_decay=1e-4,
+                        grad_clip=1.0),
+      seed=0,
+      batch_size=512,
+      num_steps=3000,
+      log_every=50,
+      eval_every=250,
+      checkpoint_every=500,
+  )

@@ -1,0 +1,441 @@
+"""The paper's LSTM anchor motion model (Sec. III-A, eq. 1-3) and its tracker-facing functions.
+
+Per step the model reads one track's latest observation as a normalised delta and predicts the
+next frame's delta as a classification over P anchors plus a regression offset, separately for
+each of the four box parameters:
+
+* **Input** x_t: (d cx / W, d cy / H, d w / W, d h / H) * ``target_scale`` of the observed box
+  against the track's last box, the detection confidence, a missed-frame flag, and optionally
+  the normalised box size (w / W, h / H) and position (cx / W, cy / H). Box parameters are
+  ordered (cx, cy, w, h) everywhere (the paper writes (x, y, h, w)).
+* **LSTM** (``flax.linen.OptimizedLSTMCell``) -> temporally aware feature F.
+* **Four separate dense heads** (one per box parameter) -> P anchor logits and P offsets:
+  ``C_out``, ``R_out`` of shape (P, 4).
+* **Prediction** = anchor[argmax C] + R[argmax C] (the paper), or the mixture mean; the
+  **predictive mean** sum_p softmax(C)_p (a_p + R_p) and **spread**
+  sqrt(sum_p softmax(C)_p (a_p + R_p - mean)^2 + floor) give the "possible region of object
+  presence" that widens the tracker's gate.
+
+Scaling. Deltas normalised by the image size are ~1e-3 (MOT17 pedestrians: std 0.2-0.3 % of the
+image per frame; KITTI: ~1 %). Targets and delta inputs are multiplied by
+``LSTMConfig.target_scale`` (default 100: units of percent of the image), so that anchors and
+the Huber delta are O(1). The paper's literal setting is ``target_scale=1`` with anchors
+{0, 0.1, 0.5, 0.8}: then every delta falls in the 0 bin and the model is plain regression
+(see ``experiments/ablate_2d.py``).
+
+Loss (eq. 1-3): lambda_C * CE(C, true bin) + lambda_R * sum_p mask_p * Huber(R_p, y - a_p), with
+the true bin = the anchor closest to the target y and the mask the one-hot of argmax(C_pred)
+(``reg_mask="pred"``, eq. 2 as written) or of the true bin (``"true"``).
+
+Tracker contract (:mod:`mot_jax.motion.base`): :func:`init`, :func:`predict` and
+:func:`update` work on ONE track and are jit/vmap-able; training (:func:`rollout`) scans the very
+same :func:`update`, which calls the one cell function :func:`cell_step`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import flax
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mot_jax import config_utils
+from mot_jax.motion.base import MotionModel
+
+PARAM_NAMES = ("cx", "cy", "w", "h")
+FEATURES = ("delta", "conf", "missed", "size", "position")
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
+
+
+@dataclasses.dataclass(frozen=True)
+class LSTMConfig:
+  """Architecture, anchors and output scaling of the 2D LSTM motion model."""
+  hidden_size: int = 64
+  head_hidden: int = 32  # width of each head's hidden layer; 0 = one Dense per head
+  # Anchors in scaled units (target_scale * normalised delta), shared by the 4 parameters.
+  anchors: tuple[float, ...] = (0.0, 0.1, 0.5, 0.8)
+  # "fixed": use `anchors`; "quantile" / "kmeans": num_anchors data-driven anchors per
+  # parameter, resolved from the training targets by `resolve_anchors` into anchor_table.
+  anchor_mode: str = "fixed"
+  num_anchors: int = 7
+  anchor_table: tuple[tuple[float, ...], ...] = ()  # resolved [P][4]; () = `anchors` for all
+  target_scale: float = 1.0
+  features: tuple[str, ...] = ("delta", "conf", "missed", "size")
+  point_estimate: str = "argmax"  # "argmax" (the paper) or "mean" (mixture mean)
+  spread_floor: float = 1e-4  # added to the variance, scaled units squared
+  input_clip: float = 25.0  # |scaled delta input| clip: a bad match must not blow up the carry
+
+  def __post_init__(self):
+    bad = set(self.features) - set(FEATURES)
+    if bad or "delta" not in self.features:
+      raise ValueError(f"features must include 'delta' and come from {FEATURES}, got "
+                       f"{self.features}")
+    if self.anchor_mode not in ("fixed", "quantile", "kmeans"):
+      raise ValueError(f"anchor_mode must be 'fixed', 'quantile' or 'kmeans', got "
+                       f"{self.anchor_mode!r}")
+    if self.point_estimate not in ("argmax", "mean"):
+      raise ValueError(f"point_estimate must be 'argmax' or 'mean', got "
+                       f"{self.point_estimate!r}")
+    if self.anchor_table and any(len(r) != 4 for r in self.anchor_table):
+      raise ValueError("anchor_table must be [P][4]")
+
+  @property
+  def num_bins(self) -> int:
+    return len(self.anchor_table) if self.anchor_table else len(self.anchors)
+
+  def anchor_array(self) -> np.ndarray:
+    """Anchors [P, 4] (scaled units), one column per box parameter."""
+    if self.anchor_table:
+      return np.asarray(self.anchor_table, np.float32)
+    if self.anchor_mode != "fixed":
+      raise ValueError(f"anchor_mode={self.anchor_mode!r} needs resolve_anchors(config, "
+                       "deltas) first")
+    return np.tile(np.asarray(self.anchors, np.float32)[:, None], (1, 4))
+
+  @property
+  def input_size(self) -> int:
+    sizes = {"delta": 4, "conf": 1, "missed": 1, "size": 2, "position": 2}
+    return sum(sizes[f] for f in self.features)
+
+
+@dataclasses.dataclass(frozen=True)
+class LossConfig:
+  """Eq. 3 weights and eq. 2's Huber delta (scaled units) and mask."""
+  lambda_c: float = 1.0
+  lambda_r: float = 1.0
+  huber_delta: float = 1.0
+  reg_mask: str = "pred"  # "pred": one-hot of argmax(C_pred) (eq. 2); "true": the true bin
+
+  def __post_init__(self):
+    if self.reg_mask not in ("pred", "true"):
+      raise ValueError(f"reg_mask must be 'pred' or 'true', got {self.reg_mask!r}")
+
+
+def resolve_anchors(config: LSTMConfig, deltas: np.ndarray) -> LSTMConfig:
+  """Fills ``anchor_table`` for the data-driven anchor modes (no-op for "fixed").
+
+  * "quantile": per-parameter quantiles (i + 0.5) / P of the scaled training deltas. Real
+    deltas pile up at exactly 0 (static objects, whole-pixel gt), so several quantiles can
+    coincide; they are nudged apart by 1e-4 to keep the nearest-anchor bin well defined.
+  * "kmeans": per-parameter 1-D k-means (Lloyd, initialised at those quantiles), i.e. the
+    anchors that minimise the squared distance of a target to its bin's anchor (YOLO's
+    anchor recipe in one dimension); they spread into the tails instead of piling up at 0.
+
+  Args:
+    config: model config.
+    deltas: [M, 4] normalised training deltas (see ``tracklets.true_deltas``), ideally drawn
+      with the training sampler's source weights.
+
+  Returns:
+    the config with anchor_table [P][4] (scaled units, rounded to 1e-5, sorted per parameter).
+  """
+  if config.anchor_mode == "fixed":
+    return config
+  x = np.asarray(deltas, np.float64) * config.target_scale
+  p = config.num_anchors
+  table = np.quantile(x, (np.arange(p) + 0.5) / p, axis=0)
+  table = table + np.arange(p)[:, None] * 1e-4
+  if config.anchor_mode == "kmeans":
+    for j in range(4):
+      c = table[:, j].copy()
+      for _ in range(100):
+        assign = np.argmin(np.abs(x[:, j, None] - c[None, :]), axis=1)
+        sums = np.bincount(assign, x[:, j], minlength=p)
+        counts = np.bincount(assign, minlength=p)
+        new = np.where(counts > 0, sums / np.maximum(counts, 1), c)
+        if np.allclose(new, c):
+          break
+        c = new
+      table[:, j] = np.sort(c)
+  return dataclasses.replace(config, anchor_table=tuple(tuple(round(float(v), 5) for v in row)
+                                                        for row in table))
+
+
+class AnchorLSTM(nn.Module):
+  """One LSTM step for one track (or any leading batch shape).
+
+  Maps (carry, x [..., F]) to (carry, logits [..., P, 4], reg [..., P, 4]).
+  """
+  hidden_size: int
+  head_hidden: int
+  num_bins: int
+
+  @nn.compact
+  def __call__(self, carry, x):
+    carry, feat = nn.OptimizedLSTMCell(self.hidden_size, name="lstm")(carry, x)
+    logits, reg = [], []
+    for name in PARAM_NAMES:  # four separate dense heads (Sec. III-A)
+      h = feat
+      if self.head_hidden:
+        h = nn.relu(nn.Dense(self.head_hidden, name=f"head_{name}_hidden")(h))
+      out = nn.Dense(2 * self.num_bins, name=f"head_{name}")(h)
+      logits.append(out[..., :self.num_bins])
+      reg.append(out[..., self.num_bins:])
+    return carry, jnp.stack(logits, axis=-1), jnp.stack(reg, axis=-1)
+
+
+def _module(config: LSTMConfig) -> AnchorLSTM:
+  return AnchorLSTM(config.hidden_size, config.head_hidden, config.num_bins)
+
+
+@flax.struct.dataclass
+class MotionState:
+  """Per-track LSTM motion state (add a leading [T] axis for T tracker slots)."""
+  carry: tuple[jax.Array, jax.Array]  # LSTM (c, h), each [hidden]
+  last_box: jax.Array  # [4] cx, cy, w, h pixels: last observation, or prediction when coasting
+  logits: jax.Array  # [P, 4] pending anchor logits for the next frame
+  reg: jax.Array  # [P, 4] pending regression offsets for the next frame
+
+
+def init_params(config: LSTMConfig, key: jax.Array) -> Any:
+  """Random parameters of the model described by ``config``."""
+  carry = zero_carry(config)
+  return _module(config).init(key, carry, jnp.zeros((config.input_size,)))["params"]
+
+
+def zero_carry(config: LSTMConfig) -> tuple[jax.Array, jax.Array]:
+  z = jnp.zeros((config.hidden_size,), jnp.float32)
+  return (z, z)
+
+
+def cell_step(config: LSTMConfig, params, carry, x):
+  """THE recurrent step, shared by the tracker (init/update) and training (rollout).
+
+  Args:
+    config: model config.
+    params: Flax params pytree.
+    carry: LSTM (c, h), each [hidden] (or [..., hidden]).
+    x: [input_size] (or [..., input_size]) features, see :func:`features`.
+
+  Returns:
+    (carry, logits [P, 4], reg [P, 4]).
+  """
+  return _module(config).apply({"params": params}, carry, x)
+
+
+def features(config: LSTMConfig, delta_px, conf, missed, box, image_size):
+  """The model input [input_size] for one observation.
+
+  Args:
+    config: model config.
+    delta_px: [4] observed box minus last box (pixels).
+    conf: [] detection confidence in [0, 1] (0 when coasting; clipped to [0, 1]).
+    missed: [] bool, True when coasting on the model's own prediction.
+    box: [4] the observed (or coasted) box, pixels.
+    image_size: [2] (W, H).
+  """
+  wh = jnp.tile(image_size, 2)
+  delta = jnp.clip(delta_px / wh * config.target_scale, -config.input_clip, config.input_clip)
+  # Confidences are trained in [0, 1]; clip so an unnormalised detector score cannot push
+  # the input out of the training range.
+  parts = {"delta": delta, "conf": jnp.clip(jnp.reshape(conf, (1,)), 0.0, 1.0),
+           "missed": jnp.reshape(missed, (1,)).astype(delta.dtype),
+           "size": box[2:] / image_size, "position": box[:2] / image_size}
+  return jnp.concatenate([parts[f].astype(jnp.float32) for f in config.features])
+
+
+def decode(config: LSTMConfig, logits, reg):
+  """Point prediction, predictive mean, spread and confidence from the anchor distribution.
+
+  Args:
+    config: model config.
+    logits: [..., P, 4] anchor logits C_out.
+    reg: [..., P, 4] regression offsets R_out.
+
+  Returns:
+    dict of [..., 4] arrays in scaled units: "point" (argmax anchor + its offset, or the mean
+    when point_estimate="mean"), "mean", "std", and "conf" (max softmax probability).
+  """
+  anchors = jnp.asarray(config.anchor_array())
+  values = anchors + reg  # [..., P, 4]
+  prob = jax.nn.softmax(logits, axis=-2)
+  best = jnp.argmax(logits, axis=-2)
+  argmax_value = jnp.take_along_axis(values, best[..., None, :], axis=-2)[..., 0, :]
+  mean = jnp.sum(prob * values, axis=-2)
+  var = jnp.sum(prob * jnp.square(values - mean[..., None, :]), axis=-2)
+  std = jnp.sqrt(var + config.spread_floor)
+  point = argmax_value if config.point_estimate == "argmax" else mean
+  return {"point": point, "mean": mean, "std": std, "conf": jnp.max(prob, axis=-2)}
+
+
+def init(config: LSTMConfig, params, box, score, image_size) -> MotionState:
+  """Starts a track on its first detection (no velocity yet: a zero delta input).
+
+  Args:
+    config: model config.
+    params: Flax params.
+    box: [4] cx, cy, w, h pixels.
+    score: [] detection confidence.
+    image_size: [2] (W, H) float32.
+  """
+  box = jnp.asarray(box, jnp.float32)
+  image_size = jnp.asarray(image_size, jnp.float32)
+  x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size)
+  carry, logits, reg = cell_step(config, params, zero_carry(config), x)
+  return MotionState(carry=carry, last_box=box, logits=logits, reg=reg)
+
+
+def predict(config: LSTMConfig, params, mstate: MotionState, image_size):
+  """Predicted box for the current frame and its per-parameter spread (pixels).
+
+  Returns:
+    (mstate unchanged, pred_box [4] cx, cy, w, h, spread [4] std in pixels).
+  """
+  del params  # the pending prediction was computed by the last init/update
+  image_size = jnp.asarray(image_size, jnp.float32)
+  out = decode(config, mstate.logits, mstate.reg)
+  px = jnp.tile(image_size, 2) / config.target_scale
+  box = mstate.last_box + out["point"] * px
+  box = box.at[2:].set(jnp.maximum(box[2:], 1.0))
+  return mstate, box, out["std"] * px
+
+
+def update(config: LSTMConfig, params, mstate: MotionState, box, score, matched,
+           image_size) -> MotionState:
+  """Advances a track by one frame.
+
+  Matched: the observed box is the input (delta vs the last box, its confidence, missed 0).
+  Unmatched: the model coasts on its own prediction (predicted delta, confidence 0, missed 1);
+  the coasted box carries no gradient (training treats it as given, like scheduled sampling).
+
+  Args:
+    config: model config.
+    params: Flax params.
+    mstate: the track's state.
+    box: [4] matched detection cx, cy, w, h pixels (ignored when not matched).
+    score: [] its confidence.
+    matched: [] bool.
+    image_size: [2] (W, H).
+  """
+  image_size = jnp.asarray(image_size, jnp.float32)
+  _, pred_box, _ = predict(config, params, mstate, image_size)
+  matched = jnp.asarray(matched, bool)
+  obs = jnp.where(matched, jnp.asarray(box, jnp.float32), jax.lax.stop_gradient(pred_box))
+  conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
+  x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size)
+  carry, logits, reg = cell_step(config, params, mstate.carry, x)
+  return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg)
+
+
+def rollout(config: LSTMConfig, params, obs, conf, missed, image_size):
+  """Runs one track through init + a ``lax.scan`` of :func:`update` (the training path).
+
+  Args:
+    obs: [T, 4] observed boxes (pixels); obs[t] is ignored where missed[t].
+    conf: [T] confidences.
+    missed: [T] bool (missed[0] must be False).
+    image_size: [2].
+
+  Returns:
+    dict with "logits", "reg" [T, P, 4] (pending predictions for frame t + 1 after seeing
+    frame t) and "last_box" [T, 4] (the box those predictions are relative to).
+  """
+  ms = init(config, params, obs[0], conf[0], image_size)
+
+  def step(ms, inp):
+    box, c, m = inp
+    ms = update(config, params, ms, box, c, ~m, image_size)
+    return ms, (ms.logits, ms.reg, ms.last_box)
+
+  _, (logits, reg, last) = jax.lax.scan(step, ms, (obs[1:], conf[1:], missed[1:]))
+  return {"logits": jnp.concatenate([ms.logits[None], logits]),
+          "reg": jnp.concatenate([ms.reg[None], reg]),
+          "last_box": jnp.concatenate([ms.last_box[None], last])}
+
+
+def targets(config: LSTMConfig, last_box, true_next, image_size):
+  """Scaled target deltas: (true next box - the box the prediction is relative to)."""
+  return (true_next - last_box) / jnp.tile(image_size, 2) * config.target_scale
+
+
+def huber(x, delta):
+  """Elementwise Huber: 0.5 x^2 for |x| <= delta, delta (|x| - delta / 2) beyond."""
+  a = jnp.abs(x)
+  return jnp.where(a <= delta, 0.5 * jnp.square(x), delta * (a - 0.5 * delta))
+
+
+def motion_loss(loss_cfg: LossConfig, anchors, logits, reg, target, weight):
+  """Eq. 1-3 averaged over the weighted steps.
+
+  Args:
+    loss_cfg: lambda_c, lambda_r, huber_delta, reg_mask.
+    anchors: [P, 4] (scaled units).
+    logits: [..., P, 4] C_out (pre-softmax).
+    reg: [..., P, 4] R_out.
+    target: [..., 4] scaled target deltas y.
+    weight: [...] step weights (the valid mask).
+
+  Returns:
+    (total loss [], aux dict of [] arrays: "ce", "reg" (per valid step, summed over the 4
+    parameters) and "bin_acc" (fraction of parameters whose argmax is the true bin)).
+  """
+  anchors = jnp.asarray(anchors, logits.dtype)
+  p = anchors.shape[0]
+  true_bin = jnp.argmin(jnp.abs(target[..., None, :] - anchors), axis=-2)  # [..., 4]
+  onehot_true = jax.nn.one_hot(true_bin, p, axis=-2)  # [..., P, 4]
+  ce = -jnp.sum(onehot_true * jax.nn.log_softmax(logits, axis=-2), axis=(-2, -1))  # eq. 1
+  pred_bin = jnp.argmax(logits, axis=-2)
+  mask = onehot_true if loss_cfg.reg_mask == "true" else jax.nn.one_hot(pred_bin, p, axis=-2)
+  r_true = target[..., None, :] - anchors  # offset from each bin's anchor
+  lr = jnp.sum(mask * huber(reg - r_true, loss_cfg.huber_delta), axis=(-2, -1))  # eq. 2
+  total = loss_cfg.lambda_c * ce + loss_cfg.lambda_r * lr  # eq. 3
+  weight = weight.astype(logits.dtype)
+  denom = jnp.maximum(jnp.sum(weight), 1.0)
+
+  def mean(v):
+    return jnp.sum(v * weight) / denom
+
+  acc = jnp.mean((pred_bin == true_bin).astype(logits.dtype), axis=-1)
+  return mean(total), {"ce": mean(ce), "reg": mean(lr), "bin_acc": mean(acc)}
+
+
+def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
+  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`)."""
+  return MotionModel(name="lstm", params=params, init=functools.partial(init, config),
+                     predict=functools.partial(predict, config),
+                     update=functools.partial(update, config))
+
+
+def config_to_json(config: LSTMConfig) -> str:
+  return json.dumps(config_utils.to_dict(config), indent=2)
+
+
+def config_from_json(text: str) -> LSTMConfig:
+  return config_utils.from_dict(LSTMConfig, json.loads(text))
+
+
+def save_weights(path: str | os.PathLike, params, config: LSTMConfig) -> None:
+  """Writes ``<path>.msgpack`` (flax.serialization) and ``<path>.json`` (the LSTMConfig)."""
+  path = Path(path).with_suffix("")
+  path.parent.mkdir(parents=True, exist_ok=True)
+  params = jax.device_get(params)
+  path.with_suffix(".msgpack").write_bytes(flax.serialization.to_bytes(params))
+  path.with_suffix(".json").write_text(config_to_json(config) + "\n")
+
+
+def load_weights(path: str | os.PathLike) -> tuple[Any, LSTMConfig]:
+  """Reads weights written by :func:`save_weights`; checks them against the config's shapes."""
+  path = Path(path).with_suffix("")
+  config = config_from_json(path.with_suffix(".json").read_text())
+  template = jax.eval_shape(functools.partial(init_params, config), jax.random.key(0))
+  template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
+  params = flax.serialization.from_bytes(template, path.with_suffix(".msgpack").read_bytes())
+  for (kp, a), b in zip(jax.tree_util.tree_leaves_with_path(params), jax.tree.leaves(template)):
+    if a.shape != b.shape:
+      raise ValueError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "
+                       f"the config expects {b.shape}")
+  return jax.tree.map(jnp.asarray, params), config
+
+
+def load_default_lstm(path: str | os.PathLike | None = None) -> MotionModel:
+  """The committed default 2D weights (``mot_jax/weights/lstm_2d``) as a MotionModel."""
+  params, config = load_weights(DEFAULT_WEIGHTS if path is None else path)
+  return make_lstm_motion_model(params, config)

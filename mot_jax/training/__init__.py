@@ -1,0 +1,1 @@
+"""Training loops, checkpointing and metric logging."""
