@@ -29,7 +29,10 @@ def main():
   ap.add_argument("--repeats", type=int, default=5)
   ap.add_argument("--configs", nargs="+", default=["kalman"])
   ap.add_argument("--external", nargs="*", default=["sort"])
+  ap.add_argument("--latency-tracks", nargs="*", type=int, default=[1, 16, 64, 256, 1024])
   args = ap.parse_args()
+  if args.latency_tracks:
+    latency_table(args.configs, args.latency_tracks)
   root = Path(args.data_root) if args.data_root else default_data_root()
   if root is None or not (root / "MOT17").is_dir():
     sys.exit("bench: no MOT17 data (set --data-root or MOT_JAX_DATA)")
@@ -68,6 +71,43 @@ def main():
     fps = total / np.array(ts)
     ratio = (np.median(np.array(times[base]) / np.array(ts))) if base else float("nan")
     print(f"| {key} | {np.median(fps):.0f} | {fps.min():.0f}..{fps.max():.0f} | {ratio:.2f} |")
+
+
+def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
+  """Median latency of the fused jitted step (motion update + predict + IoU) per live-track
+  count: every slot alive, ``dets`` detections; vmap should keep it nearly flat."""
+  import jax
+  from mot_jax.tracking.state import empty_state
+  print(f"Per-frame latency of the jitted step, {dets} detections, median of {calls} calls "
+        f"(microseconds)\n")
+  print("| live tracks | " + " | ".join(config_names) + " |")
+  print("|---:|" + "---:|" * len(config_names))
+  rows = {n: [] for n in track_counts}
+  for name in config_names:
+    tracker = build_tracker(load_config(name))
+    size = jax.numpy.asarray([1920.0, 1080.0])
+    for n in track_counts:
+      state = empty_state(tracker.model, n, size)
+      slot_in = np.zeros((n, 8), np.float32)
+      slot_in[:, :4] = [500.0, 400.0, 40.0, 100.0]
+      slot_in[:, 4:7] = [0.9, 0.0, 1.0]  # every slot is born in the first call
+      slot_in[:, 7] = np.arange(1, n + 1)
+      det_in = np.zeros((dets, 5), np.float32)
+      det_in[:] = [500.0, 400.0, 40.0, 100.0, 1.0]
+      state, packed = tracker._step(tracker.model.params, state, slot_in, det_in, size)
+      slot_in[:, 5:7] = [1.0, 0.0]  # then every slot is matched, every frame
+      state, packed = tracker._step(tracker.model.params, state, slot_in, det_in, size)
+      jax.device_get(packed)
+      ts = []
+      for _ in range(calls):
+        t0 = time.perf_counter()
+        state, packed = tracker._step(tracker.model.params, state, slot_in, det_in, size)
+        jax.device_get(packed)
+        ts.append(time.perf_counter() - t0)
+      rows[n].append(np.median(ts) * 1e6)
+  for n in track_counts:
+    print(f"| {n} | " + " | ".join(f"{v:.0f}" for v in rows[n]) + " |")
+  print()
 
 
 if __name__ == "__main__":
