@@ -30,6 +30,7 @@ def main():
   ap.add_argument("--configs", nargs="+", default=["kalman"])
   ap.add_argument("--external", nargs="*", default=["sort"])
   ap.add_argument("--latency-tracks", nargs="*", type=int, default=[1, 16, 64, 256, 1024])
+  ap.add_argument("--set", action="append", default=[], help="override for our configs")
   args = ap.parse_args()
   if args.latency_tracks:
     latency_table(args.configs, args.latency_tracks)
@@ -43,7 +44,7 @@ def main():
 
   runners = {}
   for name in args.configs:
-    tracker = build_tracker(load_config(name))
+    tracker = build_tracker(load_config(name, args.set))
     for frames, size, _ in inputs:
       tracker.warmup(frames, size)
     runners[f"mot_jax:{name}"] = (lambda t: lambda f, sz, fr: t.run(f, sz))(tracker)

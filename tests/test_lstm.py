@@ -34,27 +34,28 @@ def test_contract_shapes_and_dtypes(params, jit):
   model = lstm.make_lstm_motion_model(params, CFG)
   assert isinstance(model, MotionModel) and model.name == "lstm"
   wrap = jax.jit if jit else (lambda f: f)
-  ms = wrap(model.init)(params, BOX, jnp.float32(0.9), IMAGE)
+  ms = wrap(model.init)(model.params, BOX, jnp.float32(0.9), IMAGE)
   p = CFG.num_bins
   assert ms.logits.shape == (p, 4) and ms.reg.shape == (p, 4)
   assert ms.carry[0].shape == ms.carry[1].shape == (CFG.hidden_size,)
-  ms2, box, spread = wrap(model.predict)(params, ms, IMAGE)
+  ms2, box, spread = wrap(model.predict)(model.params, ms, IMAGE)
   assert box.shape == spread.shape == (4,)
   assert box.dtype == spread.dtype == jnp.float32
   assert np.all(np.isfinite(box)) and np.all(np.asarray(spread) > 0)
   for matched in (True, False):
-    ms3 = wrap(model.update)(params, ms2, BOX + 2.0, jnp.float32(0.8), jnp.asarray(matched), IMAGE)
+    ms3 = wrap(model.update)(model.params, ms2, BOX + 2.0, jnp.float32(0.8), jnp.asarray(matched), IMAGE)
     assert jax.tree.structure(ms3) == jax.tree.structure(ms)
     for a, b in zip(jax.tree.leaves(ms3), jax.tree.leaves(ms)):
       assert a.shape == b.shape and a.dtype == b.dtype
 
 
 def test_update_matched_uses_box_and_coasting_uses_prediction(params):
-  ms = lstm.init(CFG, params, BOX, 1.0, IMAGE)
-  _, pred, _ = lstm.predict(CFG, params, ms, IMAGE)
+  weights = lstm.pack_params(CFG, params)
+  ms = lstm.init(CFG, weights, BOX, 1.0, IMAGE)
+  _, pred, _ = lstm.predict(CFG, weights, ms, IMAGE)
   obs = BOX + jnp.asarray([5.0, 3.0, 1.0, 2.0])
-  hit = lstm.update(CFG, params, ms, obs, 1.0, True, IMAGE)
-  miss = lstm.update(CFG, params, ms, obs, 1.0, False, IMAGE)
+  hit = lstm.update(CFG, weights, ms, obs, 1.0, True, IMAGE)
+  miss = lstm.update(CFG, weights, ms, obs, 1.0, False, IMAGE)
   np.testing.assert_allclose(hit.last_box, obs)
   np.testing.assert_allclose(miss.last_box, pred)
   # The coasting input is (predicted delta, confidence 0, missed 1).
@@ -166,9 +167,10 @@ def test_rollout_equals_step_by_step(params):
   missed = jnp.asarray([False, False, True, True, False, False])
   conf = jnp.linspace(0.5, 1.0, n)
   out = jax.jit(functools.partial(lstm.rollout, CFG))(params, obs, conf, missed, IMAGE)
-  ms = lstm.init(CFG, params, obs[0], conf[0], IMAGE)
+  weights = lstm.pack_params(CFG, params)
+  ms = lstm.init(CFG, weights, obs[0], conf[0], IMAGE)
   for t in range(1, n):
-    ms = lstm.update(CFG, params, ms, obs[t], conf[t], ~missed[t], IMAGE)
+    ms = lstm.update(CFG, weights, ms, obs[t], conf[t], ~missed[t], IMAGE)
     np.testing.assert_allclose(out["logits"][t], ms.logits, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(out["last_box"][t], ms.last_box, rtol=1e-5)
 
@@ -286,3 +288,33 @@ def test_kalman_predictor_locks_onto_constant_velocity():
   assert np.abs(out["predh"][0, 30:36] - truth[34:40]).max() < 1.0
   res = predict_eval.score(tr, out)
   assert res["avg_iou"] > 95
+
+
+def test_fused_update_or_init_equals_init_and_update():
+  """The tracker's one-pass birth/update gives init's state on births, update's otherwise."""
+  from mot_jax.motion import base
+  model = lstm.load_default_lstm()
+  default = base.update_or_init(dataclasses.replace(model, update_or_init=None))
+  size = jnp.array([1920.0, 1080.0])
+  st = model.init(model.params, jnp.array([500.0, 400, 40, 100]), 0.9, size)
+  st = model.update(model.params, st, jnp.array([505.0, 401, 40, 101]), 0.8, True, size)
+  box = jnp.array([900.0, 300, 30, 80])
+  for matched, birth in [(True, False), (False, False), (False, True), (True, True)]:
+    got = model.update_or_init(model.params, st, box, 0.7, matched, birth, size)
+    want = default(model.params, st, box, 0.7, matched, birth, size)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+      np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
+
+
+def test_cell_step_equals_flax_module():
+  """The concatenated-weight cell is exactly AnchorLSTM.apply (the module that owns the params)."""
+  for head_hidden in (32, 0):
+    cfg = dataclasses.replace(lstm.load_weights(lstm.DEFAULT_WEIGHTS)[1], head_hidden=head_hidden)
+    params = lstm.init_params(cfg, jax.random.key(3))
+    x = jax.random.normal(jax.random.key(4), (5, cfg.input_size))
+    carry = (jax.random.normal(jax.random.key(5), (5, cfg.hidden_size)),
+             jax.random.normal(jax.random.key(6), (5, cfg.hidden_size)))
+    want = lstm._module(cfg).apply({"params": params}, carry, x)
+    got = lstm.cell_step(cfg, params, carry, x)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+      np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)

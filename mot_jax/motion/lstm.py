@@ -217,8 +217,63 @@ def cell_step(config: LSTMConfig, params, carry, x):
 
   Returns:
     (carry, logits [P, 4], reg [P, 4]).
+
+  This is :class:`AnchorLSTM` (which creates the parameters) evaluated on its weights packed by
+  :func:`pack_params` (same numbers, tested against ``AnchorLSTM.apply``).
   """
-  return _module(config).apply({"params": params}, carry, x)
+  return packed_cell_step(config, pack_params(config, params), carry, x)
+
+
+def pack_params(config: LSTMConfig, params) -> dict[str, jax.Array]:
+  """AnchorLSTM's weights concatenated for :func:`packed_cell_step` (six arrays).
+
+  gates [F + H, 4H] and gates_b [4H] (order i, f, g, o); hidden [H, 4 * head_hidden] and
+  hidden_b (the four heads' hidden layers side by side); out [4, in, 2P] and out_b [4, 2P]
+  (each head's own output layer). The heads stay separate: each keeps its own weights.
+  """
+  lp = params["lstm"]
+  packed = {
+      "gates": jnp.concatenate([jnp.concatenate([lp[f"i{g}"]["kernel"], lp[f"h{g}"]["kernel"]],
+                                                axis=0) for g in _GATES], axis=1),
+      "gates_b": jnp.concatenate([lp[f"h{g}"]["bias"] for g in _GATES]),
+      "out": jnp.stack([params[f"head_{n}"]["kernel"] for n in PARAM_NAMES]),
+      "out_b": jnp.stack([params[f"head_{n}"]["bias"] for n in PARAM_NAMES]),
+  }
+  if config.head_hidden:
+    packed["hidden"] = jnp.concatenate([params[f"head_{n}_hidden"]["kernel"]
+                                        for n in PARAM_NAMES], axis=1)
+    packed["hidden_b"] = jnp.concatenate([params[f"head_{n}_hidden"]["bias"]
+                                          for n in PARAM_NAMES])
+  return packed
+
+
+def packed_cell_step(config: LSTMConfig, packed, carry, x):
+  """:func:`cell_step` on weights from :func:`pack_params`.
+
+  One matmul for the four gates, one for the four heads' hidden layers and one batched matmul
+  for their outputs, instead of Flax's twelve small ones; the tracker packs the weights once,
+  so its jitted step also takes six weight buffers instead of twenty-four. On these CPUs a
+  frame's cost is mostly the count of small kernels and buffers, not their FLOPs.
+  """
+  c, h = carry
+  z = jnp.concatenate([x, h], axis=-1) @ packed["gates"] + packed["gates_b"]
+  i, f, g, o = jnp.split(z, 4, axis=-1)
+  c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
+  h = jax.nn.sigmoid(o) * jnp.tanh(c)
+  heads = len(PARAM_NAMES)
+  if config.head_hidden:
+    hid = jax.nn.relu(h @ packed["hidden"] + packed["hidden_b"])  # [..., 4 * head_hidden]
+    feat = hid.reshape(hid.shape[:-1] + (heads, config.head_hidden))
+  else:
+    feat = jnp.broadcast_to(h[..., None, :], h.shape[:-1] + (heads, h.shape[-1]))
+  out = jnp.einsum("...ki,kio->...ko", feat, packed["out"]) + packed["out_b"]  # [..., 4, 2P]
+  p = config.num_bins
+  logits = jnp.swapaxes(out[..., :p], -1, -2)  # [..., P, 4]
+  reg = jnp.swapaxes(out[..., p:], -1, -2)
+  return (c, h), logits, reg
+
+
+_GATES = ("i", "f", "g", "o")
 
 
 def features(config: LSTMConfig, delta_px, conf, missed, box, image_size):
@@ -266,12 +321,12 @@ def decode(config: LSTMConfig, logits, reg):
   return {"point": point, "mean": mean, "std": std, "conf": jnp.max(prob, axis=-2)}
 
 
-def init(config: LSTMConfig, params, box, score, image_size) -> MotionState:
+def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
   """Starts a track on its first detection (no velocity yet: a zero delta input).
 
   Args:
     config: model config.
-    params: Flax params.
+    weights: ``pack_params(config, params)``.
     box: [4] cx, cy, w, h pixels.
     score: [] detection confidence.
     image_size: [2] (W, H) float32.
@@ -279,17 +334,17 @@ def init(config: LSTMConfig, params, box, score, image_size) -> MotionState:
   box = jnp.asarray(box, jnp.float32)
   image_size = jnp.asarray(image_size, jnp.float32)
   x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size)
-  carry, logits, reg = cell_step(config, params, zero_carry(config), x)
+  carry, logits, reg = packed_cell_step(config, weights, zero_carry(config), x)
   return MotionState(carry=carry, last_box=box, logits=logits, reg=reg)
 
 
-def predict(config: LSTMConfig, params, mstate: MotionState, image_size):
+def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
   """Predicted box for the current frame and its per-parameter spread (pixels).
 
   Returns:
     (mstate unchanged, pred_box [4] cx, cy, w, h, spread [4] std in pixels).
   """
-  del params  # the pending prediction was computed by the last init/update
+  del weights  # the pending prediction was computed by the last init/update
   image_size = jnp.asarray(image_size, jnp.float32)
   out = decode(config, mstate.logits, mstate.reg)
   px = jnp.tile(image_size, 2) / config.target_scale
@@ -298,7 +353,7 @@ def predict(config: LSTMConfig, params, mstate: MotionState, image_size):
   return mstate, box, out["std"] * px
 
 
-def update(config: LSTMConfig, params, mstate: MotionState, box, score, matched,
+def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched,
            image_size) -> MotionState:
   """Advances a track by one frame.
 
@@ -308,7 +363,7 @@ def update(config: LSTMConfig, params, mstate: MotionState, box, score, matched,
 
   Args:
     config: model config.
-    params: Flax params.
+    weights: ``pack_params(config, params)``.
     mstate: the track's state.
     box: [4] matched detection cx, cy, w, h pixels (ignored when not matched).
     score: [] its confidence.
@@ -316,13 +371,29 @@ def update(config: LSTMConfig, params, mstate: MotionState, box, score, matched,
     image_size: [2] (W, H).
   """
   image_size = jnp.asarray(image_size, jnp.float32)
-  _, pred_box, _ = predict(config, params, mstate, image_size)
+  _, pred_box, _ = predict(config, weights, mstate, image_size)
   matched = jnp.asarray(matched, bool)
   obs = jnp.where(matched, jnp.asarray(box, jnp.float32), jax.lax.stop_gradient(pred_box))
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
   x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size)
-  carry, logits, reg = cell_step(config, params, mstate.carry, x)
+  carry, logits, reg = packed_cell_step(config, weights, mstate.carry, x)
   return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg)
+
+
+def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score, matched, birth,
+                   image_size) -> MotionState:
+  """:func:`update`, or :func:`init` on ``box`` where ``birth``, in ONE cell pass.
+
+  A birth is an update from a zero carry whose last box is the detection itself: the input is
+  then exactly init's (zero delta, the score, missed 0). The tracker calls this for every slot
+  every frame, so sharing the cell halves the LSTM's cost per frame.
+  """
+  birth = jnp.asarray(birth, bool)
+  box = jnp.asarray(box, jnp.float32)
+  fresh = mstate.replace(carry=zero_carry(config), last_box=box)
+  start = jax.tree.map(lambda f, s: jnp.where(birth, f, s), fresh, mstate)
+  return update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
+                image_size)
 
 
 def rollout(config: LSTMConfig, params, obs, conf, missed, image_size):
@@ -338,11 +409,12 @@ def rollout(config: LSTMConfig, params, obs, conf, missed, image_size):
     dict with "logits", "reg" [T, P, 4] (pending predictions for frame t + 1 after seeing
     frame t) and "last_box" [T, 4] (the box those predictions are relative to).
   """
-  ms = init(config, params, obs[0], conf[0], image_size)
+  weights = pack_params(config, params)
+  ms = init(config, weights, obs[0], conf[0], image_size)
 
   def step(ms, inp):
     box, c, m = inp
-    ms = update(config, params, ms, box, c, ~m, image_size)
+    ms = update(config, weights, ms, box, c, ~m, image_size)
     return ms, (ms.logits, ms.reg, ms.last_box)
 
   _, (logits, reg, last) = jax.lax.scan(step, ms, (obs[1:], conf[1:], missed[1:]))
@@ -398,10 +470,11 @@ def motion_loss(loss_cfg: LossConfig, anchors, logits, reg, target, weight):
 
 
 def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
-  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`)."""
-  return MotionModel(name="lstm", params=params, init=functools.partial(init, config),
+  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`) on packed weights."""
+  return MotionModel(name="lstm", params=pack_params(config, params), init=functools.partial(init, config),
                      predict=functools.partial(predict, config),
-                     update=functools.partial(update, config))
+                     update=functools.partial(update, config),
+                     update_or_init=functools.partial(update_or_init, config))
 
 
 def config_to_json(config: LSTMConfig) -> str:

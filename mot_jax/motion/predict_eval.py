@@ -150,20 +150,21 @@ def _lstm_tracks(config: lstm.LSTMConfig, params, boxes, image_size, horizon: in
     t + horizon - 1 from frames < t, coasting horizon - 1 frames).
   """
   model = lstm.make_lstm_motion_model(params, config)
+  weights = model.params  # packed once
 
   def one(track, size):
-    ms = model.init(params, track[0], jnp.float32(1.0), size)
+    ms = model.init(weights, track[0], jnp.float32(1.0), size)
 
     def coast(ms, _):
-      ms = model.update(params, ms, jnp.zeros(4), jnp.float32(0.0), False, size)
+      ms = model.update(weights, ms, jnp.zeros(4), jnp.float32(0.0), False, size)
       return ms, None
 
     def step(ms, box):
-      _, pred, spread = model.predict(params, ms, size)
+      _, pred, spread = model.predict(weights, ms, size)
       conf = jnp.prod(lstm.decode(config, ms.logits, ms.reg)["conf"])
       far, _ = jax.lax.scan(coast, ms, None, length=horizon - 1)
-      _, pred_h, _ = model.predict(params, far, size)
-      ms = model.update(params, ms, box, jnp.float32(1.0), True, size)
+      _, pred_h, _ = model.predict(weights, far, size)
+      ms = model.update(weights, ms, box, jnp.float32(1.0), True, size)
       return ms, (pred, spread, conf, pred_h)
 
     _, out = jax.lax.scan(step, ms, track[1:])
