@@ -31,7 +31,11 @@ def main():
   ap.add_argument("--external", nargs="*", default=["sort"])
   ap.add_argument("--latency-tracks", nargs="*", type=int, default=[1, 16, 64, 256, 1024])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
+  ap.add_argument("--no-pin", action="store_true", help="leave the process on all cores")
   args = ap.parse_args()
+  if not args.no_pin:  # every tracker below runs in this one pinned process (README, Speed)
+    from mot_jax.runner import pin_to_one_core
+    pin_to_one_core()
   if args.latency_tracks:
     latency_table(args.configs, args.latency_tracks)
   root = Path(args.data_root) if args.data_root else default_data_root()

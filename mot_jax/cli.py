@@ -28,6 +28,8 @@ def _parser() -> argparse.ArgumentParser:
   t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                  help="override a config field, e.g. --set tracker.max_age=50")
   t.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+  t.add_argument("--no-pin", action="store_true",
+                 help="do not pin each tracking process to one CPU core (see README, Speed)")
 
   e = sub.add_parser("eval", help="score result files against ground truth")
   e.add_argument("--gt", nargs="+", required=True, metavar="SEQ_DIR")
@@ -47,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
   from mot_jax import runner
   try:
     if args.command == "track":
-      runner.track_command(args.seqs, args.out, args.config, args.set, args.workers)
+      runner.track_command(args.seqs, args.out, args.config, args.set, args.workers,
+                           pin=not args.no_pin)
     elif args.command == "eval":
       runner.eval_command(args.gt, args.results, args.json)
     else:

@@ -6,12 +6,30 @@ import concurrent.futures as cf
 import dataclasses
 import json
 import multiprocessing as mp
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from mot_jax.data import motchallenge as mc
+
+
+def pin_to_one_core(index: int = 0) -> int | None:
+  """Pins this process to one CPU core (Linux); returns the core, or None where unsupported.
+
+  The tracker is one sequential, latency-bound loop of small kernels. Left to roam, XLA's CPU
+  runtime hands each small kernel between threads on different cores, which costs more than
+  it saves: pinned, the same step runs two to three times faster on these 2-core machines
+  (README, "Speed"). Call it before JAX first runs anything, so the runtime sizes its thread
+  pool for one core. `mot-jax track --no-pin` leaves the affinity alone.
+  """
+  if not hasattr(os, "sched_setaffinity"):
+    return None
+  cores = sorted(os.sched_getaffinity(0))
+  core = cores[index % len(cores)]
+  os.sched_setaffinity(0, {core})
+  return core
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,8 +57,13 @@ def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True) -> TrackStats
 _WORKER_TRACKER = None
 
 
-def _worker_init(config_name, overrides):
+def _worker_init(config_name, overrides, counter, pin):
   global _WORKER_TRACKER
+  if pin:
+    with counter.get_lock():
+      index = counter.value
+      counter.value += 1
+    pin_to_one_core(index)
   from mot_jax.config import build_tracker, load_config
   _WORKER_TRACKER = build_tracker(load_config(config_name, overrides))
 
@@ -50,8 +73,11 @@ def _worker_track(seq_dir, out_dir):
 
 
 def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
-               progress=True) -> list[TrackStats]:
-  """Tracks sequences (in ``workers`` processes when > 1) and returns their timings."""
+               progress=True, pin=False) -> list[TrackStats]:
+  """Tracks sequences (in ``workers`` processes when > 1) and returns their timings.
+
+  With ``pin``, each worker process is pinned to its own core (the caller pins itself).
+  """
   from tqdm import tqdm
   from mot_jax.config import build_tracker, load_config
   cfg = load_config(config_name, overrides)  # fail fast on a bad config, before any work
@@ -70,7 +96,8 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(min(workers, len(seq_dirs)), mp_context=ctx,
                                 initializer=_worker_init,
-                                initargs=(config_name, list(overrides))) as pool:
+                                initargs=(config_name, list(overrides), ctx.Value("i", 0),
+                                          pin)) as pool:
       futures = [pool.submit(_worker_track, str(d), str(out_dir)) for d in seq_dirs]
       for f in cf.as_completed(futures):
         stats.append(f.result())
@@ -90,8 +117,10 @@ def format_speed(stats: list[TrackStats]) -> str:
   return "\n".join(lines)
 
 
-def track_command(seq_dirs, out_dir, config_name, overrides, workers):
-  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers)
+def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True):
+  if pin and workers <= 1:
+    pin_to_one_core()
+  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
   print(format_speed(stats))
 
 
@@ -131,6 +160,7 @@ def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
                                         name=f"synthetic-{seed:02d}")
   print(f"generated {seq_dir} in {time.perf_counter() - t0:.1f} s")
   results = out / "results"
+  pin_to_one_core()
   stats = track_many([seq_dir], results, config_name, overrides, progress=False)
   print(format_speed(stats))
   eval_command([seq_dir], results, out / "metrics.json")
