@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
@@ -117,10 +118,22 @@ def format_speed(stats: list[TrackStats]) -> str:
   return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def pinned(enable: bool = True):
+  """:func:`pin_to_one_core` for the duration of a block; the old affinity comes back after."""
+  old = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+  try:
+    if enable:
+      pin_to_one_core()
+    yield
+  finally:
+    if enable and old is not None:
+      os.sched_setaffinity(0, old)
+
+
 def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True):
-  if pin and workers <= 1:
-    pin_to_one_core()
-  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
+  with pinned(pin and workers <= 1):
+    stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
   print(format_speed(stats))
 
 
@@ -160,8 +173,8 @@ def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
                                         name=f"synthetic-{seed:02d}")
   print(f"generated {seq_dir} in {time.perf_counter() - t0:.1f} s")
   results = out / "results"
-  pin_to_one_core()
-  stats = track_many([seq_dir], results, config_name, overrides, progress=False)
+  with pinned():
+    stats = track_many([seq_dir], results, config_name, overrides, progress=False)
   print(format_speed(stats))
   eval_command([seq_dir], results, out / "metrics.json")
   rows = mc.read_results(results / f"{seq_dir.name}.txt")

@@ -90,3 +90,14 @@ def test_console_script_and_demo(tmp_path):
   assert (tmp_path / "demo" / "tracks.jpg").stat().st_size > 10_000
   assert (tmp_path / "demo" / "tracks.mp4").stat().st_size > 10_000
   assert (tmp_path / "demo" / "metrics.json").is_file()
+
+
+def test_pinning_is_scoped():
+  import os
+  from mot_jax import runner
+  if not hasattr(os, "sched_getaffinity"):
+    pytest.skip("no CPU affinity on this platform")
+  before = os.sched_getaffinity(0)
+  with runner.pinned():
+    assert len(os.sched_getaffinity(0)) == 1
+  assert os.sched_getaffinity(0) == before
