@@ -19,13 +19,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mot_jax import external, metrics, runner  # noqa: E402
 from mot_jax.config import default_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
+from mot_jax.motion.tracklets import DataConfig  # noqa: E402
 
 
 def main():
   ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   ap.add_argument("--data-root", default=None)
   ap.add_argument("--out", default="runs/baselines")
-  ap.add_argument("--configs", nargs="+", default=["kalman"])
+  ap.add_argument("--configs", nargs="+", default=["kalman", "lstm"])
   ap.add_argument("--external", nargs="*", default=["sort", "sort_default", "bytetrack", "ocsort"])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--workers", type=int, default=2)
@@ -36,6 +37,11 @@ def main():
   benchmarks = {"MOT17": sorted((root / "MOT17" / "train").glob("MOT17-*")),
                 "MOT15": sorted(p for p in (root / "MOT15" / "train").iterdir() if p.is_dir())}
   all_seqs = [s for seqs in benchmarks.values() for s in seqs]
+  # The sequences the LSTM did not train on (DataConfig's validation split): the only rows
+  # where the LSTM tracker's numbers are fair.
+  held = DataConfig()
+  benchmarks["MOT17 held-out"] = [root / "MOT17" / "train" / n for n in held.mot17_val]
+  benchmarks["MOT15 held-out"] = [root / "MOT15" / "train" / n for n in held.mot15_val]
   out = Path(args.out)
   results = {}
   for name in args.configs:

@@ -300,3 +300,17 @@ def test_spread_gate_admits_more():
   assert len(m) == 0
   m, _ = association.associate(iou, gate_iou=np.array([[0.5]]), **kw)
   assert m.tolist() == [[0, 0]]
+
+
+def test_fused_output_box():
+  """"fused" reports the detection where the prediction is vague, the prediction where it is
+  sharp."""
+  frames = [(np.array([[100.0, 100, 20, 40]]), np.array([0.9])),
+            (np.array([[110.0, 100, 20, 40]]), np.array([0.9]))]
+  model = kalman.make_kalman_motion_model()
+  cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e-4)
+  rows = Tracker(model, cfg).run(frames, (640, 480))
+  np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[110, 100, 20, 40]], atol=1e-2)
+  cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e4)
+  rows = Tracker(model, cfg).run(frames, (640, 480))
+  np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[100, 100, 20, 40]], atol=1e-2)

@@ -13,5 +13,8 @@ from mot_jax.tracking.tracker import TrackerConfig
 
 
 def get_config() -> Config:
+  # The LSTM has no filter of its own: report the prediction and the detection weighted by the
+  # LSTM's spread ("fused"). Chosen over "detection" and det_noise 0.1 on the LSTM's training
+  # sequences only (MOT17-02/04/05 and the five MOT15 training sequences).
   return Config(name="lstm", motion="lstm",
-                tracker=dataclasses.replace(TrackerConfig(), output_box="detection"))
+                tracker=dataclasses.replace(TrackerConfig(), output_box="fused"))

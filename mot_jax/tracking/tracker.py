@@ -38,7 +38,7 @@ _NCOLS = 10
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """Association and lifecycle settings (Deep SORT's names where they exist)."""
-  capacity: int = 128  # initial track slots; doubles when full
+  capacity: int = 64  # initial track slots; doubles when full (MOT17 peaks at 43 live)
   min_det_bucket: int = 32  # detections are padded to the next power of two >= this
   det_score_threshold: float = 0.5  # detections below are dropped before association
   iou_gate: float = 0.7  # T of eq. 5: a pair is admissible iff IoU distance < T
@@ -46,13 +46,16 @@ class TrackerConfig:
   n_init: int = 3  # matches before a tentative track is confirmed
   max_age: int = 30  # missed frames before a confirmed track is deleted
   cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
-  output_box: str = "filtered"  # "filtered" (motion model's posterior) or "detection"
+  # "filtered" (the motion model's posterior), "detection", or "fused" (prediction and
+  # detection weighted by the prediction's spread and det_noise)
+  output_box: str = "filtered"
+  det_noise: float = 0.05  # detection box sigma as a fraction of its height ("fused")
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
   gate_spread_scale: float = 0.0  # k > 0: gate on IoU with the prediction grown by k sigma
 
   def __post_init__(self):
-    if self.output_box not in ("filtered", "detection"):
-      raise ValueError(f"tracker.output_box must be 'filtered' or 'detection', "
+    if self.output_box not in ("filtered", "detection", "fused"):
+      raise ValueError(f"tracker.output_box must be 'filtered', 'detection' or 'fused', "
                        f"got {self.output_box!r}")
     if self.capacity < 1 or self.min_det_bucket < 1:
       raise ValueError("tracker.capacity and tracker.min_det_bucket must be >= 1")
@@ -89,6 +92,13 @@ def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: Mo
   confirmed = alive & (state.confirmed | (hits >= cfg.n_init))
   if cfg.output_box == "filtered" and model.output is not None:
     post = jax.vmap(model.output, in_axes=(None, 0))(params, motion)
+  elif cfg.output_box == "fused":
+    # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
+    # detection (sigma = det_noise * height): a posterior for models without a filter.
+    w_pred = 1.0 / (jnp.square(state.spread) + 1e-6)
+    w_det = 1.0 / jnp.square(cfg.det_noise * obs_box[:, 3:4])
+    fused = (w_pred * state.pred + w_det * obs_box) / (w_pred + w_det)
+    post = jnp.where(birth[:, None], obs_box, fused)
   else:
     post = obs_box
   box = jnp.where((matched | birth)[:, None], post, state.pred)
