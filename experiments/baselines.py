@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mot_jax import external, metrics, runner  # noqa: E402
-from mot_jax.config import default_data_root  # noqa: E402
+from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
 from mot_jax.motion.tracklets import DataConfig  # noqa: E402
 
@@ -31,9 +31,7 @@ def main():
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--workers", type=int, default=2)
   args = ap.parse_args()
-  root = Path(args.data_root) if args.data_root else default_data_root()
-  if root is None:
-    sys.exit("baselines: no data root (set --data-root or MOT_JAX_DATA)")
+  root = resolve_data_root(args.data_root)
   benchmarks = {"MOT17": sorted((root / "MOT17" / "train").glob("MOT17-*")),
                 "MOT15": sorted(p for p in (root / "MOT15" / "train").iterdir() if p.is_dir())}
   all_seqs = [s for seqs in benchmarks.values() for s in seqs]

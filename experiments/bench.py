@@ -19,7 +19,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mot_jax import external  # noqa: E402
-from mot_jax.config import build_tracker, default_data_root, load_config  # noqa: E402
+from mot_jax.config import build_tracker, load_config  # noqa: E402
+from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
 
 
@@ -38,9 +39,7 @@ def main():
     pin_to_one_core()
   if args.latency_tracks:
     latency_table(args.configs, args.latency_tracks)
-  root = Path(args.data_root) if args.data_root else default_data_root()
-  if root is None or not (root / "MOT17").is_dir():
-    sys.exit("bench: no MOT17 data (set --data-root or MOT_JAX_DATA)")
+  root = resolve_data_root(args.data_root)
   seqs = [mc.load_sequence(d) for d in sorted((root / "MOT17" / "train").glob("MOT17-*"))]
   inputs = [(s.det.split_by_frame(s.info.seq_length), (s.info.im_width, s.info.im_height),
              s.info.frame_rate) for s in seqs]

@@ -11,7 +11,6 @@ import dataclasses
 import importlib
 import importlib.util
 import json
-import os
 from pathlib import Path
 
 from mot_jax.config_utils import apply_overrides
@@ -88,12 +87,3 @@ def build_motion_model(cfg: Config):
 
 def build_tracker(cfg: Config) -> Tracker:
   return Tracker(build_motion_model(cfg), cfg.tracker)
-
-
-def default_data_root() -> Path | None:
-  """MOT_JAX_DATA, else ../shared/data beside the repository, else None."""
-  env = os.environ.get("MOT_JAX_DATA")
-  if env:
-    return Path(env)
-  here = Path(__file__).resolve().parents[2] / "shared" / "data"
-  return here if here.is_dir() else None

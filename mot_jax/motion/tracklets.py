@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax.boxes import xywh_to_cxcywh, xyxy_to_cxcywh
-from mot_jax.data import kitti, motchallenge
+from mot_jax.data import kitti, motchallenge, resolve_data_root
 
 # KITTI image sizes vary slightly by sequence (1224..1242 x 370..376); only sequence 0001 has
 # PNGs here, so the usual 1242 x 375 is used for every sequence. Deltas are normalised by it,
@@ -92,19 +92,6 @@ class DataConfig:
   p_drop: float = 0.05  # iid missed-frame probability
   p_gap: float = 0.25  # probability that a window holds one run of missed frames
   max_gap: int = 8  # longest such run
-
-
-def resolve_data_root(data_root: str | os.PathLike | None = None) -> Path:
-  """``data_root``, else ``$MOT_JAX_DATA``, else ``../shared/data`` next to the project."""
-  if data_root is None:
-    data_root = os.environ.get("MOT_JAX_DATA")
-  if data_root is None:
-    data_root = Path(__file__).resolve().parents[3] / "shared" / "data"
-  root = Path(data_root)
-  if not root.is_dir():
-    raise FileNotFoundError(f"data root {root} does not exist (pass --data-root or set "
-                            "MOT_JAX_DATA)")
-  return root
 
 
 def split_runs(frames: np.ndarray, boxes: np.ndarray, min_len: int) -> list[tuple[int, np.ndarray]]:

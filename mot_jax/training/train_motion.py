@@ -248,7 +248,7 @@ def read_metrics(workdir: str | os.PathLike) -> list[dict]:
 def plot_metrics(workdir: str | os.PathLike) -> Path | None:
   """Draws ``training_curves.png`` from metrics.jsonl.
 
-  Uses matplotlib, which is NOT a declared dependency: without it the plot is skipped (logged).
+  Uses matplotlib (a declared dependency); where it is missing the plot is skipped (logged).
   """
   try:
     import matplotlib
