@@ -42,12 +42,13 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from mot_jax.data.motchallenge import write_atomic
 
 # Streams spawned from SeedSequence(seed): keep the order fixed so that files stay reproducible.
 _STREAM_MOTION, _STREAM_DETECTOR, _STREAM_RENDER = 0, 1, 2
@@ -629,20 +630,6 @@ def render_frames(scene: SceneData) -> Iterator[np.ndarray]:
 # Writing
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-  """Writes bytes through a temporary file in the same folder and a rename (never half-files)."""
-  path.parent.mkdir(parents=True, exist_ok=True)
-  fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-  try:
-    with os.fdopen(fd, "wb") as f:
-      f.write(data)
-    os.replace(tmp, path)
-  except BaseException:
-    if os.path.exists(tmp):
-      os.unlink(tmp)
-    raise
-
-
 def format_gt(scene: SceneData) -> str:
   """gt.txt text: frame,id,x,y,w,h,1,1,visibility (boxes 2 decimals, visibility 5)."""
   return "".join(f"{f},{i},{b[0]:.2f},{b[1]:.2f},{b[2]:.2f},{b[3]:.2f},1,1,{v:.5f}\n"
@@ -690,15 +677,15 @@ def generate_sequence(out_dir: str | os.PathLike, config: SceneConfig = SceneCon
       ok, buf = cv2.imencode(".jpg", frame, params)
       if not ok:
         raise RuntimeError(f"JPEG encoding failed for frame {t + 1} of {seq}")
-      _write_atomic(img_dir / f"{t + 1:06d}.jpg", buf.tobytes())
+      write_atomic(img_dir / f"{t + 1:06d}.jpg", buf.tobytes())
     for p in img_dir.iterdir():
       m = re.fullmatch(r"(\d{6})\.jpg", p.name)
       if m and int(m.group(1)) > config.num_frames:
         p.unlink()
-  _write_atomic(seq / "gt" / "gt.txt", format_gt(scene).encode())
-  _write_atomic(seq / "det" / "det.txt", format_det(scene).encode())
+  write_atomic(seq / "gt" / "gt.txt", format_gt(scene).encode())
+  write_atomic(seq / "det" / "det.txt", format_det(scene).encode())
   # seqinfo.ini last: its presence means the rest of the folder is complete.
-  _write_atomic(seq / "seqinfo.ini", format_seqinfo(config, name).encode())
+  write_atomic(seq / "seqinfo.ini", format_seqinfo(config, name).encode())
   return seq
 
 

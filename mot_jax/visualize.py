@@ -9,7 +9,6 @@ Example::
 
 from __future__ import annotations
 
-import configparser
 import colorsys
 import os
 import tempfile
@@ -17,6 +16,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+from mot_jax.data.motchallenge import FrameSource, read_seqinfo, write_atomic
+from mot_jax.errors import DataFormatError
 
 _SHEET_EXTS = (".jpg", ".jpeg", ".png")
 
@@ -26,35 +28,6 @@ def id_colour(track_id: int) -> tuple[int, int, int]:
   hue = (abs(int(track_id)) * 0.618033988749895) % 1.0
   r, g, b = colorsys.hsv_to_rgb(hue, 0.85, 1.0)
   return int(b * 255), int(g * 255), int(r * 255)
-
-
-def _image_location(seq_dir: Path) -> tuple[Path, str, int | None, float]:
-  """(image folder, extension, seqLength or None, frameRate) from seqinfo.ini where present."""
-  im_dir, im_ext, length, rate = "img1", ".jpg", None, 25.0
-  ini = seq_dir / "seqinfo.ini"
-  if ini.is_file():
-    parser = configparser.ConfigParser()
-    parser.read(ini)
-    if parser.has_section("Sequence"):
-      sec = parser["Sequence"]
-      im_dir, im_ext = sec.get("imDir", im_dir), sec.get("imExt", im_ext)
-      try:
-        length = int(sec["seqLength"]) if "seqLength" in sec else None
-        rate = float(sec.get("frameRate", rate))
-      except ValueError:
-        pass  # a malformed optional field only loses the hint, not the drawing
-  return seq_dir / im_dir, im_ext, length, rate
-
-
-def _frame_numbers(img_dir: Path, ext: str, length: int | None) -> list[int]:
-  if length is not None:
-    return list(range(1, length + 1))
-  found = []
-  if img_dir.is_dir():
-    for p in img_dir.iterdir():
-      if p.suffix == ext and p.stem.isdigit():
-        found.append(int(p.stem))
-  return sorted(found)
 
 
 def draw_tracks(image: np.ndarray, rows: np.ndarray, thickness: int = 2) -> np.ndarray:
@@ -93,10 +66,9 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
                   sheet_width: int = 1600) -> Path:
   """Draws tracks on a sequence and writes a video or a contact sheet.
 
-  Frames are ``seq_dir/<imDir>/%06d<imExt>`` (seqinfo.ini's imDir/imExt, default img1/.jpg).
-  The candidate frames are 1..seqLength (or the numbered images found when there is no
-  seqinfo.ini), thinned to every ``every``-th and cut to the first ``max_frames``; missing
-  images are skipped.
+  Frames come from the sequence's ``img1/`` or its video file (``FrameSource``). The candidate
+  frames are 1..seqLength, thinned to every ``every``-th and cut to the first ``max_frames``;
+  missing images are skipped.
 
   Args:
     seq_dir: a MOTChallenge sequence folder.
@@ -128,21 +100,24 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   if ext not in _SHEET_EXTS + (".mp4",):
     raise ValueError(f"out_path: expected .mp4, .jpg or .png, got {out_path.name!r}")
 
-  img_dir, im_ext, length, rate = _image_location(seq_dir)
-  frames = _frame_numbers(img_dir, im_ext, length)[::every]
+  info = read_seqinfo(seq_dir)
+  source = FrameSource(seq_dir, info)  # img1/ or the sequence's video file
+  rate = info.frame_rate
+  frames = list(range(1, info.seq_length + 1))[::every]
   if max_frames is not None:
     frames = frames[:max_frames]
-  frames = [k for k in frames if (img_dir / f"{k:06d}{im_ext}").is_file()]
+  frames = [k for k in frames if source.has_frame(k)]
   if not frames:
-    raise FileNotFoundError(f"no frames found in {img_dir}")
+    raise FileNotFoundError(f"no frames found in {source.image_dir} or a video in {seq_dir}")
 
   track_frame = np.round(tracks[:, 0]).astype(np.int64)
   order = np.argsort(track_frame, kind="stable")
   tracks, track_frame = tracks[order], track_frame[order]
 
   def annotated(k: int) -> np.ndarray | None:
-    img = cv2.imread(str(img_dir / f"{k:06d}{im_ext}"), cv2.IMREAD_COLOR)
-    if img is None:
+    try:
+      img = source.read(k)
+    except DataFormatError:
       return None  # unreadable counts as missing
     a, b = np.searchsorted(track_frame, [k, k + 1])
     return draw_tracks(img, tracks[a:b])
@@ -209,12 +184,4 @@ def _write_sheet(out_path: Path, frames: list[int], annotated, tiles: int, width
   ok, buf = cv2.imencode(out_path.suffix.lower(), sheet)
   if not ok:
     raise RuntimeError(f"image encoding failed for {out_path}")
-  fd, tmp = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".tmp", dir=out_path.parent)
-  try:
-    with os.fdopen(fd, "wb") as f:
-      f.write(buf.tobytes())
-    os.replace(tmp, out_path)
-  except BaseException:
-    if os.path.exists(tmp):
-      os.unlink(tmp)
-    raise
+  write_atomic(out_path, buf.tobytes())

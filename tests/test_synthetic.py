@@ -207,6 +207,11 @@ def test_render_tracks_sheet_and_video(default_seq, tmp_path):
 
 
 def test_render_tracks_without_frames(tmp_path):
+  from mot_jax.errors import DataFormatError
   (tmp_path / "img1").mkdir()
+  with pytest.raises(DataFormatError, match="seqinfo.ini"):  # not a sequence folder
+    render_tracks(tmp_path, np.zeros((0, 6)), tmp_path / "x.jpg")
+  (tmp_path / "seqinfo.ini").write_text("[Sequence]\nname=x\nframeRate=10\nseqLength=3\n"
+                                        "imWidth=64\nimHeight=48\n")
   with pytest.raises(FileNotFoundError, match="img1"):
     render_tracks(tmp_path, np.zeros((0, 6)), tmp_path / "x.jpg")

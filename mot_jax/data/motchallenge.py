@@ -178,14 +178,15 @@ def read_results(path: str | os.PathLike, seq_length: int | None = None) -> Trac
                    scores=scores[order].copy(), path=os.fspath(path))
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-  """Writes text to path through a temporary file in the same folder and a rename."""
+def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
+  """Writes text or bytes to path through a temporary file in the same folder and a rename,
+  so a reader never sees half a file and an interrupted write leaves the old one intact."""
   path = Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
   fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
   try:
-    with os.fdopen(fd, "w") as f:
-      f.write(text)
+    with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as f:
+      f.write(data)
     os.replace(tmp, path)
   except BaseException:
     if os.path.exists(tmp):
