@@ -318,3 +318,14 @@ def test_cell_step_equals_flax_module():
     got = lstm.cell_step(cfg, params, carry, x)
     for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
       np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
+
+
+def test_explicit_anchors_override_data_driven_mode():
+  cfg = dataclasses.replace(lstm.LSTMConfig(), anchor_mode="kmeans", anchors=(-0.1, 0.0, 0.1))
+  deltas = np.random.default_rng(0).normal(0, 0.01, (500, 4))
+  out = lstm.resolve_anchors(cfg, deltas)
+  assert out.anchor_mode == "fixed" and out.num_bins == 3
+  np.testing.assert_allclose(out.anchor_array()[:, 0], [-0.1, 0.0, 0.1], atol=1e-7)
+  kmeans = lstm.resolve_anchors(dataclasses.replace(cfg, anchors=lstm.LSTMConfig().anchors),
+                                deltas)
+  assert kmeans.anchor_mode == "kmeans" and kmeans.num_bins == cfg.num_anchors

@@ -37,6 +37,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -139,6 +140,14 @@ def resolve_anchors(config: LSTMConfig, deltas: np.ndarray) -> LSTMConfig:
   """
   if config.anchor_mode == "fixed":
     return config
+  default = LSTMConfig.__dataclass_fields__["anchors"].default
+  if tuple(config.anchors) != tuple(default):
+    # Anchors given explicitly (e.g. --set model.anchors=[-0.1,0,0.1]) are meant to be used:
+    # they override the data-driven mode rather than being silently ignored.
+    logging.getLogger(__name__).warning(
+        "model.anchors=%s given: using them (anchor_mode 'fixed' instead of %r)",
+        tuple(config.anchors), config.anchor_mode)
+    return dataclasses.replace(config, anchor_mode="fixed", anchor_table=())
   x = np.asarray(deltas, np.float64) * config.target_scale
   p = config.num_anchors
   table = np.quantile(x, (np.arange(p) + 0.5) / p, axis=0)

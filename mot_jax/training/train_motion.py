@@ -180,7 +180,8 @@ class Trainer:
   def __init__(self, config: TrainConfig, model_cfg: lstm.LSTMConfig, devices=None):
     self.config = config
     self.model_cfg = model_cfg
-    devices = tuple(jax.local_devices() if devices is None else devices)
+    # All devices of all processes: under jax.distributed the mesh spans the hosts.
+    devices = tuple(jax.devices() if devices is None else devices)
     if config.batch_size % len(devices):
       raise ValueError(f"batch_size {config.batch_size} is not divisible by the "
                        f"{len(devices)} devices")
@@ -200,7 +201,21 @@ class Trainer:
                                                        sharding=self.replicated), shapes)
 
   def put_batch(self, batch: dict[str, np.ndarray]):
-    return jax.device_put(batch, self.data_sharding)
+    """The global batch as arrays sharded over the mesh's 'data' axis.
+
+    Under jax.distributed every process draws the same global batch (the sampler is
+    deterministic in the step) and contributes its contiguous slice of it.
+    """
+    if jax.process_count() == 1:
+      return jax.device_put(batch, self.data_sharding)
+    n, i = jax.process_count(), jax.process_index()
+
+    def local(x):
+      per = x.shape[0] // n
+      return jax.make_array_from_process_local_data(self.data_sharding,
+                                                    x[i * per:(i + 1) * per], x.shape)
+
+    return jax.tree.map(local, batch)
 
 
 class MetricWriter:
