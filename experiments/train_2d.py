@@ -12,6 +12,7 @@ import shutil
 from pathlib import Path
 
 from mot_jax import config_utils
+from mot_jax.motion import lstm
 from mot_jax.training import train_motion
 
 DEFAULT_CONFIG = str(Path(__file__).parent / "configs" / "lstm_2d.py")
@@ -31,7 +32,8 @@ def main(argv=None):
   args = parser.parse_args(argv)
   logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", force=True)
   logging.getLogger("absl").setLevel(logging.WARNING)
-  config = config_utils.apply_overrides(config_utils.load_config_file(args.config), args.set)
+  config = config_utils.apply_overrides(config_utils.load_config_file(args.config),
+                                        lstm.with_explicit_anchors(args.set))
   summary = train_motion.train_and_evaluate(config, args.workdir, args.data_root,
                                             stop_after=args.stop_after)
   if args.export and "eval" in summary:

@@ -321,11 +321,18 @@ def test_cell_step_equals_flax_module():
 
 
 def test_explicit_anchors_override_data_driven_mode():
-  cfg = dataclasses.replace(lstm.LSTMConfig(), anchor_mode="kmeans", anchors=(-0.1, 0.0, 0.1))
-  deltas = np.random.default_rng(0).normal(0, 0.01, (500, 4))
-  out = lstm.resolve_anchors(cfg, deltas)
-  assert out.anchor_mode == "fixed" and out.num_bins == 3
-  np.testing.assert_allclose(out.anchor_array()[:, 0], [-0.1, 0.0, 0.1], atol=1e-7)
-  kmeans = lstm.resolve_anchors(dataclasses.replace(cfg, anchors=lstm.LSTMConfig().anchors),
-                                deltas)
-  assert kmeans.anchor_mode == "kmeans" and kmeans.num_bins == cfg.num_anchors
+  from mot_jax import config_utils
+  base = dataclasses.replace(lstm.LSTMConfig(), anchor_mode="kmeans")
+
+  @dataclasses.dataclass(frozen=True)
+  class Top:
+    model: lstm.LSTMConfig = base
+
+  sets = lstm.with_explicit_anchors(["model.anchors=[-0.1,0,0.1]"])
+  cfg = config_utils.apply_overrides(Top(), sets).model
+  assert cfg.anchor_mode == "fixed" and cfg.anchors == (-0.1, 0.0, 0.1)
+  assert cfg.num_bins == 3
+  # An explicit mode wins, and other overrides pass through unchanged.
+  sets = ["model.anchors=[-0.1,0,0.1]", "model.anchor_mode='quantile'"]
+  assert lstm.with_explicit_anchors(sets) == sets
+  assert lstm.with_explicit_anchors(["loss.lambda_c=0.5"]) == ["loss.lambda_c=0.5"]

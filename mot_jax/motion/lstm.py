@@ -120,6 +120,20 @@ class LossConfig:
       raise ValueError(f"reg_mask must be 'pred' or 'true', got {self.reg_mask!r}")
 
 
+def with_explicit_anchors(overrides: list[str]) -> list[str]:
+  """Command-line overrides where ``model.anchors=[...]`` also means ``anchor_mode='fixed'``.
+
+  A user who types ``--set model.anchors=[-0.1,0,0.1]`` wants those anchors; under the default
+  data-driven anchor mode they would otherwise be silently unused. An explicit
+  ``model.anchor_mode`` override is left alone.
+  """
+  keys = {o.partition("=")[0].strip() for o in overrides}
+  if "model.anchors" in keys and "model.anchor_mode" not in keys:
+    logging.getLogger(__name__).warning("model.anchors given: using them (anchor_mode 'fixed')")
+    return list(overrides) + ["model.anchor_mode='fixed'"]
+  return list(overrides)
+
+
 def resolve_anchors(config: LSTMConfig, deltas: np.ndarray) -> LSTMConfig:
   """Fills ``anchor_table`` for the data-driven anchor modes (no-op for "fixed").
 
@@ -140,14 +154,6 @@ def resolve_anchors(config: LSTMConfig, deltas: np.ndarray) -> LSTMConfig:
   """
   if config.anchor_mode == "fixed":
     return config
-  default = LSTMConfig.__dataclass_fields__["anchors"].default
-  if tuple(config.anchors) != tuple(default):
-    # Anchors given explicitly (e.g. --set model.anchors=[-0.1,0,0.1]) are meant to be used:
-    # they override the data-driven mode rather than being silently ignored.
-    logging.getLogger(__name__).warning(
-        "model.anchors=%s given: using them (anchor_mode 'fixed' instead of %r)",
-        tuple(config.anchors), config.anchor_mode)
-    return dataclasses.replace(config, anchor_mode="fixed", anchor_table=())
   x = np.asarray(deltas, np.float64) * config.target_scale
   p = config.num_anchors
   table = np.quantile(x, (np.arange(p) + 0.5) / p, axis=0)

@@ -9,7 +9,7 @@ frame t from b_0..b_{t-1}:
 * **AP@0.5**: every gt box b_t is one positive and its prediction one detection, a *hit* when
   IoU >= 0.5. Predictions are ranked by the predictor's confidence (LSTM: the product over the
   four parameters of the max anchor probability; Kalman: 1 / (1 + sqrt(S_cx + S_cy) / h) from
-  its innovation covariance S), and AP is the area under the precision-recall curve with the
+  its innovation covariance S, i.e. its spread), and AP is the area under the precision-recall curve with the
   VOC all-point interpolation. With one prediction per positive, AP <= hit rate (also
   reported): AP is high only if the misses are the low-confidence predictions. The paper does
   not define its AP, so its 0.96 is not directly comparable.
@@ -21,15 +21,14 @@ frame t from b_0..b_{t-1}:
 
 A third row, "last box", predicts no motion at all: any useful model must beat it.
 
-The Kalman predictor is the SORT / Deep SORT constant-velocity model on (cx, cy, w, h) with
-process and measurement noise proportional to the box height (Deep SORT's weights 1/20 for
-position and 1/160 for velocity); it is written here in NumPy, independent of the tracker's
-Kalman motion model, so the comparison does not depend on it.
+The Kalman predictor is the tracker's own motion model (:mod:`mot_jax.motion.kalman`, Deep
+SORT's constant-velocity filter with noise proportional to the box height), run through the
+same motion-model contract and the same loop as the LSTM (:func:`_model_tracks`), so "Kalman"
+means the same filter here and in the tracking tables.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import Any
 
@@ -37,70 +36,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax.motion import lstm
+from mot_jax.motion import kalman, lstm
+from mot_jax.motion.base import MotionModel
 from mot_jax.motion.tracklets import Tracklet
 
 HORIZON = 5
-
-
-@dataclasses.dataclass(frozen=True)
-class KalmanConfig:
-  """Deep SORT's noise weights (relative to the box height)."""
-  std_weight_position: float = 1.0 / 20
-  std_weight_velocity: float = 1.0 / 160
-
-
-class KalmanPredictor:
-  """Batched constant-velocity Kalman filter on (cx, cy, w, h), state [N, 8], NumPy.
-
-  Noise standard deviations are proportional to the current box height h, as in Deep SORT
-  (which filters (cx, cy, aspect, h); here the width has the same h-proportional noise).
-  """
-
-  def __init__(self, cfg: KalmanConfig = KalmanConfig()):
-    self.cfg = cfg
-    self.F = np.eye(8)
-    self.F[:4, 4:] = np.eye(4)
-    self.H = np.eye(4, 8)
-
-  def initiate(self, boxes: np.ndarray):
-    """boxes [N, 4] -> (mean [N, 8], cov [N, 8, 8])."""
-    n = len(boxes)
-    h = boxes[:, 3:4]
-    std = np.concatenate([2 * self.cfg.std_weight_position * h * np.ones((n, 4)),
-                          10 * self.cfg.std_weight_velocity * h * np.ones((n, 4))], axis=1)
-    mean = np.concatenate([boxes, np.zeros((n, 4))], axis=1)
-    return mean, _diag(np.square(std))
-
-  def predict(self, mean, cov):
-    h = mean[:, 3:4]
-    n = len(mean)
-    std = np.concatenate([self.cfg.std_weight_position * h * np.ones((n, 4)),
-                          self.cfg.std_weight_velocity * h * np.ones((n, 4))], axis=1)
-    mean = mean @ self.F.T
-    cov = self.F @ cov @ self.F.T + _diag(np.square(std))
-    return mean, cov
-
-  def project(self, mean, cov):
-    """Predicted measurement (box [N, 4]) and innovation covariance S [N, 4, 4]."""
-    h = mean[:, 3:4]
-    r = np.square(self.cfg.std_weight_position * h * np.ones((len(mean), 4)))
-    return mean[:, :4], cov[:, :4, :4] + _diag(r)
-
-  def update(self, mean, cov, boxes, mask):
-    """Kalman update with boxes [N, 4] where mask [N] (others unchanged)."""
-    z, s = self.project(mean, cov)
-    pht = cov[:, :, :4]  # P H^T
-    gain = np.linalg.solve(s, np.swapaxes(pht, 1, 2))  # S^-1 H P -> [N, 4, 8]
-    gain = np.swapaxes(gain, 1, 2)  # [N, 8, 4]
-    new_mean = mean + np.einsum("nij,nj->ni", gain, boxes - z)
-    new_cov = cov - gain @ s @ np.swapaxes(gain, 1, 2)
-    m = mask[:, None]
-    return np.where(m, new_mean, mean), np.where(m[:, :, None], new_cov, cov)
-
-
-def _diag(v):
-  return v[:, :, None] * np.eye(v.shape[1])[None]
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -137,11 +77,14 @@ def _pad(tracks: list[Tracklet], length: int):
   return boxes, valid, sizes
 
 
-@functools.partial(jax.jit, static_argnums=(0, 4))
-def _lstm_tracks(config: lstm.LSTMConfig, params, boxes, image_size, horizon: int):
-  """Runs the tracker-facing init/predict/update over tracklets.
+@functools.partial(jax.jit, static_argnums=(0, 1, 5))
+def _model_tracks(fns, conf_fn, weights, boxes, image_size, horizon: int):
+  """Runs a motion model's init/predict/update over tracklets (one frame = predict, update).
 
   Args:
+    fns: the model's (init, predict, update) (static: hashed by identity); ``weights`` are
+      its params.
+    conf_fn: (mstate before the frame, pred_box, spread) -> [] confidence used to rank for AP.
     boxes: [N, T, 4] gt boxes; image_size [N, 2].
 
   Returns:
@@ -149,22 +92,22 @@ def _lstm_tracks(config: lstm.LSTMConfig, params, boxes, image_size, horizon: in
     spread1 [N, T, 4], conf1 [N, T], predh [N, T, 4] (index t: prediction for frame
     t + horizon - 1 from frames < t, coasting horizon - 1 frames).
   """
-  model = lstm.make_lstm_motion_model(params, config)
-  weights = model.params  # packed once
+
+  init, predict, update = fns
 
   def one(track, size):
-    ms = model.init(weights, track[0], jnp.float32(1.0), size)
+    ms = init(weights, track[0], jnp.float32(1.0), size)
 
     def coast(ms, _):
-      ms = model.update(weights, ms, jnp.zeros(4), jnp.float32(0.0), False, size)
-      return ms, None
+      ms, pred, _ = predict(weights, ms, size)
+      return update(weights, ms, pred, jnp.float32(0.0), False, size), None
 
     def step(ms, box):
-      _, pred, spread = model.predict(weights, ms, size)
-      conf = jnp.prod(lstm.decode(config, ms.logits, ms.reg)["conf"])
       far, _ = jax.lax.scan(coast, ms, None, length=horizon - 1)
-      _, pred_h, _ = model.predict(weights, far, size)
-      ms = model.update(weights, ms, box, jnp.float32(1.0), True, size)
+      _, pred_h, _ = predict(weights, far, size)
+      ms_pred, pred, spread = predict(weights, ms, size)
+      conf = conf_fn(ms, pred, spread)
+      ms = update(weights, ms_pred, box, jnp.float32(1.0), True, size)
       return ms, (pred, spread, conf, pred_h)
 
     _, out = jax.lax.scan(step, ms, track[1:])
@@ -173,9 +116,15 @@ def _lstm_tracks(config: lstm.LSTMConfig, params, boxes, image_size, horizon: in
   return jax.vmap(one)(boxes, image_size)
 
 
-def run_lstm(params, config: lstm.LSTMConfig, tracks: list[Tracklet], horizon: int = HORIZON,
-             chunk: int = 256) -> dict[str, np.ndarray]:
-  """LSTM predictions for each tracklet (padded arrays, see :func:`_lstm_tracks`)."""
+def _spread_confidence(mstate, pred, spread):
+  """1 / (1 + centre sigma / height): a sharper prediction ranks higher."""
+  del mstate
+  return 1.0 / (1.0 + jnp.sqrt(spread[0]**2 + spread[1]**2) / jnp.maximum(pred[3], 1e-6))
+
+
+def run_model(model: MotionModel, conf_fn, tracks: list[Tracklet], horizon: int = HORIZON,
+              chunk: int = 256) -> dict[str, np.ndarray]:
+  """A motion model's predictions for each tracklet (padded arrays, see :func:`_model_tracks`)."""
   length = max(len(t.boxes) for t in tracks)
   order = np.argsort([len(t.boxes) for t in tracks], kind="stable")
   outs = {k: np.zeros((len(tracks), length) + s, np.float32)
@@ -186,37 +135,33 @@ def run_lstm(params, config: lstm.LSTMConfig, tracks: list[Tracklet], horizon: i
     # Pad to a multiple of 64 frames so that chunks share compilations.
     t_pad = int(np.ceil(max(len(t.boxes) for t in sub) / 64) * 64)
     boxes, _, sizes = _pad(sub, t_pad)
-    res = jax.device_get(_lstm_tracks(config, params, boxes, sizes, horizon))
+    fns = (model.init, model.predict, model.update)
+    res = jax.device_get(_model_tracks(fns, conf_fn, model.params, boxes, sizes, horizon))
     for k, v in zip(("pred1", "spread1", "conf1", "predh"), res):
       outs[k][idx] = v[:, :length] if t_pad >= length else np.pad(
           v, [(0, 0), (0, length - t_pad)] + [(0, 0)] * (v.ndim - 2))
   return outs
 
 
+def run_lstm(params, config: lstm.LSTMConfig, tracks: list[Tracklet], horizon: int = HORIZON,
+             chunk: int = 256) -> dict[str, np.ndarray]:
+  """LSTM predictions, ranked by the product of the four max anchor probabilities."""
+  model = lstm.make_lstm_motion_model(params, config)
+  return run_model(model, _lstm_confidence(config), tracks, horizon, chunk)
+
+
+@functools.lru_cache(maxsize=8)
+def _lstm_confidence(config: lstm.LSTMConfig):
+  def conf(mstate, pred, spread):
+    del pred, spread
+    return jnp.prod(lstm.decode(config, mstate.logits, mstate.reg)["conf"])
+  return conf
+
+
 def run_kalman(tracks: list[Tracklet], horizon: int = HORIZON,
-               cfg: KalmanConfig = KalmanConfig()) -> dict[str, np.ndarray]:
-  """Kalman predictions in the same layout as :func:`run_lstm`."""
-  kf = KalmanPredictor(cfg)
-  length = max(len(t.boxes) for t in tracks)
-  boxes, valid, _ = _pad(tracks, length)
-  boxes = boxes.astype(np.float64)
-  n = len(tracks)
-  pred1 = np.zeros((n, length, 4))
-  spread1 = np.zeros((n, length, 4))
-  conf1 = np.zeros((n, length))
-  predh = np.zeros((n, length, 4))
-  mean, cov = kf.initiate(boxes[:, 0])
-  for t in range(1, length):
-    m, c = kf.predict(mean, cov)
-    z, s = kf.project(m, c)
-    pred1[:, t], spread1[:, t] = z, np.sqrt(np.diagonal(s, axis1=1, axis2=2))
-    conf1[:, t] = 1.0 / (1.0 + np.sqrt(s[:, 0, 0] + s[:, 1, 1]) / np.maximum(z[:, 3], 1e-6))
-    mh, ch = m, c
-    for _ in range(horizon - 1):
-      mh, ch = kf.predict(mh, ch)
-    predh[:, t] = mh[:, :4]
-    mean, cov = kf.update(m, c, boxes[:, t], valid[:, t])
-  return {"pred1": pred1, "spread1": spread1, "conf1": conf1, "predh": predh}
+               cfg: kalman.KalmanConfig = kalman.KalmanConfig()) -> dict[str, np.ndarray]:
+  """The tracker's Kalman filter, ranked by its centre spread (see the module docstring)."""
+  return run_model(kalman.make_kalman_motion_model(cfg), _spread_confidence, tracks, horizon)
 
 
 def run_last_box(tracks: list[Tracklet], horizon: int = HORIZON) -> dict[str, np.ndarray]:
@@ -259,7 +204,8 @@ def score(tracks: list[Tracklet], out: dict[str, np.ndarray],
 
 
 def evaluate(params, config: lstm.LSTMConfig, tracks_by_source: dict[str, list[Tracklet]],
-             horizon: int = HORIZON, kalman: KalmanConfig = KalmanConfig()) -> dict[str, Any]:
+             horizon: int = HORIZON,
+             kalman_cfg: kalman.KalmanConfig = kalman.KalmanConfig()) -> dict[str, Any]:
   """{source: {"lstm": metrics, "kalman": metrics, "last_box": metrics}} on the same tracklets.
 
   Tracklets shorter than 2 frames give no prediction and are skipped.
@@ -271,7 +217,7 @@ def evaluate(params, config: lstm.LSTMConfig, tracks_by_source: dict[str, list[T
       continue
     results[source] = {
         "lstm": score(tracks, run_lstm(params, config, tracks, horizon), horizon),
-        "kalman": score(tracks, run_kalman(tracks, horizon, kalman), horizon),
+        "kalman": score(tracks, run_kalman(tracks, horizon, kalman_cfg), horizon),
         "last_box": score(tracks, run_last_box(tracks, horizon), horizon),
         "tracklets": len(tracks)}
   return results
