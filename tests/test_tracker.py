@@ -214,10 +214,14 @@ def test_det_bucket():
   assert [det_bucket(n, 32) for n in (0, 1, 17, 32, 33, 300)] == [32, 32, 32, 32, 64, 512]
 
 
-def test_no_recompilation_in_steady_state():
-  """Frames with 0, 1, 17 and 300 detections: one compile per (capacity, bucket), no more."""
+@pytest.mark.parametrize("motion", ["kalman", "lstm"])
+def test_no_recompilation_in_steady_state(motion):
+  """Frames with 0, 1, 17 and 300 detections: one compile per (capacity, bucket), no more,
+  however many tracks are live."""
+  from mot_jax.motion import lstm
+  model = kalman.make_kalman_motion_model() if motion == "kalman" else lstm.load_default_lstm()
   cfg = TrackerConfig(capacity=512, n_init=2)
-  tr = Tracker(kalman.make_kalman_motion_model(), cfg)
+  tr = Tracker(model, cfg)
   rng = np.random.default_rng(0)
 
   def frame(n):
