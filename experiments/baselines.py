@@ -64,7 +64,7 @@ def main():
   table = "\n".join(lines)
   print(table)
   write_atomic(out / "table.md", table + "\n")
-  write_atomic(out / "baselines.json", json.dumps(runner._jsonable(summary), indent=1))
+  write_atomic(out / "baselines.json", json.dumps(runner.to_jsonable(summary), indent=1))
 
 
 if __name__ == "__main__":

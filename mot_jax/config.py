@@ -72,10 +72,6 @@ def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Conf
   return apply_overrides(cfg, list(overrides))
 
 
-def config_to_dict(cfg: Config) -> dict:
-  return dataclasses.asdict(cfg)
-
-
 def build_motion_model(cfg: Config):
   """The motion model a config names."""
   if cfg.motion == "kalman":

@@ -148,15 +148,16 @@ def eval_command(gt_dirs, results_dir, json_path=None, print_table=True):
     print(table)
   if json_path:
     data = {"evaluator": metrics.EVALUATOR_NAME, "sequences": per_seq, "combined": combined}
-    mc.write_atomic(json_path, json.dumps(_jsonable(data), indent=1))
+    mc.write_atomic(json_path, json.dumps(to_jsonable(data), indent=1))
   return per_seq, combined
 
 
-def _jsonable(x):
+def to_jsonable(x):
+  """numpy scalars and arrays inside dicts/lists -> plain JSON types."""
   if isinstance(x, dict):
-    return {k: _jsonable(v) for k, v in x.items()}
+    return {k: to_jsonable(v) for k, v in x.items()}
   if isinstance(x, (list, tuple)):
-    return [_jsonable(v) for v in x]
+    return [to_jsonable(v) for v in x]
   if isinstance(x, np.ndarray):
     return x.tolist()
   if isinstance(x, np.generic):
