@@ -14,7 +14,9 @@ import time
 from pathlib import Path
 
 from mot_jax import config_utils
-from mot_jax.motion import lstm, predict_eval, tracklets
+from mot_jax.data import tracklets
+from mot_jax.eval import prediction as predict_eval
+from mot_jax.motion import lstm
 from mot_jax.training import train_motion
 
 ROOT = Path(__file__).resolve().parents[1]

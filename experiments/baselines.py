@@ -2,7 +2,7 @@
 
 Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shared/data
 --out runs/baselines``). Every tracker sees the same public detections; SORT and ours drop
-detections below score 0.5; all results are scored by `mot-jax eval` (mot_jax.metrics, which
+detections below score 0.5; all results are scored by `mot-jax eval` (mot_jax.eval.metrics, which
 follows TrackEval). Writes OUT/<tracker>/<seq>.txt, OUT/table.md and OUT/baselines.json.
 Expected run time: about two minutes on 2 cores.
 """
@@ -16,10 +16,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mot_jax import external, metrics, runner  # noqa: E402
+import external  # noqa: E402  (experiments/external.py)
+from mot_jax import runner  # noqa: E402
+from mot_jax.eval import metrics  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
-from mot_jax.motion.tracklets import DataConfig  # noqa: E402
+from mot_jax.data.tracklets import DataConfig  # noqa: E402
 
 
 def main():

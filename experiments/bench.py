@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mot_jax import external  # noqa: E402
+import external  # noqa: E402
 from mot_jax.config import build_tracker, load_config  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402

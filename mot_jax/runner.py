@@ -138,7 +138,7 @@ def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True):
 
 
 def eval_command(gt_dirs, results_dir, json_path=None, print_table=True):
-  from mot_jax import metrics
+  from mot_jax.eval import metrics
   if not Path(results_dir).is_dir():
     raise FileNotFoundError(f"{results_dir}: no such results folder")
   per_seq, combined = metrics.evaluate_folders(gt_dirs, results_dir)

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from mot_jax.motion import lstm, predict_eval, tracklets
+from mot_jax.data import tracklets
+from mot_jax.eval import prediction as predict_eval
+from mot_jax.motion import lstm
 from mot_jax.motion.base import MotionModel
 
 CFG = lstm.LSTMConfig(hidden_size=16, head_hidden=8, anchors=(-1.0, 0.0, 1.0), target_scale=100.0,

@@ -1,4 +1,4 @@
-"""Tests of mot_jax.metrics: hand-made cases, then golden tests against the reference evaluators.
+"""Tests of mot_jax.eval.metrics: hand-made cases, then golden tests against the reference evaluators.
 
 Oracles (test-only):
 
@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mot_jax import metrics as M
+from mot_jax.eval import metrics as M
 from mot_jax.data.motchallenge import GroundTruth, TrackRows, read_gt, read_results, read_seqinfo
 
 

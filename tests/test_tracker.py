@@ -263,7 +263,7 @@ def test_grow_keeps_slots():
 
 
 def test_tracker_on_synthetic_scene(synthetic_seq):
-  from mot_jax import metrics
+  from mot_jax.eval import metrics
   from mot_jax.data import motchallenge as mc
   seq = mc.load_sequence(synthetic_seq, need_gt=True)
   frames = seq.det.split_by_frame(seq.info.seq_length)

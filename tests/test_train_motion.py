@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from mot_jax import config_utils
-from mot_jax.motion import lstm, tracklets
+from mot_jax.data import tracklets
+from mot_jax.motion import lstm
 from mot_jax.training import train_motion as tm
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -32,7 +32,7 @@ training, ~10 s data loading, ~10 s evaluation.
 """
 
 from mot_jax.motion.lstm import LossConfig, LSTMConfig
-from mot_jax.motion.tracklets import DataConfig
+from mot_jax.data.tracklets import DataConfig
 from mot_jax.training.train_motion import OptimConfig, TrainConfig
 
 

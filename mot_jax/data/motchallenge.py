@@ -7,7 +7,7 @@ from 1. gt comes in two forms, told apart by the column count:
 * MOT15 (10 columns): frame, id, x, y, w, h, flag (1 = evaluate, 0 = ignore), wx, wy, wz.
   There is no class column, so every row is read as class 1 (pedestrian), visibility 1.
 
-How the distractor classes are treated is the evaluator's business (`mot_jax.metrics`); the
+How the distractor classes are treated is the evaluator's business (`mot_jax.eval.metrics`); the
 reader keeps every row.
 """
 

@@ -3,7 +3,7 @@
 ``train_and_evaluate(config, workdir)`` loads the gt tracklets of the training sequences, cuts
 them into windows, resolves data-driven anchors, trains, exports the weights
 (``<workdir>/lstm_2d.msgpack`` + ``.json``) and evaluates next-frame prediction on the held-out
-sequences (:mod:`mot_jax.motion.predict_eval`). Rerunning the same command resumes from the last
+sequences (:mod:`mot_jax.eval.prediction`). Rerunning the same command resumes from the last
 checkpoint in ``<workdir>/checkpoints``; the batch of step k and its augmentation key depend only
 on (seed, k), so a resumed run reproduces the uninterrupted one.
 
@@ -32,7 +32,8 @@ import orbax.checkpoint as ocp
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mot_jax import config_utils
-from mot_jax.motion import lstm, tracklets
+from mot_jax.data import tracklets
+from mot_jax.motion import lstm
 
 log = logging.getLogger(__name__)
 
@@ -421,7 +422,7 @@ def train_and_evaluate(config: TrainConfig, workdir: str | os.PathLike,
   params, summary = train(config, model_cfg, workdir, train_w, val_w, stop_after=stop_after)
   lstm.save_weights(workdir / "lstm_2d", params, model_cfg)
   if evaluate and summary["steps"] >= config.num_steps:
-    from mot_jax.motion import predict_eval
+    from mot_jax.eval import prediction as predict_eval
     results = predict_eval.evaluate(params, model_cfg, val_tr)
     (workdir / "eval.json").write_text(json.dumps(results, indent=2) + "\n")
     (workdir / "eval.md").write_text(predict_eval.markdown_table(results) + "\n")

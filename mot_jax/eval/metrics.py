@@ -43,7 +43,7 @@ from scipy.optimize import linear_sum_assignment
 from mot_jax.data.motchallenge import (GroundTruth, TrackRows, read_gt, read_results,
                                        read_seqinfo)
 
-EVALUATOR_NAME = "mot_jax.metrics (follows TrackEval 1.3.0 MOTChallenge2DBox)"
+EVALUATOR_NAME = "mot_jax.eval.metrics (follows TrackEval 1.3.0 MOTChallenge2DBox)"
 
 IOU_THRESHOLD = 0.5
 ALPHAS = np.arange(0.05, 0.99, 0.05)  # TrackEval's HOTA thresholds (19 values)

@@ -38,7 +38,7 @@ import numpy as np
 
 from mot_jax.motion import kalman, lstm
 from mot_jax.motion.base import MotionModel
-from mot_jax.motion.tracklets import Tracklet
+from mot_jax.data.tracklets import Tracklet
 
 HORIZON = 5
 
