@@ -1,9 +1,15 @@
 """mot_jax: online multi-object tracking in JAX/Flax.
 
 Implements "Extending Multi-Object Tracking systems to better exploit appearance and 3D
-information" (Ranasinghe et al.): an LSTM anchor motion model, Siamese appearance similarity,
-IoU-gated Hungarian association with Deep SORT's lifecycle, occlusion-aware template update,
-and a 3D BEV extension. See ../shared/DESIGN.md for the map from the paper onto the code.
+information" (Ranasinghe et al.); ../shared/DESIGN.md maps the paper onto the code and
+README.md says which parts are built. The online API is :func:`make_tracker`
+(:mod:`mot_jax.api`).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+
+def make_tracker(config: str = "kalman", overrides=()):
+  """See :func:`mot_jax.api.make_tracker` (imported lazily: ``import mot_jax`` stays light)."""
+  from mot_jax.api import make_tracker as _make
+  return _make(config, overrides)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mot_jax.config_utils import apply_overrides
 from mot_jax.motion.kalman import KalmanConfig
+from mot_jax.tracking.geometry import box2d
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "lstm_appearance")
@@ -82,4 +83,5 @@ def build_motion_model(cfg: Config):
 
 
 def build_tracker(cfg: Config) -> Tracker:
-  return Tracker(build_motion_model(cfg), cfg.tracker)
+  """The tracker a config describes: its geometry, motion model, cost term and extras."""
+  return Tracker(build_motion_model(cfg), cfg.tracker, geometry=box2d(cfg.tracker.class_aware))

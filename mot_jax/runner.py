@@ -43,16 +43,30 @@ class TrackStats:
 def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True) -> TrackStats:
   """Tracks one sequence folder and writes OUT_DIR/<name>.txt atomically."""
   seq = mc.load_sequence(seq_dir)
-  frames = seq.det.split_by_frame(seq.info.seq_length)
   size = (seq.info.im_width, seq.info.im_height)
   if warmup:
-    tracker.warmup(frames, size)
+    warm_up(tracker, seq)
   t0 = time.perf_counter()
-  rows = tracker.run(frames, size)
+  res = tracker.run(seq.iter_frames(images=tracker.needs_images), size)
   seconds = time.perf_counter() - t0
-  mc.write_results(Path(out_dir) / f"{seq.name}.txt", rows[:, 0], rows[:, 1], rows[:, 2:6],
-                   rows[:, 6])
+  mc.write_results(Path(out_dir) / f"{seq.name}.txt", res.frame, res.ids, res.boxes, res.scores)
   return TrackStats(seq.name, seq.info.seq_length, seconds)
+
+
+def warm_up(tracker, seq) -> None:
+  """Compiles the step for every detection capacity this sequence will grow through, so that
+  the tracker-only time measures tracking, not compilation (results do not depend on it)."""
+  size = (seq.info.im_width, seq.info.im_height)
+  frame = seq.det.frame if tracker.needs_occluders else seq.det.frame[
+      seq.det.scores >= tracker.cfg.det_score_threshold]
+  counts = np.bincount(frame) if len(frame) else np.zeros(1, int)
+  d = tracker.cfg.min_det_bucket
+  top = max(d, int(counts.max()))
+  while True:
+    tracker.warmup(size, det_capacity=d)
+    if d >= top:
+      break
+    d *= 2
 
 
 _WORKER_TRACKER = None

@@ -12,7 +12,8 @@ from scipy.optimize import linear_sum_assignment
 from mot_jax import boxes as bx
 from mot_jax.motion import kalman
 from mot_jax.tracking import association
-from mot_jax.tracking.state import empty_state, grow
+from mot_jax.tracking.lifecycle import TrackTable
+from mot_jax.tracking.state import empty_slots, grow_slots
 from mot_jax.tracking.tracker import Tracker, TrackerConfig, det_bucket
 
 
@@ -123,8 +124,8 @@ def test_min_cost_matching_against_scipy_oracle():
     t, d = rng.integers(0, 7, 2)
     cost = rng.uniform(0, 1, (t, d))
     cost[rng.uniform(size=(t, d)) < 0.4] = association.INFTY_COST
-    m, ut, ud = association.min_cost_matching(cost, association.INFTY_COST, np.arange(t),
-                                              np.arange(d))
+    m, ut, ud = association.min_cost_matching(cost, 1.0, np.arange(t), np.arange(d),
+                                              rule="max_matches")
     # Oracle: SciPy on the full matrix, then drop gated pairs.
     r, c = linear_sum_assignment(cost) if t and d else (np.zeros(0, int), np.zeros(0, int))
     keep = cost[r, c] < association.INFTY_COST
@@ -176,7 +177,7 @@ def test_lifecycle_confirm_coast_delete():
   tr = Tracker(kalman.make_kalman_motion_model(), cfg)
   # Object 0 disappears after frame 10 (k=9); objects 1 and 2 stay.
   frames = _line_frames(20, miss={(k, 0) for k in range(10, 20)})
-  rows = tr.run(frames, (640, 480))
+  rows = tr.run(frames, (640, 480)).rows()
   ids_by_frame = {k: set(rows[rows[:, 0] == k, 1].astype(int)) for k in range(1, 21)}
   # Tentative for the first n_init - 1 frames: nothing reported before frame n_init.
   assert ids_by_frame[1] == set() and ids_by_frame[2] == set()
@@ -185,7 +186,7 @@ def test_lifecycle_confirm_coast_delete():
   assert ids_by_frame[20] == {2, 3}  # stable ids, no switches
   # The track of object 0 is deleted after max_age misses: a new object there gets a new id.
   frames2 = _line_frames(20, miss={(k, 0) for k in range(10, 16)})
-  rows2 = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames2, (640, 480))
+  rows2 = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames2, (640, 480)).rows()
   late = set(rows2[rows2[:, 0] >= 19, 1].astype(int))
   assert 1 not in late and len(late) == 3
 
@@ -193,7 +194,7 @@ def test_lifecycle_confirm_coast_delete():
 def test_reidentify_within_max_age():
   cfg = TrackerConfig(n_init=3, max_age=30, capacity=8)
   frames = _line_frames(30, miss={(k, 0) for k in range(10, 15)})
-  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (640, 480))
+  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (640, 480)).rows()
   assert set(rows[rows[:, 0] == 30, 1].astype(int)) == {1, 2, 3}
 
 
@@ -203,7 +204,7 @@ def test_capacity_grows_never_drops():
   xy = rng.uniform(0, 2000, (40, 2))
   frames = [(np.column_stack([xy + k, np.full((40, 2), 20.0)]), np.full(40, 0.9))
             for k in range(5)]
-  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (2100, 2100))
+  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (2100, 2100)).rows()
   for k in range(1, 6):
     assert (rows[:, 0] == k).sum() == 40
   assert len(np.unique(rows[:, 1])) == 40
@@ -215,8 +216,8 @@ def test_det_bucket():
 
 @pytest.mark.parametrize("motion", ["kalman", "lstm"])
 def test_no_recompilation_in_steady_state(motion):
-  """Frames with 0, 1, 17 and 300 detections: one compile per (capacity, bucket), no more,
-  however many tracks are live."""
+  """Frames with 0, 1, 17 and 300 detections: one compile per (slot capacity, detection
+  capacity) reached, no more, however many tracks are live (counted by tracing)."""
   from mot_jax.motion import lstm
   model = kalman.make_kalman_motion_model() if motion == "kalman" else lstm.load_default_lstm()
   cfg = TrackerConfig(capacity=512, n_init=2)
@@ -228,12 +229,10 @@ def test_no_recompilation_in_steady_state(motion):
     return np.column_stack([xy, rng.uniform(20, 60, (n, 2))]), rng.uniform(0.6, 1, n)
 
   counts = [0, 1, 17, 300, 17, 1, 0, 300, 0, 17]
-  frames = [frame(n) for n in counts]
-  tr.run(frames, (1920, 1080))  # warm-up: compiles buckets 32 and 512
-  before = tr._step._cache_size()
-  frames2 = [frame(n) for n in counts[::-1] + counts]
-  tr.run(frames2, (1920, 1080))
-  assert tr._step._cache_size() == before == 2
+  tr.run([frame(n) for n in counts], (1920, 1080))  # compiles D = 32, then D = 512
+  assert tr.compile_count == 2
+  tr.run([frame(n) for n in counts[::-1] + counts], (1920, 1080))
+  assert tr.compile_count == 2
 
 
 def test_no_implicit_device_to_host_transfers():
@@ -253,24 +252,28 @@ def test_no_implicit_device_to_host_transfers():
 
 def test_grow_keeps_slots():
   model = kalman.make_kalman_motion_model()
-  st = empty_state(model, 4, jnp.array([100., 100.]))
-  st = st.replace(alive=st.alive.at[1].set(True), track_id=st.track_id.at[1].set(7))
-  g = grow(st, model, 8, jnp.array([100., 100.]))
-  assert g.capacity == 8 and g.alive.tolist() == [False, True] + [False] * 6
-  assert int(g.track_id[1]) == 7
-  for leaf in jax.tree.leaves(g):
+  size = jnp.array([100., 100.])
+  st = empty_slots(model, None, 4, 8, (16., 16., 8., 16.), size)
+  st = st.replace(pred=st.pred.at[1].set(jnp.array([1., 2., 3., 4.])))
+  g = grow_slots(st, model, None, 8, (16., 16., 8., 16.), size)
+  assert g.capacity == 8 and g.det_capacity == 8
+  np.testing.assert_array_equal(np.asarray(g.pred[1]), [1, 2, 3, 4])
+  for leaf in jax.tree.leaves((g.motion, g.pred, g.spread)):
     assert leaf.shape[0] == 8
+  table = TrackTable.empty(4)
+  table = TrackTable(**{**table.__dict__, "alive": np.array([False, True, False, False]),
+                        "track_id": np.array([-1, 7, -1, -1])})
+  t2 = table.grow(8)
+  assert t2.alive.tolist() == [False, True] + [False] * 6 and t2.track_id[1] == 7
 
 
 def test_tracker_on_synthetic_scene(synthetic_seq):
   from mot_jax.eval import metrics
   from mot_jax.data import motchallenge as mc
   seq = mc.load_sequence(synthetic_seq, need_gt=True)
-  frames = seq.det.split_by_frame(seq.info.seq_length)
-  rows = Tracker(kalman.make_kalman_motion_model()).run(frames, (seq.info.im_width,
-                                                                 seq.info.im_height))
-  hyp = mc.TrackRows(frame=rows[:, 0].astype(int), ids=rows[:, 1].astype(int),
-                     boxes=rows[:, 2:6], scores=rows[:, 6])
+  res = Tracker(kalman.make_kalman_motion_model()).run(
+      seq.iter_frames(), (seq.info.im_width, seq.info.im_height))
+  hyp = mc.TrackRows(frame=res.frame, ids=res.ids, boxes=res.boxes, scores=res.scores)
   res = metrics.evaluate_sequence(seq.gt, hyp, seq.info.seq_length)
   # The simulated detector misses occluded people, so MOTA is bounded well below 100; a broken
   # tracker (no association, id churn) lands far below these floors.
@@ -312,8 +315,121 @@ def test_fused_output_box():
             (np.array([[110.0, 100, 20, 40]]), np.array([0.9]))]
   model = kalman.make_kalman_motion_model()
   cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e-4)
-  rows = Tracker(model, cfg).run(frames, (640, 480))
+  rows = Tracker(model, cfg).run(frames, (640, 480)).rows()
   np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[110, 100, 20, 40]], atol=1e-2)
   cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e4)
-  rows = Tracker(model, cfg).run(frames, (640, 480))
+  rows = Tracker(model, cfg).run(frames, (640, 480)).rows()
   np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[100, 100, 20, 40]], atol=1e-2)
+
+
+# ---------------------------------------------------------------- Deep SORT's matching rule
+def _deepsort_min_cost_matching(cost, max_distance, track_indices, detection_indices):
+  """A direct transcription of deep_sort/linear_assignment.py::min_cost_matching (the oracle)."""
+  if len(detection_indices) == 0 or len(track_indices) == 0:
+    return [], list(track_indices), list(detection_indices)
+  cost_matrix = cost[np.ix_(track_indices, detection_indices)].copy()
+  cost_matrix[cost_matrix > max_distance] = max_distance + 1e-5
+  row_indices, col_indices = linear_sum_assignment(cost_matrix)
+  matches, unmatched_tracks, unmatched_detections = [], [], []
+  for col, detection_idx in enumerate(detection_indices):
+    if col not in col_indices:
+      unmatched_detections.append(detection_idx)
+  for row, track_idx in enumerate(track_indices):
+    if row not in row_indices:
+      unmatched_tracks.append(track_idx)
+  for row, col in zip(row_indices, col_indices):
+    track_idx, detection_idx = track_indices[row], detection_indices[col]
+    if cost_matrix[row, col] > max_distance:
+      unmatched_tracks.append(track_idx)
+      unmatched_detections.append(detection_idx)
+    else:
+      matches.append((track_idx, detection_idx))
+  return matches, unmatched_tracks, unmatched_detections
+
+
+def _deepsort_cascade(cost, max_distance, cascade_depth, tsu, track_indices, detection_indices):
+  """Transcription of deep_sort's matching_cascade (levels 1..depth by time since update)."""
+  unmatched_detections = list(detection_indices)
+  matches = []
+  for level in range(cascade_depth):
+    if not unmatched_detections:
+      break
+    level_tracks = [k for k in track_indices if tsu[k] == 1 + level]
+    if not level_tracks:
+      continue
+    m, _, unmatched_detections = _deepsort_min_cost_matching(cost, max_distance, level_tracks,
+                                                             unmatched_detections)
+    matches += m
+  unmatched_tracks = sorted(set(track_indices) - {k for k, _ in matches})
+  return matches, unmatched_tracks, unmatched_detections
+
+
+def test_deepsort_rule_against_transcription():
+  rng = np.random.default_rng(7)
+  for trial in range(300):
+    t, d = rng.integers(0, 9, 2)
+    cost = rng.uniform(0, 1, (t, d))
+    gated = rng.uniform(size=(t, d)) < rng.uniform(0, 0.7)
+    cost[gated] = association.INFTY_COST
+    rows, cols = np.arange(t), np.arange(d)
+    m, ut, ud = association.min_cost_matching(cost, 0.7, rows, cols, rule="deepsort")
+    wm, wut, wud = _deepsort_min_cost_matching(cost, 0.7, list(rows), list(cols))
+    assert sorted(map(tuple, m.tolist())) == sorted(wm), trial
+    assert sorted(ut.tolist()) == sorted(wut) and sorted(ud.tolist()) == sorted(wud), trial
+    tsu = rng.integers(1, 5, t)
+    m, ut, ud = association.matching_cascade(cost, 0.7, tsu, rows, cols, 30, rule="deepsort")
+    wm, wut, wud = _deepsort_cascade(cost, 0.7, 30, tsu, list(rows), list(cols))
+    assert sorted(map(tuple, m.tolist())) == sorted(wm), trial
+    assert sorted(ut.tolist()) == wut and sorted(ud.tolist()) == sorted(wud), trial
+
+
+def test_matching_rules_on_the_issue_example():
+  """IoU [[0.9, 0.4], [0.4, 0]], gate 0.7: Deep SORT takes one good match, max_matches two
+  poor ones."""
+  iou = np.array([[0.9, 0.4], [0.4, 0.0]])
+  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
+            time_since_update=np.array([1, 1]), num_dets=2, iou_gate=0.7, cascade=True,
+            max_age=30)
+  m, ud = association.associate(iou, rule="deepsort", **kw)
+  assert m.tolist() == [[0, 0]] and ud.tolist() == [1]
+  m, ud = association.associate(iou, rule="max_matches", **kw)
+  assert sorted(m.tolist()) == [[0, 1], [1, 0]] and ud.tolist() == []
+
+
+def test_class_aware_association():
+  iou = np.array([[0.9, 0.8], [0.8, 0.9]])
+  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
+            time_since_update=np.array([1, 1]), num_dets=2, iou_gate=0.7, cascade=False,
+            max_age=30)
+  m, _ = association.associate(iou, track_classes=np.array([1, 2]),
+                               det_classes=np.array([2, 1]), **kw)
+  assert sorted(m.tolist()) == [[0, 1], [1, 0]]  # each takes the worse box of its own class
+  m, _ = association.associate(iou, **kw)
+  assert sorted(m.tolist()) == [[0, 0], [1, 1]]
+
+
+def test_gating_constant_must_exceed_the_cost_threshold():
+  from mot_jax.tracking.parts import CostTerm
+  big = CostTerm("appearance", None, lambda *a: None, max_cost=2e5)
+  with pytest.raises(ValueError, match="gating_constant"):
+    Tracker(kalman.make_kalman_motion_model(), TrackerConfig(), cost=big)
+
+
+def test_lifecycle_function():
+  from mot_jax.tracking import lifecycle
+  t = TrackTable.empty(3)
+  born = np.array([True, True, False])
+  t, emit = lifecycle.advance(lifecycle.tick(t), np.zeros(3, bool), born, np.array([1, 2, 0]),
+                              np.zeros(3, np.int32), n_init=2, max_age=1)
+  assert t.alive.tolist() == [True, True, False] and not emit.any()
+  # Frame 2: slot 0 matched (confirmed at 2 hits), slot 1 missed (tentative: deleted).
+  t, emit = lifecycle.advance(lifecycle.tick(t), np.array([True, False, False]),
+                              np.zeros(3, bool), np.zeros(3), np.zeros(3, np.int32), n_init=2,
+                              max_age=1)
+  assert emit.tolist() == [True, False, False] and t.alive.tolist() == [True, False, False]
+  assert t.track_id.tolist() == [1, -1, -1]
+  # A confirmed track survives max_age misses, then goes.
+  for alive in ([True, False, False], [False, False, False]):
+    t, emit = lifecycle.advance(lifecycle.tick(t), np.zeros(3, bool), np.zeros(3, bool),
+                                np.zeros(3), np.zeros(3, np.int32), n_init=2, max_age=1)
+    assert t.alive.tolist() == alive and not emit.any()

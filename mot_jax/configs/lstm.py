@@ -16,5 +16,9 @@ def get_config() -> Config:
   # The LSTM has no filter of its own: report the prediction and the detection weighted by the
   # LSTM's spread ("fused"). Chosen over "detection" and det_noise 0.1 on the LSTM's training
   # sequences only (MOT17-02/04/05 and the five MOT15 training sequences).
+  # Matching: Deep SORT's rule (the default) and "max_matches" differ by <= 0.4 IDF1 on the
+  # README's MOT17 / MOT15 rows; for this tracker max_matches was the better one (README,
+  # "Tracking results"), for the Kalman tracker deepsort.
   return Config(name="lstm", motion="lstm",
-                tracker=dataclasses.replace(TrackerConfig(), output_box="fused"))
+                tracker=dataclasses.replace(TrackerConfig(), output_box="fused",
+                                            matching="max_matches"))

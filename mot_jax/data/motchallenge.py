@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import configparser
 import dataclasses
+import functools
 import os
 import tempfile
 from collections.abc import Iterator
@@ -224,6 +225,24 @@ class Sequence:
 
   def frames(self) -> FrameSource:
     return FrameSource(self.root, self.info)
+
+  def iter_frames(self, images: bool = False):
+    """Streams frames 1..seq_length as (boxes [n, 4] x, y, w, h, scores [n], classes None,
+    image) tuples (the fields of ``mot_jax.tracking.types.Frame``), one at a time.
+
+    ``image`` is None, or (``images=True``) a zero-argument callable that decodes the frame
+    through :class:`FrameSource` when called, so a tracker that needs no pixels decodes none.
+    """
+    bounds = np.searchsorted(self.det.frame, np.arange(1, self.info.seq_length + 2))
+    source = self.frames() if images else None
+    try:
+      for k in range(self.info.seq_length):
+        lo, hi = bounds[k], bounds[k + 1]
+        image = functools.partial(source.read, k + 1) if source is not None else None
+        yield self.det.boxes[lo:hi], self.det.scores[lo:hi], None, image
+    finally:
+      if source is not None:
+        source.close()
 
 
 def load_sequence(seq_dir: str | os.PathLike, *, need_det: bool = True,

@@ -2,18 +2,24 @@
 
 A motion model is three pure functions of ONE track, which the tracker vmaps over its slots:
 
-* ``init(params, box[4], score[], image_size[2]) -> mstate``
-* ``predict(params, mstate, image_size) -> (mstate, pred_box[4], spread[4])``
-* ``update(params, mstate, box[4], score[], matched[] bool, image_size) -> mstate``
+* ``init(params, box[B], score[], ctx) -> mstate``
+* ``predict(params, mstate, ctx) -> (mstate, pred_box[B], spread[B])``
+* ``update(params, mstate, box[B], score[], matched[] bool, ctx) -> mstate``
 
-Boxes are (cx, cy, w, h) in pixels; ``image_size`` is (W, H). ``spread`` is a per-parameter
-standard deviation in pixels that the association may use to widen its gate. ``mstate`` is a
-fixed-shape pytree, so a tracker state of T slots holds it with a leading [T] axis.
+Boxes are in the tracker geometry's internal layout (:mod:`mot_jax.tracking.geometry`): B = 4,
+(cx, cy, w, h) pixels, in 2D; B = 7, (x, y, z, h, w, l, ry) camera coordinates, in 3D.
+``ctx`` is the per-sequence context the tracker was initialised with (2D: the image size
+(W, H) as a [2] float32 array, which the LSTM normalises by; the Kalman filters ignore it).
+``spread`` is a per-parameter standard deviation that the association may use to widen its
+gate. ``mstate`` is a fixed-shape pytree, so a tracker state of T slots holds it with a leading
+[T] axis. Unmatched tracks are updated with ``matched`` False (they coast on the prediction).
 
-Optionally ``output(params, mstate) -> box[4]`` gives the filtered box to report after an update
-(the Kalman posterior); without it the tracker reports the matched detection box.
+Optionally ``output(params, mstate) -> box[B]`` gives the filtered box to report after an
+update (the Kalman posterior); without it the tracker reports the matched detection box. It
+must be cheap: the tracker evaluates ``output(update(...))`` for every (slot, detection) pair
+of a frame, so that a frame's tracks are known right after its association.
 
-Optionally ``update_or_init(params, mstate, box, score, matched, birth, image_size) -> mstate``
+Optionally ``update_or_init(params, mstate, box, score, matched, birth, ctx) -> mstate``
 does both in one pass (``birth`` selects a fresh track on ``box``). The tracker needs both every
 frame for every slot; a model whose init and update share their expensive part (the LSTM cell)
 provides it so the cell runs once per slot, not twice. :func:`update_or_init` gives the default.
@@ -46,9 +52,21 @@ def update_or_init(model: MotionModel) -> Callable:
   if model.update_or_init is not None:
     return model.update_or_init
 
-  def fn(params, mstate, box, score, matched, birth, image_size):
-    upd = model.update(params, mstate, box, score, matched, image_size)
-    new = model.init(params, box, score, image_size)
+  def fn(params, mstate, box, score, matched, birth, ctx):
+    upd = model.update(params, mstate, box, score, matched, ctx)
+    new = model.init(params, box, score, ctx)
     return jax.tree.map(lambda n, u: jnp.where(birth, n, u), new, upd)
+
+  return fn
+
+
+def posterior(model: MotionModel) -> Callable | None:
+  """``(params, mstate, box, score, ctx) -> box``: the box a track reports if it is matched to
+  ``box`` (the model's ``output`` after the update), or None for models without ``output``."""
+  if model.output is None:
+    return None
+
+  def fn(params, mstate, box, score, ctx):
+    return model.output(params, model.update(params, mstate, box, score, True, ctx))
 
   return fn

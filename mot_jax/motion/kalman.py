@@ -55,9 +55,9 @@ def _measurement_var(params, h):
   return jnp.stack([sp * h, sp * h, params["std_aspect_measurement"], sp * h])**2
 
 
-def init(params, box, score, image_size):
+def init(params, box, score, ctx):
   """New track from a detection box (cx, cy, w, h): zero velocity, broad velocity prior."""
-  del score, image_size
+  del score, ctx
   z = _xyah(box)
   pos, vel = _pos_vel_std(params, z[3])
   # Deep SORT's initial spread: 2 sp h and 10 sv h, except the aspect ratio (1e-2, 1e-5).
@@ -82,9 +82,9 @@ def _projected(params, mstate):
   return mstate["pos"], mstate["p_pp"] + _measurement_var(params, mstate["pos"][3])
 
 
-def predict(params, mstate, image_size):
+def predict(params, mstate, ctx):
   """One constant-velocity step; returns the predicted box and its 1-sigma spread (pixels)."""
-  del image_size
+  del ctx
   mstate = _unpack(mstate)
   q_pos, q_vel = _pos_vel_std(params, mstate["pos"][3])
   pos = mstate["pos"] + mstate["vel"]
@@ -99,9 +99,9 @@ def predict(params, mstate, image_size):
   return _pack(new), _cxcywh(z), spread
 
 
-def update(params, mstate, box, score, matched, image_size):
+def update(params, mstate, box, score, matched, ctx):
   """Kalman correction with the matched box; unmatched tracks keep the prediction."""
-  del score, image_size
+  del score, ctx
   packed, mstate = mstate, _unpack(mstate)
   z, s = _projected(params, mstate)
   k_p, k_v = mstate["p_pp"] / s, mstate["p_pv"] / s  # gain of each 2x2 block

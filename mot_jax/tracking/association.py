@@ -1,7 +1,17 @@
-"""Host-side association: gating (eq. 5), Hungarian matching, Deep SORT's matching cascade.
+"""Host-side association: gating (eq. 5), min-cost matching, Deep SORT's matching cascade.
 
 Everything here is NumPy/SciPy on small [tracks, detections] matrices that the jitted step
 computed; nothing here touches the device.
+
+Two matching rules (``tracker.matching``), differing only in what the Hungarian step sees in the
+cells that are not admissible (gated by eq. 5, or costlier than the acceptance threshold):
+
+* ``"deepsort"``: Deep SORT's ``min_cost_matching``: such cells are set to just above the
+  threshold before the assignment and pairs above it are rejected after. One good match beats
+  two poor ones: IoU [[0.9, 0.4], [0.4, 0]] with gate 0.7 gives one match (at 0.9).
+* ``"max_matches"``: such cells keep the gating constant K (a large number) and only pairs above
+  the threshold are rejected after: the Hungarian step maximises the number of admissible
+  matches first (two matches at 0.4 in the example above).
 """
 
 from __future__ import annotations
@@ -10,21 +20,30 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 INFTY_COST = 1e5
+MATCHING_RULES = ("deepsort", "max_matches")
+_CLAMP_EPS = 1e-5  # Deep SORT's: inadmissible cells cost max_distance + 1e-5
+
+_NO_MATCHES = np.zeros((0, 2), np.int64)
 
 
 def gate_cost_matrix(cost: np.ndarray, distance: np.ndarray, gate: float,
-                     gating_constant: float = INFTY_COST) -> np.ndarray:
-  """Eq. 5: a_ij = c_ij if d_ij < T else K."""
-  return np.where(distance < gate, cost, gating_constant)
+                     gating_constant: float = INFTY_COST,
+                     admissible: np.ndarray | None = None) -> np.ndarray:
+  """Eq. 5: a_ij = c_ij if d_ij < T (and the pair is otherwise ``admissible``) else K."""
+  ok = distance < gate
+  if admissible is not None:
+    ok &= admissible
+  return np.where(ok, cost, gating_constant)
 
 
 def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
-                      det_idx: np.ndarray):
-  """Hungarian assignment on cost[track_idx][:, det_idx]; drops pairs with cost >= max_cost.
+                      det_idx: np.ndarray, rule: str = "deepsort"):
+  """Optimal assignment on cost[track_idx][:, det_idx]; accepts pairs with cost <= max_cost.
 
-  Rows and columns without a single admissible (< max_cost) cell cannot take part in a match,
-  so they are dropped before the assignment: it keeps the per-level matrices of the cascade
-  tiny, which is most of the host's time per frame.
+  Rows and columns without a single admissible (<= max_cost) cell cannot take part in an
+  accepted match under either rule, so they are dropped before the assignment (it keeps the
+  cascade's per-level matrices tiny, which is most of the host's time per frame; the tests check
+  it against the rules on the full matrix).
 
   Returns:
     (matches [M, 2] int (track, det), unmatched_tracks [int], unmatched_dets [int]) in the
@@ -33,15 +52,16 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
   if len(track_idx) == 0 or len(det_idx) == 0:
     return _NO_MATCHES, track_idx, det_idx
   sub = cost[track_idx][:, det_idx]
-  admissible = sub < max_cost
+  admissible = sub <= max_cost
   rows_ok = admissible.any(axis=1)
-  cols_ok = admissible.any(axis=0)
   if not rows_ok.any():
     return _NO_MATCHES, track_idx, det_idx
-  r_idx, c_idx = np.nonzero(rows_ok)[0], np.nonzero(cols_ok)[0]
+  r_idx, c_idx = np.flatnonzero(rows_ok), np.flatnonzero(admissible.any(axis=0))
   sub = sub[r_idx][:, c_idx]
+  if rule == "deepsort":
+    sub = np.where(sub > max_cost, max_cost + _CLAMP_EPS, sub)
   rows, cols = linear_sum_assignment(sub)
-  ok = sub[rows, cols] < max_cost
+  ok = sub[rows, cols] <= max_cost
   rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
   matches = np.stack([track_idx[rows], det_idx[cols]], axis=1)
   t_left = np.ones(len(track_idx), bool)
@@ -51,15 +71,13 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
   return matches, track_idx[t_left], det_idx[d_left]
 
 
-_NO_MATCHES = np.zeros((0, 2), np.int64)
-
-
 def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.ndarray,
-                     track_idx: np.ndarray, det_idx: np.ndarray, cascade_depth: int):
-  """Deep SORT's cascade: tracks seen more recently choose first (one Hungarian per age level).
+                     track_idx: np.ndarray, det_idx: np.ndarray, cascade_depth: int,
+                     rule: str = "deepsort"):
+  """Deep SORT's cascade: tracks seen more recently choose first (one assignment per age level).
 
   Args:
-    cost: gated cost [T, D] (gated cells hold >= max_cost).
+    cost: gated cost [T, D] (inadmissible cells hold > max_cost).
     time_since_update: [T] frames since each track's last match (1 = matched last frame).
     track_idx, det_idx: the candidate rows and columns.
     cascade_depth: the oldest level considered (max_age).
@@ -67,62 +85,78 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
   matches = []
   unmatched_dets = det_idx
   # Levels whose tracks have no admissible detection at all cannot match: skip them.
-  candidates = track_idx[(cost[track_idx][:, det_idx] < max_cost).any(axis=1)]
+  candidates = track_idx[(cost[track_idx][:, det_idx] <= max_cost).any(axis=1)]
   tsu = time_since_update[candidates]
   for level in np.unique(tsu):
     if level > cascade_depth or len(unmatched_dets) == 0:
       break
     m, _, unmatched_dets = min_cost_matching(cost, max_cost, candidates[tsu == level],
-                                             unmatched_dets)
+                                             unmatched_dets, rule)
     matches.append(m)
   matches = np.concatenate(matches) if matches else _NO_MATCHES
   left = np.ones(cost.shape[0], bool)
   left[matches[:, 0]] = False
   return matches, track_idx[left[track_idx]], unmatched_dets
 
+
 def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
               time_since_update: np.ndarray, num_dets: int, *, iou_gate: float,
-              cascade: bool, max_age: int, appearance_cost: np.ndarray | None = None,
-              gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None):
+              cascade: bool, max_age: int, rule: str = "deepsort",
+              appearance_cost: np.ndarray | None = None, appearance_max_cost: float = 1.0,
+              gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None,
+              track_classes: np.ndarray | None = None, det_classes: np.ndarray | None = None):
   """Matches detections to live tracks, Deep SORT style.
 
   Stage 1 matches confirmed tracks (by age level when ``cascade``) on the association cost:
-  the appearance cost where given, else the IoU distance, gated by IoU distance < iou_gate
-  (eq. 5). Stage 2 matches tentative tracks and confirmed tracks missed for one frame to the
-  remaining detections on IoU distance alone.
+  the appearance cost where given (accepted up to ``appearance_max_cost``), else the IoU
+  distance (accepted below ``iou_gate``), gated by IoU distance < iou_gate (eq. 5). Stage 2
+  matches tentative tracks and confirmed tracks missed for one frame to the remaining
+  detections on IoU distance alone.
 
   Args:
-    iou: [T, D] IoU of each slot's predicted box with each detection (D >= num_dets).
-    alive, confirmed: [T] bool masks; time_since_update: [T] int (after this frame's predict).
-    num_dets: the number of real (unpadded) detections.
+    iou: [T, D] overlap of each slot's predicted box with each detection (D >= num_dets).
+    alive, confirmed: [T] bool masks; time_since_update: [T] int (after this frame's tick).
+    num_dets: the number of matchable detections (the first columns).
+    rule: "deepsort" or "max_matches" (module docstring).
     appearance_cost: [T, D] stage-1 cost c_ij (eq. 4) in place of the IoU distance.
-    gate_iou: [T, D] IoU used for gating only (e.g. against spread-grown predictions);
+    gating_constant: K of eq. 5; must exceed both acceptance thresholds.
+    gate_iou: [T, D] overlap used for gating only (e.g. against spread-grown predictions);
       defaults to ``iou``.
+    track_classes, det_classes: [T], [D] int: when given, a detection matches only tracks of
+      its class (class-aware association).
   Returns:
     (matches [M, 2] (slot, det), unmatched_dets [int]).
   """
+  if rule not in MATCHING_RULES:
+    raise ValueError(f"tracker.matching must be one of {MATCHING_RULES}, got {rule!r}")
   # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
   slots = np.flatnonzero(alive)
   dist = 1.0 - iou[slots, :num_dets]
   gate_dist = dist if gate_iou is None else 1.0 - gate_iou[slots, :num_dets]
+  same_class = None
+  if track_classes is not None:
+    same_class = track_classes[slots][:, None] == det_classes[None, :num_dets]
   tsu = time_since_update[slots]
   conf = confirmed[slots]
-  iou_cost = gate_cost_matrix(dist, gate_dist, iou_gate, gating_constant)
+  iou_cost = gate_cost_matrix(dist, gate_dist, iou_gate, gating_constant, same_class)
+  # The IoU distance is accepted wherever the gate admits it: below iou_gate, or anywhere (up
+  # to 1) when a widened gate (gate_iou) decides admissibility.
+  iou_max = iou_gate if gate_iou is None else 1.0
   if appearance_cost is None:
-    cost1 = iou_cost
+    cost1, max1 = iou_cost, iou_max
   else:
     cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
-                             gating_constant)
+                             gating_constant, same_class)
+    max1 = appearance_max_cost
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:
-    m1, um_tracks, um_dets = matching_cascade(cost1, gating_constant, tsu, rows[conf], dets,
-                                              max_age)
+    m1, um_tracks, um_dets = matching_cascade(cost1, max1, tsu, rows[conf], dets, max_age, rule)
   else:
-    m1, um_tracks, um_dets = min_cost_matching(cost1, gating_constant, rows[conf], dets)
+    m1, um_tracks, um_dets = min_cost_matching(cost1, max1, rows[conf], dets, rule)
   # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once.
   stage2 = np.concatenate([rows[~conf], um_tracks[tsu[um_tracks] == 1]])
-  m2, _, um_dets = min_cost_matching(iou_cost, gating_constant, stage2, um_dets)
+  m2, _, um_dets = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
   matches = np.concatenate([m1, m2])
   matches[:, 0] = slots[matches[:, 0]]
   return matches, um_dets

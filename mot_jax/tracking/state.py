@@ -1,8 +1,22 @@
-"""The tracker state: an immutable pytree of fixed-capacity arrays with masks."""
+"""The tracker state: an immutable pytree of fixed-capacity arrays with masks.
+
+Two halves, split by where they live:
+
+* :class:`SlotState` (device): what the jitted step reads and writes: the motion state, the
+  prediction and its spread, the per-slot extras of every slot, and the previous frame's
+  detections (with their features and occluded fractions), from which the next step gathers
+  each slot's observation.
+* :class:`~mot_jax.tracking.lifecycle.TrackTable` and the pending
+  :class:`~mot_jax.tracking.types.Association` (host NumPy): the lifecycle and the association
+  that the next step applies.
+
+Shapes never change between frames: T (track slots) and D (detection rows) grow by doubling
+(a new compile), never by dropping a track or a detection.
+"""
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import flax.struct
 import jax
@@ -10,56 +24,110 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax.motion.base import MotionModel
+from mot_jax.tracking.lifecycle import TrackTable
+from mot_jax.tracking.parts import SlotExtras
+from mot_jax.tracking.types import Association, Detections
+
+
+@flax.struct.dataclass
+class SlotState:
+  """Device half of the state. T = slot capacity, D = detection capacity, B = box width."""
+  motion: Any  # motion-model state, every leaf [T, ...]
+  pred: jax.Array  # [T, B] predicted box for the current frame
+  spread: jax.Array  # [T, B] 1-sigma spread of the prediction
+  extras: Any  # per-slot extras, every leaf [T, ...], or None
+  last: Detections  # [D, ...] the previous frame's detections
+  last_features: Any  # [D, ...] their features (pytree), or None
+  last_occlusion: jax.Array  # [D] their occluded fractions (eq. 6's gamma)
+
+  @property
+  def capacity(self) -> int:
+    return self.pred.shape[0]
+
+  @property
+  def det_capacity(self) -> int:
+    return self.last_occlusion.shape[0]
 
 
 @flax.struct.dataclass
 class TrackerState:
-  """All track slots of a tracker. T = capacity; a slot is live iff ``alive``.
+  """Everything a tracker carries from frame to frame; thread it through ``Tracker.step``.
 
-  Shapes never change between frames; capacity grows by doubling (a new compile), never by
-  dropping tracks.
+  The step donates ``slots`` (its device buffers are reused in place), so a state passed to
+  ``step`` must not be used again: keep the one it returns.
   """
-  EMPTY: ClassVar[int] = -1
-
-  motion: Any  # motion-model state, every leaf [T, ...]
-  pred: jax.Array  # [T, 4] predicted box for the current frame
-  spread: jax.Array  # [T, 4] 1-sigma spread of the prediction (pixels)
-  alive: jax.Array  # [T] bool
-  confirmed: jax.Array  # [T] bool (False = tentative)
-  hits: jax.Array  # [T] int32 matched frames
-  time_since_update: jax.Array  # [T] int32 frames since the last match
-  age: jax.Array  # [T] int32 frames since birth
-  track_id: jax.Array  # [T] int32, EMPTY for free slots
+  slots: SlotState
+  table: TrackTable = flax.struct.field(pytree_node=False)
+  pending: Association = flax.struct.field(pytree_node=False)
+  ctx: Any  # per-sequence context for the motion model (2D: image size [2])
+  next_id: int = flax.struct.field(pytree_node=False, default=1)
+  frame: int = flax.struct.field(pytree_node=False, default=0)  # frames stepped so far
 
   @property
   def capacity(self) -> int:
-    return self.alive.shape[0]
+    return self.table.capacity
 
 
-_DUMMY_BOX = np.array([16.0, 16.0, 8.0, 16.0], np.float32)  # keeps empty slots finite
-
-
-def empty_state(model: MotionModel, capacity: int, image_size) -> TrackerState:
-  """A state with ``capacity`` free slots (motion state initialised on a dummy box)."""
-  # Every field gets its own buffer: the jitted step donates the state.
-  box = jnp.tile(jnp.asarray(_DUMMY_BOX), (capacity, 1))
-  score = jnp.zeros((capacity,), jnp.float32)
+def _slot_block(model: MotionModel, extras: SlotExtras | None, capacity: int, dummy_box,
+                ctx) -> dict:
+  box = jnp.tile(jnp.asarray(dummy_box, jnp.float32), (capacity, 1))
   motion = jax.vmap(model.init, in_axes=(None, 0, 0, None))(
-      model.params, box, score, jnp.asarray(image_size, jnp.float32))
-  zeros_i = lambda: jnp.zeros((capacity,), jnp.int32)
-  state = TrackerState(motion=motion, pred=box, spread=jnp.zeros_like(box),
-                      alive=jnp.zeros((capacity,), bool), confirmed=jnp.zeros((capacity,), bool),
-                      hits=zeros_i(), time_since_update=zeros_i(), age=zeros_i(),
-                      track_id=jnp.full((capacity,), TrackerState.EMPTY, jnp.int32))
-  # The jitted step donates the state, and XLA may hand back one buffer for equal outputs
-  # (a motion model's init can return the same box twice): give every leaf its own buffer.
-  return jax.tree.map(lambda x: jnp.array(x, copy=True), state)
+      model.params, box, jnp.zeros((capacity,), jnp.float32), ctx)
+  ext = None
+  if extras is not None:
+    one = extras.init(extras.params)
+    ext = jax.tree.map(lambda x: jnp.tile(x[None], (capacity,) + (1,) * jnp.ndim(x)), one)
+  return dict(motion=motion, pred=box, spread=jnp.zeros_like(box), extras=ext)
 
 
-def grow(state: TrackerState, model: MotionModel, capacity: int, image_size) -> TrackerState:
-  """Returns the state with ``capacity`` slots: the old slots first, new free slots after."""
-  old = state.capacity
-  if capacity <= old:
-    raise ValueError(f"capacity must grow: {capacity} <= {old}")
-  extra = empty_state(model, capacity - old, image_size)
-  return jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=0), state, extra)
+def _det_block(extras: SlotExtras | None, det_capacity: int, dummy_box) -> dict:
+  last = Detections(*map(jnp.asarray, Detections.empty(det_capacity, dummy_box)))
+  feats = None
+  if extras is not None:
+    one = extras.empty_features(extras.params)
+    feats = jax.tree.map(lambda x: jnp.zeros((det_capacity,) + jnp.shape(x), x.dtype), one)
+  return dict(last=last, last_features=feats,
+              last_occlusion=jnp.zeros((det_capacity,), jnp.float32))
+
+
+def _own_buffers(tree):
+  # The jitted step donates the slots, and XLA may hand back one buffer for equal outputs (a
+  # motion model's init can return the same box twice): give every leaf its own buffer.
+  return jax.tree.map(lambda x: jnp.array(x, copy=True), tree)
+
+
+def empty_slots(model: MotionModel, extras: SlotExtras | None, capacity: int,
+                det_capacity: int, dummy_box, ctx) -> SlotState:
+  """Device state with ``capacity`` free slots (motion initialised on a dummy box)."""
+  return _own_buffers(SlotState(**_slot_block(model, extras, capacity, dummy_box, ctx),
+                                **_det_block(extras, det_capacity, dummy_box)))
+
+
+def grow_slots(slots: SlotState, model: MotionModel, extras: SlotExtras | None, capacity: int,
+               dummy_box, ctx) -> SlotState:
+  """The slots with ``capacity`` rows: the old ones first, free ones after."""
+  if capacity <= slots.capacity:
+    raise ValueError(f"capacity must grow: {capacity} <= {slots.capacity}")
+  new = _slot_block(model, extras, capacity - slots.capacity, dummy_box, ctx)
+  cat = lambda a, b: jnp.concatenate([a, b], axis=0)
+  grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}
+  return _own_buffers(slots.replace(**grown))
+
+
+def grow_dets(slots: SlotState, extras: SlotExtras | None, det_capacity: int,
+              dummy_box) -> SlotState:
+  """The slots with room for ``det_capacity`` detections per frame (old rows first)."""
+  if det_capacity <= slots.det_capacity:
+    raise ValueError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")
+  new = _det_block(extras, det_capacity - slots.det_capacity, dummy_box)
+  cat = lambda a, b: jnp.concatenate([a, b], axis=0)
+  grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}
+  return _own_buffers(slots.replace(**grown))
+
+
+def host_empty(capacity: int) -> tuple[TrackTable, Association]:
+  return TrackTable.empty(capacity), Association.none(capacity)
+
+
+def _np(x):
+  return np.asarray(x)

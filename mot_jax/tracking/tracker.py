@@ -1,51 +1,63 @@
 """The online tracker: one jitted step per frame around a thin NumPy/SciPy host loop.
 
-Per frame k the host makes ONE jitted call, which
-  1. applies frame k-1's association (motion update for matched slots, coasting for the rest,
-     births in free slots, lifecycle: hits, confirmation, deletion), and reports frame k-1;
-  2. predicts every slot into frame k and computes the [T, D] IoU of predictions against
-     frame k's detections (padded to a bucketed D);
-then ONE ``device_get`` brings the packed result to the host, where the Hungarian matching
-cascade runs. Fusing the update of k-1 with the prediction of k halves the dispatches per frame
-(see DESIGN.md, "Measuring"). Shapes depend only on (capacity, D bucket), so nothing recompiles
-in steady state.
+Per frame k, :meth:`Tracker.step` makes ONE jitted call (plus one for the detection features
+when an extras part has a feature stage, e.g. the Siamese embedding), which
+
+  1. applies frame k-1's association (the pending :class:`Association`): motion update for
+     matched slots, coasting for the rest, births in free slots, per-slot extras (eq. 6);
+  2. predicts every slot into frame k;
+  3. computes, against frame k's detections (padded to the detection capacity D): the
+     geometry's overlap (the gate of eq. 5), the matching cost of the cost term (eq. 4, when
+     there is one), and the box each slot would report if matched to each detection;
+
+then ONE ``device_get`` brings the packed result to the host, where the association (gating,
+Hungarian, Deep SORT's cascade, :mod:`~mot_jax.tracking.association`) and the lifecycle
+(:mod:`~mot_jax.tracking.lifecycle`) run, and frame k's tracks are assembled: the tracks of
+frame k come back from the call that took frame k. Fusing k-1's update with k's prediction
+halves the dispatches per frame (DESIGN.md, "Measuring"). Shapes depend only on (T, D), both
+grown by doubling, so nothing recompiles in steady state.
 
 Host to device, the two packed NumPy inputs go straight into the jitted call: jit's argument
-path is about 70 us per frame cheaper on these CPUs than a separate ``jax.device_put``. Device
-to host, the loop reads only the packed result, through one explicit ``jax.device_get``
-(tests/test_tracker.py proves it under ``jax.transfer_guard_device_to_host("disallow")``).
+path is cheaper on these CPUs than a separate ``jax.device_put``. Device to host, the loop reads
+only the packed result, through one explicit ``jax.device_get`` (tests/test_tracker.py proves
+it under ``jax.transfer_guard_device_to_host("disallow")``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Iterable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import boxes as bx
-from mot_jax.motion.base import MotionModel, update_or_init
-from mot_jax.tracking import association
-from mot_jax.tracking.state import TrackerState, empty_state, grow
+from mot_jax.motion.base import MotionModel, posterior, update_or_init
+from mot_jax.tracking import association, lifecycle
+from mot_jax.tracking.geometry import Geometry, box2d
+from mot_jax.tracking.parts import CostTerm, Observation, SlotExtras
+from mot_jax.tracking.state import SlotState, TrackerState, empty_slots, grow_dets, grow_slots
+from mot_jax.tracking.types import (Association, Detections, Frame, Results, StepLayout,
+                                    Tracks)
 
-# Columns of the packed per-slot block returned with the cost matrix.
-_BOX, _EMIT, _ID, _SCORE, _ALIVE, _CONF, _TSU = slice(0, 4), 4, 5, 6, 7, 8, 9
-_NCOLS = 10
+OUTPUT_BOXES = ("filtered", "detection", "fused")
 
 
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """Association and lifecycle settings (Deep SORT's names where they exist)."""
   capacity: int = 64  # initial track slots; doubles when full (MOT17 peaks at 43 live)
-  min_det_bucket: int = 32  # detections are padded to the next power of two >= this
-  det_score_threshold: float = 0.5  # detections below are dropped before association
+  min_det_bucket: int = 32  # initial detection rows per frame; doubles when a frame needs more
+  det_score_threshold: float = 0.5  # detections below are not matched (occluders only)
   iou_gate: float = 0.7  # T of eq. 5: a pair is admissible iff IoU distance < T
-  gating_constant: float = association.INFTY_COST  # K of eq. 5
+  gating_constant: float = association.INFTY_COST  # K of eq. 5 (> every acceptance threshold)
+  matching: str = "deepsort"  # "deepsort" or "max_matches" (see tracking/association.py)
   n_init: int = 3  # matches before a tentative track is confirmed
   max_age: int = 30  # missed frames before a confirmed track is deleted
   cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
+  class_aware: bool = False  # detections match only tracks of their class (KITTI)
   # "filtered" (the motion model's posterior), "detection", or "fused" (prediction and
   # detection weighted by the prediction's spread and det_noise)
   output_box: str = "filtered"
@@ -54,185 +66,332 @@ class TrackerConfig:
   gate_spread_scale: float = 0.0  # k > 0: gate on IoU with the prediction grown by k sigma
 
   def __post_init__(self):
-    if self.output_box not in ("filtered", "detection", "fused"):
-      raise ValueError(f"tracker.output_box must be 'filtered', 'detection' or 'fused', "
-                       f"got {self.output_box!r}")
-    if self.capacity < 1 or self.min_det_bucket < 1:
-      raise ValueError("tracker.capacity and tracker.min_det_bucket must be >= 1")
+    def need(ok, key, valid):
+      if not ok:
+        raise ValueError(f"tracker.{key} must be {valid}, got {getattr(self, key)!r}")
+
+    need(self.output_box in OUTPUT_BOXES, "output_box", f"one of {OUTPUT_BOXES}")
+    need(self.matching in association.MATCHING_RULES, "matching",
+         f"one of {association.MATCHING_RULES}")
+    need(self.capacity >= 1, "capacity", ">= 1")
+    need(self.min_det_bucket >= 1, "min_det_bucket", ">= 1")
+    need(0.0 <= self.det_score_threshold <= 1.0, "det_score_threshold", "in [0, 1]")
+    need(0.0 < self.iou_gate <= 1.0, "iou_gate", "in (0, 1] (an IoU distance)")
+    need(self.gating_constant > 1.0, "gating_constant", "> 1 (above every acceptance threshold)")
+    need(self.n_init >= 1, "n_init", ">= 1")
+    need(self.max_age >= 0, "max_age", ">= 0")
+    need(self.det_noise > 0.0, "det_noise", "> 0 (it divides the fused output's weights)")
+    need(self.output_max_misses >= 0, "output_max_misses", ">= 0")
+    need(self.gate_spread_scale >= 0.0, "gate_spread_scale", ">= 0")
 
 
 def det_bucket(n: int, minimum: int) -> int:
-  """The padded detection count for n detections: a power of two >= max(n, minimum)."""
+  """Detection rows for n detections: a power of two >= max(n, minimum)."""
   return max(minimum, 1 << max(0, int(n - 1).bit_length()))
 
 
-def _step(params, state: TrackerState, slot_in, det_in, image_size, *, model: MotionModel,
-          cfg: TrackerConfig):
-  """Update with frame k-1's association, report k-1, predict into k, cost against k.
+def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, geometry: Geometry,
+                 model: MotionModel, extras: SlotExtras | None, cost: CostTerm | None,
+                 cfg: TrackerConfig, layout_flags: tuple, trace_counter: list):
+  """Update with frame k-1's association, predict into k, pairwise matrices against k.
 
   Args:
-    slot_in: [T, 8] per slot: observed box (cx, cy, w, h), score, matched, birth, new id.
-    det_in: [D, 5] frame k's detections (cx, cy, w, h) and valid flag, zero-padded.
+    params: {"motion", "extras", "cost"} parameter pytrees.
+    slots: the device state after frame k-1's prediction.
+    assoc: [2, T] int32 packed :class:`Association` of frame k-1.
+    dets: [D, B + 4] float32 packed :class:`Detections` of frame k.
+    det_features: frame k's detection features [D, ...] (pytree) or None.
   Returns:
-    (state, packed [T, 10 + D] or [T, 10 + 2D]): per slot the reported box of frame k-1, emit
-    flag, id, score, then alive, confirmed and time_since_update after predicting into k, then
-    IoU with frame k's detections (and, with gate_spread_scale > 0, the gating IoU). Inputs
-    and outputs are packed so a frame costs one transfer each way.
+    (slots after predicting into frame k, [T, layout.width] float32 packed :class:`StepOutput`).
   """
-  obs_box, obs_score = slot_in[:, :4], slot_in[:, 4]
-  matched, birth = slot_in[:, 5] > 0, slot_in[:, 6] > 0
-  birth_ids = slot_in[:, 7].astype(jnp.int32)
-  next_boxes, next_valid = det_in[:, :4], det_in[:, 4] > 0
-  obs_box = jnp.where((matched | birth)[:, None], obs_box, state.pred)
+  trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
+  layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
+  a = Association.unpack(assoc)
+  d = Detections.unpack(dets, geometry.box_dim)
+  take = a.det_index >= 0
+  idx = jnp.maximum(a.det_index, 0)
+  matched = take & ~a.birth
+  obs_box = jnp.where(take[:, None], slots.last.boxes[idx], slots.pred)
+  obs_score = jnp.where(take, slots.last.scores[idx], 0.0)
   step_fn = jax.vmap(update_or_init(model), in_axes=(None, 0, 0, 0, 0, 0, None))
-  motion = step_fn(params, state.motion, obs_box, obs_score, matched, birth, image_size)
-  alive = state.alive | birth
-  hits = jnp.where(birth, 1, state.hits + matched.astype(jnp.int32))
-  tsu = jnp.where(birth | matched, 0, state.time_since_update)
-  confirmed = alive & (state.confirmed | (hits >= cfg.n_init))
-  if cfg.output_box == "filtered" and model.output is not None:
-    post = jax.vmap(model.output, in_axes=(None, 0))(params, motion)
-  elif cfg.output_box == "fused":
-    # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
-    # detection (sigma = det_noise * height): a posterior for models without a filter.
-    w_pred = 1.0 / (jnp.square(state.spread) + 1e-6)
-    w_det = 1.0 / jnp.square(cfg.det_noise * obs_box[:, 3:4])
-    fused = (w_pred * state.pred + w_det * obs_box) / (w_pred + w_det)
-    post = jnp.where(birth[:, None], obs_box, fused)
-  else:
-    post = obs_box
-  box = jnp.where((matched | birth)[:, None], post, state.pred)
-  score = jnp.where(matched | birth, obs_score, 0.0)
-  track_id = jnp.where(birth, birth_ids, state.track_id)
-  emit = alive & confirmed & (tsu <= cfg.output_max_misses)
-  # Deep SORT's mark_missed: tentative tracks die on their first miss, confirmed ones after
-  # max_age consecutive misses.
-  missed = alive & ~matched & ~birth
-  dead = (missed & ~confirmed) | (tsu > cfg.max_age)
-  alive = alive & ~dead
-  report = jnp.concatenate([box, emit[:, None], track_id[:, None], score[:, None]], axis=1)
+  motion = step_fn(params["motion"], slots.motion, obs_box, obs_score, matched, a.birth, ctx)
+  ext = slots.extras
+  if extras is not None:
+    feats = jax.tree.map(lambda f: f[idx], slots.last_features)
+    obs = Observation(box=obs_box, score=obs_score, features=feats,
+                      occlusion=slots.last_occlusion[idx])
+    ext = jax.vmap(extras.update, in_axes=(None, 0, 0, 0, 0))(params["extras"], ext, obs,
+                                                             matched, a.birth)
+  motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
+                                                                          motion, ctx)
+  occlusion = jnp.zeros(d.scores.shape, jnp.float32)
+  if extras is not None and geometry.occlusion is not None:
+    occlusion = geometry.occlusion(d.boxes, d.present)
+  new = slots.replace(motion=motion, pred=pred, spread=spread, extras=ext, last=d,
+                      last_features=det_features, last_occlusion=occlusion)
 
-  motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params, motion,
-                                                                          image_size)
-  alive_i = alive.astype(jnp.int32)
-  state = TrackerState(motion=motion, pred=pred, spread=spread, alive=alive,
-                       confirmed=confirmed & alive, hits=hits, time_since_update=tsu + alive_i,
-                       age=state.age * alive_i + alive_i,
-                       track_id=jnp.where(alive, track_id, TrackerState.EMPTY))
-  pair_ok = alive[:, None] & next_valid[None, :]
-  mats = [jnp.where(pair_ok, bx.iou_matrix(pred, next_boxes), 0.0)]
-  if cfg.gate_spread_scale > 0:
+  overlap = geometry.overlap(pred, d.boxes)
+  gate = None
+  if layout.gate:
     # The predictive spread widens the gate ("a possible region of object presence"): gate on
     # the best IoU of the detection with the prediction moved by up to k sigma of its centre;
     # the matching cost stays the plain IoU distance.
-    reach = cfg.gate_spread_scale * spread[:, :2]
-    mats.append(jnp.where(pair_ok, bx.iou_within_reach(pred, next_boxes, reach), 0.0))
-  info = jnp.concatenate([report, state.alive[:, None], state.confirmed[:, None],
-                          state.time_since_update[:, None]], axis=1).astype(jnp.float32)
-  return state, jnp.concatenate([info] + mats, axis=1)
+    gate = bx.iou_within_reach(pred, d.boxes, cfg.gate_spread_scale * spread[:, :2])
+  cost_matrix = None
+  if layout.cost:
+    cost_matrix = cost.fn(params["cost"], new, d, det_features, ctx)
+  cand = None
+  if layout.candidates:
+    if cfg.output_box == "fused":
+      # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
+      # detection (sigma = det_noise * height): a posterior for models without a filter.
+      w_pred = 1.0 / (jnp.square(spread) + 1e-6)[:, None, :]
+      w_det = 1.0 / jnp.square(cfg.det_noise * d.boxes[None, :, 3:4])
+      cand = (w_pred * pred[:, None, :] + w_det * d.boxes[None]) / (w_pred + w_det)
+    else:
+      post = jax.vmap(jax.vmap(posterior(model), in_axes=(None, None, 0, 0, None)),
+                      in_axes=(None, 0, None, None, None))
+      cand = post(params["motion"], motion, d.boxes, d.scores, ctx)
+  return new, layout.pack(pred, overlap, gate, cost_matrix, cand)
 
 
 class Tracker:
-  """Online multi-object tracker over one sequence at a time.
+  """Online multi-object tracker: geometry, motion model, cost term and extras in one loop.
 
-  Usage: ``tracker.run(frames)`` where ``frames`` is a list of (boxes_xywh [n, 4], scores [n])
-  per frame, frame 1 first. Returns result rows (frame, id, x, y, w, h, score).
+  Online use (one frame at a time, your own detections)::
+
+      tracker = mot_jax.make_tracker("kalman")
+      state = tracker.init(image_size=(1920, 1080))
+      for boxes_xywh, scores in detector(video):
+        state, tracks = tracker.step(state, boxes_xywh, scores)
+
+  Batch use: :meth:`run` over an iterable of :class:`Frame` (what ``mot-jax track`` calls).
+  Both go through the same :meth:`step`.
   """
 
-  def __init__(self, model: MotionModel, cfg: TrackerConfig = TrackerConfig()):
+  def __init__(self, model: MotionModel, cfg: TrackerConfig = TrackerConfig(),
+               geometry: Geometry | None = None, cost: CostTerm | None = None,
+               extras: SlotExtras | None = None):
+    if cost is not None and not cost.max_cost < cfg.gating_constant:
+      raise ValueError(f"the {cost.name} cost's acceptance threshold ({cost.max_cost}) must be "
+                       f"below tracker.gating_constant ({cfg.gating_constant})")
     self.model = model
     self.cfg = cfg
-    # Built once; jax.jit caches one executable per (capacity, detection bucket).
-    self._step = jax.jit(functools.partial(_step, model=model, cfg=cfg), donate_argnums=(1,))
+    self.geometry = geometry or box2d(cfg.class_aware)
+    if self.geometry.class_aware != cfg.class_aware:
+      self.geometry = dataclasses.replace(self.geometry, class_aware=cfg.class_aware)
+    if cfg.gate_spread_scale > 0 and self.geometry.name != "box2d":
+      raise ValueError("tracker.gate_spread_scale > 0 is defined for 2D boxes only")
+    self.cost = cost
+    self.extras = extras
+    self.params = {"motion": model.params, "extras": extras and extras.params,
+                   "cost": cost and cost.params}
+    wants_cand = cfg.output_box == "fused" or (cfg.output_box == "filtered"
+                                                and model.output is not None)
+    self._layout_flags = (cfg.gate_spread_scale > 0, cost is not None, wants_cand)
+    self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
+    self._traces = [0]
+    # Built once; jax.jit caches one executable per (T, D).
+    self._step = jax.jit(functools.partial(
+        _device_step, geometry=self.geometry, model=model, extras=extras, cost=cost, cfg=cfg,
+        layout_flags=self._layout_flags, trace_counter=self._traces), donate_argnums=(1,))
+    self._embed = None
+    if extras is not None and extras.embed is not None:
+      self._embed = jax.jit(self._embed_fn, static_argnums=(2,))
 
-  def warmup(self, frames, image_size) -> None:
-    """Compiles the step for every detection bucket these frames need (at the initial capacity).
+  @property
+  def needs_images(self) -> bool:
+    """Whether :meth:`step` reads the frame's pixels (an appearance part)."""
+    return self.extras is not None and self.extras.needs_image
 
-    Benchmarks call this first so that the frames per second they report measure tracking,
-    not compilation; the results do not depend on it.
-    """
-    cfg = self.cfg
-    size = jnp.asarray(image_size, jnp.float32)
-    state = empty_state(self.model, cfg.capacity, size)
-    buckets = {det_bucket(int(np.sum(np.asarray(s) >= cfg.det_score_threshold)),
-                          cfg.min_det_bucket) for _, s in frames}
-    buckets.add(cfg.min_det_bucket)
-    for d in sorted(buckets):
-      state, packed = self._step(self.model.params, state,
-                                 np.zeros((cfg.capacity, 8), np.float32),
-                                 np.zeros((d, 5), np.float32), size)
-    jax.block_until_ready(packed)
+  @property
+  def needs_occluders(self) -> bool:
+    """Whether below-threshold detections are passed to the step (as occluders, eq. 6)."""
+    return self.extras is not None and self.extras.needs_occluders
 
-  def run(self, frames, image_size) -> np.ndarray:
-    """Tracks a whole sequence.
+  # ------------------------------------------------------------------ device calls
+  def _layout(self, det_capacity: int) -> StepLayout:
+    return StepLayout(self.geometry.box_dim, det_capacity, *self._layout_flags)
+
+  def _embed_fn(self, params, aux, det_capacity: int):
+    feats = self.extras.embed(params, aux)
+    pad = det_capacity - jax.tree.leaves(feats)[0].shape[0]
+    return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
+
+  @property
+  def compile_count(self) -> int:
+    """How many times the step has been traced (= compiled) so far: one per (T, D) seen."""
+    return self._traces[0]
+
+  # ------------------------------------------------------------------ state
+  def init(self, image_size=None, ctx=None) -> TrackerState:
+    """A fresh state for one sequence.
 
     Args:
-      frames: list over frames 1..N of (boxes [n, 4] top-left x, y, w, h pixels, scores [n]).
-      image_size: (W, H) of the sequence.
-    Returns:
-      [R, 7] float64 rows: frame, id, x, y, w, h, score (MOTChallenge order, frame from 1).
+      image_size: (W, H) of the frames (2D models normalise by it).
+      ctx: the motion model's per-sequence context instead, for geometries that need another.
     """
+    if ctx is None:
+      if image_size is None:
+        raise ValueError("Tracker.init needs image_size=(W, H) (or ctx=...)")
+      ctx = jnp.asarray(image_size, jnp.float32)
     cfg = self.cfg
-    size = jnp.asarray(image_size, jnp.float32)
-    cap = cfg.capacity
-    state = empty_state(self.model, cap, size)
-    slot_in = np.zeros((cap, 8), np.float32)
-    next_id = 1
-    reports = []
-    inputs = self._prepare(frames)
-    for k, (det_in, s) in enumerate(inputs):
-      state, packed = self._step(self.model.params, state, slot_in, det_in, size)
-      packed = jax.device_get(packed)
-      if k > 0:
-        reports.append((k, packed[packed[:, _EMIT] > 0, :_ALIVE]))
-      if k == len(frames):
-        break
-      n = len(s)
-      alive = packed[:, _ALIVE] > 0
-      d = len(det_in)
-      gate_iou = packed[:, _NCOLS + d:] if cfg.gate_spread_scale > 0 else None
-      matches, unmatched = association.associate(
-          packed[:, _NCOLS:_NCOLS + d], alive, packed[:, _CONF] > 0,
-          packed[:, _TSU].astype(np.int64), n, iou_gate=cfg.iou_gate, cascade=cfg.cascade,
-          max_age=cfg.max_age, gating_constant=cfg.gating_constant, gate_iou=gate_iou)
-      free = np.flatnonzero(~alive)
-      if len(unmatched) > len(free):  # grow by doubling; never drop a track
-        new_cap = cap
-        while new_cap - cap + len(free) < len(unmatched):
-          new_cap *= 2
-        state = grow(state, self.model, new_cap, size)
-        free = np.concatenate([free, np.arange(cap, new_cap)])
-        cap = new_cap
-      slot_in = np.zeros((cap, 8), np.float32)
-      slots, di = matches[:, 0], matches[:, 1]
-      slot_in[slots, :4], slot_in[slots, 4], slot_in[slots, 5] = det_in[di, :4], s[di], 1.0
-      new = free[:len(unmatched)]
-      slot_in[new, :4], slot_in[new, 4], slot_in[new, 6] = det_in[unmatched, :4], s[unmatched], 1.0
-      slot_in[new, 7] = np.arange(next_id, next_id + len(unmatched))
-      next_id += len(unmatched)
-    return _rows(reports)
+    slots = empty_slots(self.model, self.extras, cfg.capacity, cfg.min_det_bucket, self._dummy,
+                        ctx)
+    return TrackerState(slots=slots, table=lifecycle.TrackTable.empty(cfg.capacity),
+                        pending=Association.none(cfg.capacity), ctx=ctx)
 
-  def _prepare(self, frames):
-    """Per frame: (det_in [D, 5] padded cx, cy, w, h, valid; scores [n]) after the score
-    threshold, plus one empty frame at the end whose call reports the last real frame."""
-    cfg = self.cfg
-    out = []
-    for b, s in list(frames) + [(np.zeros((0, 4)), np.zeros((0,)))]:
-      keep = np.asarray(s) >= cfg.det_score_threshold
-      b = np.asarray(b, np.float32)[keep]
-      n = len(b)
-      det_in = np.zeros((det_bucket(n, cfg.min_det_bucket), 5), np.float32)
-      det_in[:n, :2] = b[:, :2] + b[:, 2:] / 2
-      det_in[:n, 2:4] = b[:, 2:]
-      det_in[:n, 4] = 1.0
-      out.append((det_in, np.asarray(s, np.float32)[keep]))
-    return out
+  # ------------------------------------------------------------------ one frame
+  def _detections(self, boxes, scores, classes, det_capacity):
+    """Host: threshold, convert to the internal layout, order matchable first, pad."""
+    scores = np.asarray(scores, np.float32).reshape(-1)
+    boxes = np.asarray(boxes, np.float32).reshape(len(scores), self.geometry.box_dim)
+    classes = (np.zeros(len(scores), np.int32) if classes is None
+               else np.asarray(classes, np.int32).reshape(-1))
+    keep = scores >= self.cfg.det_score_threshold
+    if self.needs_occluders:
+      order = np.concatenate([np.flatnonzero(keep), np.flatnonzero(~keep)])
+    else:
+      order = np.flatnonzero(keep)
+    n, m = len(order), int(keep.sum())
+    d = max(det_capacity, det_bucket(n, self.cfg.min_det_bucket))
+    dets = Detections.empty(d, self._dummy)
+    dets.boxes[:n] = self.geometry.to_internal(boxes[order])
+    dets.scores[:n], dets.classes[:n] = scores[order], classes[order]
+    dets.valid[:m] = True
+    dets.present[:n] = True
+    return dets, boxes[order], m
 
+  def step(self, state: TrackerState, boxes, scores, classes=None,
+           image=None) -> tuple[TrackerState, Tracks]:
+    """Tracks one frame.
 
-def _rows(reports) -> np.ndarray:
-  """(frame, packed report rows) pairs -> [R, 7] frame, id, x, y, w, h, score."""
-  if not reports:
-    return np.zeros((0, 7))
-  frame = np.concatenate([np.full(len(r), k) for k, r in reports])
-  rep = np.concatenate([r for _, r in reports]).astype(np.float64)
-  return np.column_stack([frame, rep[:, _ID], bx.cxcywh_to_xywh(rep[:, _BOX]), rep[:, _SCORE]])
+    Args:
+      state: from :meth:`init` or the previous call (consumed: use the returned one).
+      boxes: [n, B] detections in the geometry's user layout (2D: x, y, w, h pixels).
+      scores: [n] confidences; those below ``tracker.det_score_threshold`` are not matched.
+      classes: [n] int class ids (class-aware association), or None.
+      image: the frame ([H, W, 3] uint8, or a zero-argument callable returning it), needed only
+        when an extras part reads pixels (appearance).
+    Returns:
+      (the new state, this frame's reported :class:`Tracks`).
+    """
+    cfg, geom = self.cfg, self.geometry
+    slots, table, pending = state.slots, state.table, state.pending
+    dets, kept_boxes, m = self._detections(boxes, scores, classes, slots.det_capacity)
+    d = len(dets.scores)
+    if d > slots.det_capacity:
+      slots = grow_dets(slots, self.extras, d, self._dummy)
+    feats = None
+    if self.extras is not None:
+      feats = self._features(dets, kept_boxes, image, d)
+    slots, out = self._step(self.params, slots, pending.pack(), dets.pack(), feats,
+                                  state.ctx)
+    out = self._layout(d).unpack(jax.device_get(out))
+
+    table = lifecycle.tick(table)
+    matches, unmatched = association.associate(
+        out.overlap, table.alive, table.confirmed, table.time_since_update, m,
+        iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age, rule=cfg.matching,
+        appearance_cost=out.cost, gating_constant=cfg.gating_constant,
+        appearance_max_cost=self.cost.max_cost if self.cost else 1.0, gate_iou=out.gate,
+        track_classes=table.cls if cfg.class_aware else None,
+        det_classes=dets.classes if cfg.class_aware else None)
+    cap = table.capacity
+    free = np.flatnonzero(~table.alive)
+    if len(unmatched) > len(free):  # grow by doubling; never drop a track
+      new_cap = cap
+      while new_cap - cap + len(free) < len(unmatched):
+        new_cap *= 2
+      slots = grow_slots(slots, self.model, self.extras, new_cap, self._dummy, state.ctx)
+      table = table.grow(new_cap)
+      free = np.concatenate([free, np.arange(cap, new_cap)])
+      cap = new_cap
+    born_slots = free[:len(unmatched)]
+    det_index = np.full(cap, -1, np.int32)
+    det_index[matches[:, 0]] = matches[:, 1]
+    det_index[born_slots] = unmatched
+    matched = np.zeros(cap, bool)
+    matched[matches[:, 0]] = True
+    born = np.zeros(cap, bool)
+    born[born_slots] = True
+    born_ids = np.zeros(cap, np.int64)
+    born_ids[born_slots] = np.arange(state.next_id, state.next_id + len(unmatched))
+    born_cls = np.zeros(cap, np.int32)
+    born_cls[born_slots] = dets.classes[unmatched]
+    table, emit = lifecycle.advance(table, matched, born, born_ids, born_cls, n_init=cfg.n_init,
+                                    max_age=cfg.max_age,
+                                    output_max_misses=cfg.output_max_misses)
+    tracks = self._report(out, emit, matched, born, det_index, dets, table)
+    new_state = state.replace(slots=slots, table=table, pending=Association(det_index, born),
+                              next_id=state.next_id + len(unmatched), frame=state.frame + 1)
+    return new_state, tracks
+
+  def _report(self, out, emit, matched, born, det_index, dets, table) -> Tracks:
+    """This frame's tracks: the posterior (or detection) box of matched and new slots, the
+    prediction for coasting ones (``output_max_misses``)."""
+    slots = np.flatnonzero(emit)
+    di = det_index[slots]
+    took = di >= 0  # matched or born this frame
+    j = np.maximum(di, 0)
+    # Slots added by this frame's growth are births: they read neither row below.
+    old = np.minimum(slots, len(out.pred) - 1)
+    box = np.where(took[:, None], dets.boxes[j], out.pred[old])
+    if out.candidates is not None:
+      box = np.where(matched[slots][:, None], out.candidates[old, j], box)
+    score = np.where(took, dets.scores[j], 0.0)
+    return Tracks(ids=table.track_id[slots].astype(np.int64),
+                  boxes=self.geometry.to_user(box), scores=score.astype(np.float64),
+                  classes=table.cls[slots].astype(np.int64))
+
+  def _features(self, dets, kept_boxes, image, d):
+    """Stage 1 of the appearance pipeline: per-detection features for this frame, [D, ...]."""
+    ex = self.extras
+    n = int(dets.present.sum())
+    if ex.needs_image and callable(image):
+      image = image()
+    if ex.needs_image and image is None and n:
+      raise ValueError(f"the {ex.name} part needs the frame's image: pass image= to step()")
+    aux = ex.prepare(image, self.geometry.to_user(dets.boxes[:n])) if ex.prepare else None
+    b = det_bucket(n, 1) if n else 1
+    aux = jax.tree.map(lambda x: np.concatenate(
+        [x, np.zeros((b - len(x),) + x.shape[1:], x.dtype)]), aux)
+    return self._embed(ex.params, aux, d)
+
+  # ------------------------------------------------------------------ whole sequences
+  def run(self, frames: Iterable, image_size=None, ctx=None) -> Results:
+    """Tracks a sequence frame by frame through :meth:`step`.
+
+    Args:
+      frames: iterable over frames 1..N of :class:`Frame` or (boxes [n, B], scores [n]) pairs
+        (user layout); consumed lazily.
+      image_size, ctx: as for :meth:`init`.
+    Returns:
+      :class:`Results`, frames counted from 1.
+    """
+    state = self.init(image_size, ctx)
+    per_frame = []
+    for k, f in enumerate(frames, start=1):
+      f = f if isinstance(f, Frame) else Frame(*f)
+      state, tracks = self.step(state, f.boxes, f.scores, f.classes, f.image)
+      if len(tracks.ids):
+        per_frame.append((k, tracks))
+    return Results.concat(per_frame, self.geometry.box_dim)
+
+  def warmup(self, image_size=None, ctx=None, det_capacity: int | None = None) -> None:
+    """Compiles the step for a detection capacity (default: the initial one) at the initial
+    slot capacity. Benchmarks call this first so that the frames per second they report
+    measure tracking, not compilation; the results do not depend on it."""
+    state = self.init(image_size, ctx)
+    d = det_capacity or self.cfg.min_det_bucket
+    slots = state.slots
+    if d > slots.det_capacity:
+      slots = grow_dets(slots, self.extras, d, self._dummy)
+    dets = Detections.empty(d, self._dummy)
+    feats = None
+    if self.extras is not None:
+      one = self.extras.empty_features(self.extras.params)
+      feats = jax.tree.map(lambda x: jnp.zeros((d,) + jnp.shape(x), x.dtype), one)
+    _, out = self._step(self.params, slots, state.pending.pack(), dets.pack(), feats,
+                              state.ctx)
+    jax.block_until_ready(out)

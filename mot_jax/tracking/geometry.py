@@ -1,0 +1,63 @@
+"""Box geometry as a swappable tracker part.
+
+A :class:`Geometry` says what a box is (its width B and layout), how the user's boxes map to the
+tracker's internal layout and back, the pairwise overlap the association gates on (eq. 5's d_ij
+is ``1 - overlap``), the occluded fraction of eq. 6 where the geometry has one, and whether
+association is class-aware. The frame loop (:mod:`mot_jax.tracking.tracker`) calls only these
+fields; a 3D tracker is the same loop with a 3D geometry.
+
+Writing result files is the data layer's job (``mot_jax.data.motchallenge.write_results``,
+KITTI's writer): the tracker hands back :class:`mot_jax.tracking.types.Results` in the
+geometry's user layout, which is the layout those writers take.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from mot_jax import boxes as bx
+
+
+@dataclasses.dataclass(frozen=True)
+class Geometry:
+  """A box geometry: layout, conversions and overlaps (all pure functions).
+
+  Attributes:
+    name: e.g. "box2d".
+    box_fields: internal layout, one name per box parameter (B = len(box_fields)).
+    user_fields: the layout users pass to ``Tracker.step`` and get back.
+    dummy_box: a valid internal box that keeps empty slots finite.
+    to_internal: host, NumPy: user boxes [n, B] -> internal [n, B].
+    to_user: host, NumPy: internal boxes [n, B] -> user layout [n, B].
+    overlap: device, jnp: (a [T, B], b [D, B]) -> [T, D] in [0, 1] (IoU-like); the gate.
+    occlusion: device, jnp: (boxes [D, B], present [D] bool) -> [D] occluded fraction of each box
+      by the others (eq. 6's gamma), or None where the geometry has no such notion.
+    class_aware: detections match only tracks of their own class (KITTI), or any track (MOT).
+  """
+  name: str
+  box_fields: tuple[str, ...]
+  user_fields: tuple[str, ...]
+  dummy_box: tuple[float, ...]
+  to_internal: Callable
+  to_user: Callable
+  overlap: Callable
+  occlusion: Callable | None = None
+  class_aware: bool = False
+
+  @property
+  def box_dim(self) -> int:
+    return len(self.box_fields)
+
+
+def box2d(class_aware: bool = False) -> Geometry:
+  """Axis-aligned image boxes: users speak MOTChallenge's (x, y, w, h) top-left, the tracker
+  (cx, cy, w, h); IoU gating; IOA occlusion (eq. 6)."""
+  return Geometry(name="box2d", box_fields=("cx", "cy", "w", "h"),
+                  user_fields=("x", "y", "w", "h"), dummy_box=(16.0, 16.0, 8.0, 16.0),
+                  to_internal=lambda b: bx.xywh_to_cxcywh(np.asarray(b, np.float32)),
+                  to_user=lambda b: bx.cxcywh_to_xywh(np.asarray(b, np.float64)),
+                  overlap=bx.iou_matrix, occlusion=bx.occluded_fraction,
+                  class_aware=class_aware)

@@ -1,0 +1,179 @@
+"""Typed inputs and outputs of the tracker's jitted step and of its frame loop.
+
+The jitted step takes two packed arrays and returns one, because on these CPUs every extra array
+that crosses the host/device boundary costs microseconds of dispatch in a frame budget of a few
+hundred. The packing lives *inside* the types: :class:`Detections` and :class:`Association`
+pack themselves on the host and unpack inside the step, :class:`StepLayout` names every block
+of the step's output; callers never index columns by number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class Detections(NamedTuple):
+  """One frame's detections, padded to a fixed capacity D (tracker-internal box layout).
+
+  Rows ``[:num_matchable]`` are the detections that may be matched (score at or above the
+  threshold); rows after them that are ``present`` are below-threshold detections, kept only as
+  occluders for eq. 6; the rest is padding.
+  """
+  boxes: Any  # [D, B] float32
+  scores: Any  # [D] float32
+  classes: Any  # [D] int32
+  valid: Any  # [D] bool: may be matched
+  present: Any  # [D] bool: a real detection (valid or occluder-only)
+
+  @staticmethod
+  def width(box_dim: int) -> int:
+    return box_dim + 4
+
+  def pack(self) -> np.ndarray:
+    """Host: one float32 array [D, B + 4] (class ids < 2**24 are exact in float32)."""
+    return np.concatenate([np.asarray(self.boxes, np.float32),
+                           np.stack([self.scores, self.classes, self.valid, self.present],
+                                    axis=1).astype(np.float32)], axis=1)
+
+  @classmethod
+  def unpack(cls, packed: jax.Array, box_dim: int) -> Detections:
+    """Device: the inverse of :meth:`pack`."""
+    return cls(boxes=packed[:, :box_dim], scores=packed[:, box_dim],
+               classes=packed[:, box_dim + 1].astype(jnp.int32),
+               valid=packed[:, box_dim + 2] > 0, present=packed[:, box_dim + 3] > 0)
+
+  @classmethod
+  def empty(cls, capacity: int, dummy_box) -> Detections:
+    box = np.tile(np.asarray(dummy_box, np.float32), (capacity, 1))
+    z = np.zeros(capacity, np.float32)
+    return cls(box, z, z.astype(np.int32), z.astype(bool), z.astype(bool))
+
+
+class Association(NamedTuple):
+  """A frame's association result per slot, applied at the start of the next step.
+
+  ``det_index[i]`` is the detection (row of the previous frame's :class:`Detections`) slot i
+  was matched to or born from, or -1; ``birth[i]`` says slot i starts a new track on it.
+  """
+  det_index: np.ndarray  # [T] int32
+  birth: np.ndarray  # [T] bool
+
+  @classmethod
+  def none(cls, capacity: int) -> Association:
+    return cls(np.full(capacity, -1, np.int32), np.zeros(capacity, bool))
+
+  def pack(self) -> np.ndarray:
+    """Host: one int32 array [2, T]."""
+    return np.stack([self.det_index, self.birth.astype(np.int32)])
+
+  @classmethod
+  def unpack(cls, packed: jax.Array) -> Association:
+    return cls(det_index=packed[0], birth=packed[1] > 0)
+
+
+class StepLayout(NamedTuple):
+  """Names the blocks of the step's packed [T, width] float32 output.
+
+  Per slot: the predicted box for this frame, then one [D] row per pairwise matrix: the
+  geometry's overlap with each detection, the gating overlap (when it differs), the matching
+  cost (when a cost term replaces the IoU distance), and the box each slot would report if
+  matched to each detection ([D * B], when the reported box is not the detection itself).
+  """
+  box_dim: int
+  num_dets: int  # D
+  gate: bool
+  cost: bool
+  candidates: bool
+
+  @property
+  def width(self) -> int:
+    d = self.num_dets
+    return self.box_dim + d * (1 + self.gate + self.cost) + d * self.box_dim * self.candidates
+
+  def pack(self, pred, overlap, gate=None, cost=None, candidates=None) -> jax.Array:
+    """Device: concatenates the blocks (``candidates`` [T, D, B])."""
+    blocks = [pred, overlap]
+    if self.gate:
+      blocks.append(gate)
+    if self.cost:
+      blocks.append(cost)
+    if self.candidates:
+      blocks.append(candidates.reshape(candidates.shape[0], -1))
+    return jnp.concatenate([b.astype(jnp.float32) for b in blocks], axis=1)
+
+  def unpack(self, out: np.ndarray) -> StepOutput:
+    """Host: views into the fetched array (no copies)."""
+    b, d = self.box_dim, self.num_dets
+    pos = b + d
+    overlap = out[:, b:pos]
+    gate = cost = cand = None
+    if self.gate:
+      gate, pos = out[:, pos:pos + d], pos + d
+    if self.cost:
+      cost, pos = out[:, pos:pos + d], pos + d
+    if self.candidates:
+      cand = out[:, pos:pos + d * b].reshape(out.shape[0], d, b)
+    return StepOutput(pred=out[:, :b], overlap=overlap, gate=gate, cost=cost, candidates=cand)
+
+
+class StepOutput(NamedTuple):
+  """The step's output on the host (see :class:`StepLayout`)."""
+  pred: np.ndarray  # [T, B] predicted box for this frame
+  overlap: np.ndarray  # [T, D] geometry overlap (IoU) of prediction and detection
+  gate: np.ndarray | None  # [T, D] overlap used for gating, where it differs from ``overlap``
+  cost: np.ndarray | None  # [T, D] matching cost of the cost term, where there is one
+  candidates: np.ndarray | None  # [T, D, B] box to report if slot i takes detection j
+
+
+class Frame(NamedTuple):
+  """One frame of input, as a frame source yields it.
+
+  ``image`` is None, an array, or a zero-argument callable that decodes the frame: the tracker
+  calls it only when one of its parts needs pixels.
+  """
+  boxes: np.ndarray  # [n, B] user layout (2D: x, y, w, h pixels)
+  scores: np.ndarray  # [n]
+  classes: np.ndarray | None = None  # [n] int class ids, or None (all 0)
+  image: np.ndarray | Callable[[], np.ndarray] | None = None
+
+
+class Tracks(NamedTuple):
+  """The tracks reported for one frame (user box layout)."""
+  ids: np.ndarray  # [n] int64
+  boxes: np.ndarray  # [n, B] float64
+  scores: np.ndarray  # [n] float64
+  classes: np.ndarray  # [n] int64
+
+  def rows(self) -> np.ndarray:
+    """[n, B + 2] float64 rows (id, box..., score), e.g. (id, x, y, w, h, score) in 2D."""
+    return np.column_stack([self.ids, self.boxes, self.scores]).astype(np.float64)
+
+
+class Results(NamedTuple):
+  """All tracks of a sequence, sorted by frame (then slot), frames from 1."""
+  frame: np.ndarray  # [R] int64
+  ids: np.ndarray  # [R] int64
+  boxes: np.ndarray  # [R, B] float64 user layout
+  scores: np.ndarray  # [R] float64
+  classes: np.ndarray  # [R] int64
+
+  @classmethod
+  def concat(cls, per_frame: list[tuple[int, Tracks]], box_dim: int) -> Results:
+    if not per_frame:
+      z = np.zeros(0)
+      return cls(z.astype(np.int64), z.astype(np.int64), np.zeros((0, box_dim)), z,
+                 z.astype(np.int64))
+    return cls(frame=np.concatenate([np.full(len(t.ids), k, np.int64) for k, t in per_frame]),
+               ids=np.concatenate([t.ids for _, t in per_frame]),
+               boxes=np.concatenate([t.boxes for _, t in per_frame]),
+               scores=np.concatenate([t.scores for _, t in per_frame]),
+               classes=np.concatenate([t.classes for _, t in per_frame]))
+
+  def rows(self) -> np.ndarray:
+    """[R, B + 3] float64 rows (frame, id, box..., score): MOTChallenge order in 2D."""
+    return np.column_stack([self.frame, self.ids, self.boxes, self.scores]).astype(np.float64)
