@@ -3,34 +3,16 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from mot_jax.cpu_affinity import single_core
 from mot_jax.data import motchallenge as mc
-
-
-def pin_to_one_core(index: int = 0) -> int | None:
-  """Pins this process to one CPU core (Linux); returns the core, or None where unsupported.
-
-  The tracker is one sequential, latency-bound loop of small kernels. Left to roam, XLA's CPU
-  runtime hands each small kernel between threads on different cores, which costs more than
-  it saves: pinned, the same step runs two to three times faster on these 2-core machines
-  (README, "Speed"). Call it before JAX first runs anything, so the runtime sizes its thread
-  pool for one core. `mot-jax track --no-pin` leaves the affinity alone.
-  """
-  if not hasattr(os, "sched_setaffinity"):
-    return None
-  cores = sorted(os.sched_getaffinity(0))
-  core = cores[index % len(cores)]
-  os.sched_setaffinity(0, {core})
-  return core
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,25 +55,29 @@ _WORKER_TRACKER = None
 
 
 def _worker_init(config_name, overrides, counter, pin):
-  global _WORKER_TRACKER
-  if pin:
-    with counter.get_lock():
-      index = counter.value
-      counter.value += 1
-    pin_to_one_core(index)
+  global _WORKER_TRACKER, _WORKER_CORE
+  with counter.get_lock():
+    _WORKER_CORE = counter.value if pin else None
+    counter.value += 1
   from mot_jax.config import build_tracker, load_config
   _WORKER_TRACKER = build_tracker(load_config(config_name, overrides))
 
 
+_WORKER_CORE = None
+
+
 def _worker_track(seq_dir, out_dir):
-  return track_sequence(_WORKER_TRACKER, seq_dir, out_dir)
+  # Each worker on its own core, spread over the allowed ones (cpu_affinity.single_core).
+  with single_core(_WORKER_CORE or 0, enable=_WORKER_CORE is not None):
+    return track_sequence(_WORKER_TRACKER, seq_dir, out_dir)
 
 
 def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
                progress=True, pin=False) -> list[TrackStats]:
   """Tracks sequences (in ``workers`` processes when > 1) and returns their timings.
 
-  With ``pin``, each worker process is pinned to its own core (the caller pins itself).
+  With ``pin``, tracking runs on one core (each worker process on its own), scoped to the
+  tracking calls (:func:`mot_jax.cpu_affinity.single_core`).
   """
   from tqdm import tqdm
   from mot_jax.config import build_tracker, load_config
@@ -101,11 +87,12 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
   Path(out_dir).mkdir(parents=True, exist_ok=True)
   bar = tqdm(total=len(seq_dirs), desc=f"track [{cfg.name}]", unit="seq", disable=not progress)
   stats = []
-  if workers <= 1 or len(seq_dirs) == 1:
+  if min(workers, len(seq_dirs)) <= 1:
     tracker = build_tracker(cfg)
-    for d in seq_dirs:
-      stats.append(track_sequence(tracker, d, out_dir))
-      bar.update()
+    with single_core(0, enable=pin):
+      for d in seq_dirs:
+        stats.append(track_sequence(tracker, d, out_dir))
+        bar.update()
   else:
     # spawn, not fork: XLA's thread pools do not survive a fork.
     ctx = mp.get_context("spawn")
@@ -132,22 +119,8 @@ def format_speed(stats: list[TrackStats]) -> str:
   return "\n".join(lines)
 
 
-@contextlib.contextmanager
-def pinned(enable: bool = True):
-  """:func:`pin_to_one_core` for the duration of a block; the old affinity comes back after."""
-  old = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-  try:
-    if enable:
-      pin_to_one_core()
-    yield
-  finally:
-    if enable and old is not None:
-      os.sched_setaffinity(0, old)
-
-
 def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True):
-  with pinned(pin and workers <= 1):
-    stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
+  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
   print(format_speed(stats))
 
 
@@ -188,8 +161,7 @@ def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
                                         name=f"synthetic-{seed:02d}")
   print(f"generated {seq_dir} in {time.perf_counter() - t0:.1f} s")
   results = out / "results"
-  with pinned():
-    stats = track_many([seq_dir], results, config_name, overrides, progress=False)
+  stats = track_many([seq_dir], results, config_name, overrides, progress=False, pin=True)
   print(format_speed(stats))
   eval_command([seq_dir], results, out / "metrics.json")
   rows = mc.read_results(results / f"{seq_dir.name}.txt")

@@ -92,12 +92,26 @@ def test_console_script_and_demo(tmp_path):
   assert (tmp_path / "demo" / "metrics.json").is_file()
 
 
-def test_pinning_is_scoped():
+def test_pinning_is_scoped_and_covers_every_thread():
   import os
-  from mot_jax import runner
+  import threading
+  import jax.numpy as jnp
+  from mot_jax import cpu_affinity
   if not hasattr(os, "sched_getaffinity"):
     pytest.skip("no CPU affinity on this platform")
-  before = os.sched_getaffinity(0)
-  with runner.pinned():
-    assert len(os.sched_getaffinity(0)) == 1
-  assert os.sched_getaffinity(0) == before
+  jnp.zeros(3).block_until_ready()  # the runtime's threads exist before the block
+  stop = threading.Event()
+  t = threading.Thread(target=stop.wait)
+  t.start()
+  tids = [int(x) for x in os.listdir("/proc/self/task")]
+  before = {tid: os.sched_getaffinity(tid) for tid in tids}
+  try:
+    with cpu_affinity.single_core() as core:
+      assert core is not None
+      for tid in tids:
+        assert os.sched_getaffinity(tid) == {core}, tid
+    for tid in tids:
+      assert os.sched_getaffinity(tid) == before[tid]
+  finally:
+    stop.set()
+    t.join()
