@@ -32,7 +32,7 @@ demo: $(STAMP)
 	$(BIN)/mot-jax demo --out runs/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -rs
 
 bench: $(BENCH_STAMP)
 	$(BIN)/python experiments/bench.py --data-root $(DATA) $(ARGS)

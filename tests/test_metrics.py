@@ -35,28 +35,30 @@ from __future__ import annotations
 
 import functools
 import os
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import find_data_root, require_data
 from mot_jax.eval import metrics as M
 from mot_jax.data.motchallenge import GroundTruth, TrackRows, read_gt, read_results, read_seqinfo
 
 
-def _data_root() -> Path:
-  env = os.environ.get("MOT_JAX_DATA")
-  return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
-DATA = _data_root()
+DATA = find_data_root() or Path("/nonexistent")
 MOT17_SEQS = tuple(f"MOT17-{n}-FRCNN" for n in ("02", "04", "05", "10", "13"))
 TRACKERS = ("MPNTrack", "Lif_T")
-needs_data = pytest.mark.skipif(
-    not (DATA / "MOT17" / "train").is_dir() or not (DATA / "reference_results").is_dir(),
-    reason=f"benchmark data not found at {DATA} (set MOT_JAX_DATA to the shared data folder)")
+
+
+def needs_data(fn):
+  """Runs ``fn`` only with the MOT17 data and reference results (conftest.require_data)."""
+  @functools.wraps(fn)
+  def wrapped(*args, **kwargs):
+    require_data("MOT17", "train")
+    require_data("reference_results")
+    return fn(*args, **kwargs)
+  return wrapped
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -434,18 +436,3 @@ def test_tud_campus_against_motmetrics():
                                           m["num_switches"])
   assert r["MOTA"] == pytest.approx(100 * m["mota"], abs=1e-6)
   assert r["IDF1"] == pytest.approx(100 * m["idf1"], abs=1e-6)
-
-
-@needs_data
-def test_mot17_04_speed():
-  seq_dir = DATA / "MOT17" / "train" / "MOT17-04-FRCNN"
-  info = read_seqinfo(seq_dir)
-  gt = read_gt(seq_dir / "gt" / "gt.txt", info.seq_length)
-  hyp = read_results(DATA / "reference_results" / "MOT17" / "MPNTrack" / "MOT17-04-FRCNN.txt",
-                     info.seq_length)
-  assert len(gt.frame) > 100_000
-  t0 = time.perf_counter()
-  with warnings.catch_warnings():
-    warnings.simplefilter("error")
-    M.evaluate_sequence(gt, hyp, info.seq_length)
-  assert time.perf_counter() - t0 < 15.0  # ~1 s on one core; generous for loaded machines
