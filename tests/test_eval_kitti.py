@@ -374,3 +374,244 @@ def test_result_reader_columns_and_duplicates(tmp_path):
   with pytest.raises(DataFormatError, match=r"0000\.txt:3: expected each track id once per "
                      r"frame among the car rows, but id 1 of frame 0 is also on line 1"):
     K.evaluate_kitti_2d(root, ["0000"], res)
+
+
+# ----------------------------------------------------------------------------- 3D (AB3DMOT)
+
+def reference_iou3d_pairs(a, b):
+  """Test-only 3D IoU of box pairs, AB3DMOT's definition in float64 (shapely for the BEV part).
+
+  a, b: [P, 7] (x, y, z, h, w, l, ry), y at the box bottom. BEV footprint: length along the
+  box's x, width along its z, rotated by R_y(ry); height overlap of [y - h, y].
+  """
+  import shapely
+  a, b = np.asarray(a, np.float64).reshape(-1, 7), np.asarray(b, np.float64).reshape(-1, 7)
+
+  def footprint(x):
+    u = np.stack([x[:, 5], x[:, 5], -x[:, 5], -x[:, 5]], 1) / 2
+    v = np.stack([x[:, 4], -x[:, 4], -x[:, 4], x[:, 4]], 1) / 2
+    c, s = np.cos(x[:, 6:7]), np.sin(x[:, 6:7])
+    return shapely.polygons(np.stack([x[:, 0:1] + c * u + s * v, x[:, 2:3] - s * u + c * v], -1))
+
+  inter = shapely.area(shapely.intersection(footprint(a), footprint(b)))
+  height = np.maximum(0.0, np.minimum(a[:, 1], b[:, 1]) - np.maximum(a[:, 1] - a[:, 3],
+                                                                    b[:, 1] - b[:, 3]))
+  vol = inter * height
+  return vol / (a[:, 3] * a[:, 4] * a[:, 5] + b[:, 3] * b[:, 4] * b[:, 5] - vol)
+
+
+def _boxes3d_available() -> bool:
+  try:
+    import mot_jax.boxes3d  # noqa: F401
+  except ImportError:
+    return False
+  return True
+
+
+# The 3D IoU the evaluator runs on: this test file's reference always; mot_jax.boxes3d (the
+# evaluator's default) as soon as it exists.
+IOU_IMPLS = [pytest.param(reference_iou3d_pairs, id="reference-iou"),
+             pytest.param(None, id="boxes3d-iou", marks=pytest.mark.skipif(
+                 not _boxes3d_available(), reason="mot_jax.boxes3d not there yet"))]
+
+
+def test_reference_iou3d_on_simple_pairs():
+  box = np.array([0.0, 1.6, 20.0, 1.5, 1.6, 4.0, 0.0])
+  shifted = box + np.array([0.4, 0, 0, 0, 0, 0, 0])  # along the length (x when ry = 0)
+  lower = box + np.array([0, 0.75, 0, 0, 0, 0, 0])  # half the height below
+  turned = box + np.array([0, 0, 0, 0, 0, 0, np.pi / 2])
+  got = reference_iou3d_pairs(np.stack([box, box, box, box]),
+                              np.stack([box, shifted, lower, turned]))
+  np.testing.assert_allclose(got, [1.0, 3.6 / 4.4, 1 / 3, 1.6 * 1.6 / (2 * 6.4 - 2.56)],
+                             rtol=1e-12)
+  if _boxes3d_available():
+    from mot_jax.eval import kitti3d as K3
+    np.testing.assert_allclose(K3.iou3d_pairs(np.stack([box] * 4),
+                                              np.stack([box, shifted, lower, turned])),
+                               got, rtol=1e-9, atol=1e-12)
+
+
+def test_recall_thresholds_as_ab3dmot():
+  from mot_jax.eval import kitti3d as K3
+  # Fewer gt than sample points: every score is a threshold; the first (recall 0) is dropped.
+  thr, rec = K3.recall_thresholds([0.6, 0.9, 0.7, 0.9, 0.8, 0.7], num_gt=7)
+  assert thr == [0.9, 0.8, 0.7, 0.7, 0.6]
+  np.testing.assert_allclose(rec, [0.025, 0.05, 0.075, 0.1, 0.125])
+  # 200 matches of 410 gt (recall 0.488): target k/40 goes to the first score whose recall
+  # (i + 1) / 410 is at least as near to it as the next one's; the last score always takes the
+  # next target, here 20/40 = 0.5 although recall stays below 0.5. The indices are what
+  # AB3DMOT's getThresholds returns on this input (ties such as k = 2 at i = 19 / 20 fall as
+  # its float arithmetic has them).
+  scores = np.linspace(1, 0.01, 200)
+  thr, rec = K3.recall_thresholds(scores, num_gt=410)
+  np.testing.assert_allclose(rec, np.arange(1, 21) / 40)
+  want = [9, 20, 30, 40, 50, 60, 71, 81, 91, 101, 112, 122, 132, 143, 153, 163, 173, 184, 194,
+          199]
+  assert thr == scores[want].tolist()
+
+
+def test_trajectory_rules_as_ab3dmot():
+  from mot_jax.eval.kitti3d import _trajectory_stats as stats
+  f = [False] * 6
+  assert stats([1, 1, 2, 2, 2, 2], f) == (1, 1, "MT")  # switch: an id switch and a fragment
+  assert stats([1, 1, -1, 2, 2, 2], f) == (0, 1, "MT")  # a change across a miss: no switch
+  assert stats([1, -1, -1, -1, 2, 2], f) == (0, 1, "PT")  # 3 of 6 tracked
+  assert stats([1, -1, 1, 1, 1, 1], f) == (0, 1, "MT")  # a gap: fragment only
+  assert stats([-1] * 6, f) == (0, 0, "ML")
+  assert stats([1, 2], [True, True]) == (0, 0, None)  # ignored throughout: not counted
+  # An ignored entry resets the last id (no switch), but the last entry differs from the one
+  # before it: the script's end-of-trajectory fragment.
+  assert stats([1, 2, 3], [False, True, False]) == (0, 1, "MT")
+  assert stats([1, -1, -1, -1, -1], [True] + [False] * 4) == (0, 0, "PT")  # the first entry
+  # counts as tracked even when ignored: 1 / (5 - 1) = 0.25
+
+
+def _box3(x, z, y=1.6, dims=(1.5, 1.6, 4.0)):
+  return dict(loc=(x, y, z), dims=dims)
+
+
+CAR0, VAN1, CAR2, CAR8 = _box3(0, 20), _box3(5, 20), _box3(-5, 20), _box3(0, 30)
+PED3 = _box3(3, 10, dims=(1.7, 0.6, 0.8))
+PER4 = _box3(-3, 10, dims=(1.7, 0.6, 0.8))
+CYC5 = _box3(0, 40, dims=(1.7, 0.6, 1.8))
+R3 = (900, 100, 1100, 300)  # DontCare region
+HAND_3D_LABELS = (
+    [_label(f, 0, "Car", A, **CAR0) for f in range(4)]
+    + [_label(f, 1, "Van", B, **VAN1) for f in (0, 1)]
+    + [_label(0, 2, "Car", C, occ=3, **CAR2), _label(3, 8, "Car", A, **CAR8)]
+    + [_label(f, 3, "Pedestrian", D_, **PED3) for f in (0, 1)]
+    + [_label(0, 4, "Person", E_, **PER4)]
+    + [_label(f, 5, "Cyclist", F_, **CYC5) for f in (0, 1)]
+    + [_label(f, -1, "DontCare", R3) for f in range(4)])
+
+
+def _trk(frame, tid, typ, box2d, b3, score, dx=0.0):
+  x, y, z = b3["loc"]
+  return _row(frame, tid, typ, box2d, b3["dims"], (x + dx, y, z), 0.0, score)
+
+
+FAR = [_box3(-15, 40), _box3(15, 45), _box3(-10, 50), _box3(10, 55)]
+HAND_3D_RESULTS = [
+    _trk(0, 10, "Car", A, CAR0, 0.9), _trk(1, 10, "Car", A, CAR0, 0.9),  # TP, TP
+    _trk(2, 11, "Car", A, CAR0, 0.8, dx=0.4),  # TP at IoU 9/11, an id switch
+    _trk(0, 12, "Car", B, VAN1, 0.7), _trk(1, 12, "Car", B, VAN1, 0.7),  # on the Van: ignored
+    _trk(0, 13, "Car", C, CAR2, 0.6),  # on the occluded car: ignored
+    _trk(0, 14, "Car", (950, 150, 1050, 250), FAR[0], 0.95),  # in DontCare: no FP
+    _trk(1, 15, "Car", (100, 200, 150, 220), FAR[1], 0.95),  # 20 px high: no FP
+    _trk(2, 16, "Car", (100, 100, 200, 200), FAR[2], 0.95),  # FP
+    _trk(3, 17, "Van", (200, 100, 300, 200), FAR[3], 0.95),  # a Van box: no FP
+    _trk(3, 18, "Car", A, CAR8, 0.5),  # TP on car 8 ...
+    _trk(3, 19, "Van", A, CAR8, 0.95, dx=0.4),  # ... which this Van box matches when 18 is cut
+    _trk(0, 20, "Pedestrian", D_, PED3, 0.9), _trk(1, 20, "Pedestrian", D_, PED3, 0.9),
+    _trk(0, 21, "Pedestrian", E_, PER4, 0.9),  # on the sitting Person: AB3DMOT never loads it
+]
+
+
+@pytest.mark.parametrize("iou3d", IOU_IMPLS)
+def test_kitti_3d_hand_made_counts(tmp_path, iou3d):
+  """Hand-computed (the numbers follow AB3DMOT's rules in mot_jax/eval/kitti3d.py).
+
+  Car, no threshold: matches 10, 10, 11 (car 0), 12, 12 (Van: ignored TPs), 13 (occluded:
+  ignored TP), 18 (car 8); TP scores 0.9 0.9 0.8 0.7 0.7 0.6 0.5 of 8 gt (TP + FN) give the
+  thresholds 0.9 0.8 0.7 0.7 0.6 0.5 at recalls 1/40 .. 6/40. n_gt = 5 (car 0 four times, car
+  8). At 0.9 the kept Van box 19 matches car 8; 14 (DontCare), 15 (tiny), 17 (Van) are no FPs,
+  16 is: TP 3, FN 2, FP 1, MOTA 1 - 3/5 = 0.4. At 0.8 track 11 comes in (+1 TP, -1 FN, one
+  switch): MOTA 0.4. At 0.7 and 0.6 the ignored TPs change only MOTP. At 0.5 track 18 takes car
+  8 and box 19, matched in an earlier pass, stays "valid" (the script's sticky flag): an FP, so
+  MOTA 1 - 4/5 = 0.2. sMOTA is 1 at all six; sAMOTA = 6/40, AMOTA = (5 * 0.4 + 0.2) / 40. The
+  best threshold is 0.9.
+  """
+  from mot_jax.eval import kitti3d as K3
+  root = _kitti_root(tmp_path, HAND_3D_LABELS)
+  res = tmp_path / "res"
+  res.mkdir()
+  (res / "0000.txt").write_text("\n".join(HAND_3D_RESULTS) + "\n")
+  out = K3.evaluate_kitti_3d(root, ["0000"], res, iou3d=iou3d)
+  car, ped, cyc = out["car"], out["pedestrian"], out["cyclist"]
+  q = 9 / 11  # IoU of the boxes shifted by 0.4 m along their 4 m length
+  assert car["thresholds"] == pytest.approx([0.9, 0.8, 0.7, 0.7, 0.6, 0.5])
+  np.testing.assert_allclose(car["curve_MOTA"], [40, 40, 40, 40, 40, 20], atol=1e-9)
+  np.testing.assert_allclose(car["curve_sMOTA"], [100] * 6, atol=1e-9)
+  motps = [(2 + q) / 3, (2 + 2 * q) / 4, (4 + 2 * q) / 6, (4 + 2 * q) / 6, (5 + 2 * q) / 7,
+           (6 + q) / 7]
+  np.testing.assert_allclose(car["curve_MOTP"], 100 * np.array(motps), atol=1e-9)
+  assert car["sAMOTA"] == pytest.approx(100 * 6 / 40)
+  assert car["AMOTA"] == pytest.approx(100 * 2.2 / 40)
+  assert car["AMOTP"] == pytest.approx(100 * sum(motps) / 40)
+  assert car["best_threshold"] == pytest.approx(0.9)
+  assert (car["TP"], car["FP"], car["FN"], car["IDsw"], car["Frag"]) == (3, 1, 2, 0, 0)
+  assert (car["ignored_TP"], car["ignored_FN"], car["num_gt"]) == (0, 3, 5)
+  assert (car["MT"], car["PT"], car["ML"]) == (1, 1, 0)
+  assert car["MOTA"] == pytest.approx(40.0) and car["MOTP"] == pytest.approx(100 * (2 + q) / 3)
+  # Pedestrian: the box on the sitting Person is an FP (AB3DMOT loads no "Person").
+  assert (ped["TP"], ped["FP"], ped["FN"], ped["MOTA"]) == (2, 1, 0, pytest.approx(50.0))
+  assert (ped["sAMOTA"], ped["AMOTA"]) == (pytest.approx(2.5), pytest.approx(1.25))
+  # Cyclist: gt but no tracker box.
+  assert (cyc["TP"], cyc["FN"], cyc["ML"], cyc["MOTA"], cyc["sAMOTA"]) == (0, 2, 1, 0.0, 0.0)
+  table = K3.format_kitti3d_table(out)
+  assert "| car | 15.00 | 5.50 |" in table
+
+
+@needs_kitti
+@pytest.mark.parametrize("iou3d", IOU_IMPLS)
+def test_kitti_3d_gt_as_tracker_is_perfect(tmp_path, iou3d):
+  from mot_jax.eval import kitti3d as K3
+  seqs = ("0012", "0013")
+  res = tmp_path / "res"
+  res.mkdir()
+  for seq in seqs:
+    lab = read_labels(K.label_path(KITTI, seq))
+    rows = [_row(lab.frame[r], lab.ids[r], lab.type[r], lab.box2d[r], lab.dims[r], lab.loc[r],
+                 lab.rot_y[r], 1.0) for r in range(len(lab.ids)) if lab.type[r] != "DontCare"]
+    (res / f"{seq}.txt").write_text("\n".join(rows) + "\n")
+  out = K3.evaluate_kitti_3d(KITTI, seqs, res, iou3d=iou3d)
+  for c, r in out.items():
+    assert r["TP"] > 100 and r["FP"] == 0 and r["FN"] == 0 and r["IDsw"] == 0, c
+    for k in ("sAMOTA", "AMOTA", "MOTA", "sMOTA"):
+      assert r[k] == pytest.approx(100.0), (c, k)
+    assert r["AMOTP"] == pytest.approx(100.0, abs=1e-4), c  # IoU of a box with itself
+    assert len(r["thresholds"]) == 40, c
+
+
+# AB3DMOT's own scripts/KITTI/evaluate.py (commit 61f3bd72, "3D 0.25", run with its classes
+# step by step as its evaluate() does) on the perturbed files of GOLDEN_SEQS that
+# perturbed_dir() writes. Full-precision values it computed (percentages here).
+AB3DMOT_GOLDEN = {
+    "car": dict(sAMOTA=68.49851361452338, AMOTA=33.15279021187705, AMOTP=76.3666083997795,
+                MOTA=73.58997314234557, MOTP=85.00510363426848, TP=3730, FP=427, FN=442,
+                IDsw=16, Frag=326, ignored_TP=821, ignored_FN=105, num_gt=3351),
+    "pedestrian": dict(sAMOTA=28.821436779093148, AMOTA=13.696473551637279,
+                       AMOTP=62.76663932783636, MOTA=32.7455919395466, MOTP=75.81672492938479,
+                       TP=980, FP=557, FN=241, IDsw=3, Frag=139, ignored_TP=30, ignored_FN=6,
+                       num_gt=1191),
+    "cyclist": dict(sAMOTA=60.33155482184564, AMOTA=29.496268656716417,
+                    AMOTP=58.986046268895095, MOTA=78.35820895522389, MOTP=78.65824923142384,
+                    TP=227, FP=8, FN=48, IDsw=2, Frag=35, ignored_TP=7, ignored_FN=3,
+                    num_gt=268),
+}
+
+
+@needs_kitti
+@pytest.mark.parametrize("iou3d", IOU_IMPLS)
+def test_kitti_3d_matches_ab3dmot_on_perturbed_gt(golden_results, iou3d):
+  from mot_jax.eval import kitti3d as K3
+  out = K3.evaluate_kitti_3d(KITTI, GOLDEN_SEQS, golden_results, iou3d=iou3d)
+  for c, want in AB3DMOT_GOLDEN.items():
+    for k, v in want.items():
+      if isinstance(v, int):
+        assert out[c][k] == v, (c, k, out[c][k], v)
+      else:
+        assert out[c][k] == pytest.approx(v, abs=1e-9), (c, k, out[c][k], v)
+
+
+def test_kitti_3d_input_errors(tmp_path):
+  from mot_jax.eval import kitti3d as K3
+  root = _kitti_root(tmp_path, HAND_3D_LABELS)
+  res = tmp_path / "res"
+  res.mkdir()
+  (res / "0000.txt").write_text(HAND_3D_RESULTS[0] + "\n"
+                                + _row(1, 10, "Car", A, dims=(-1, -1, -1)) + "\n")
+  with pytest.raises(DataFormatError, match=r"0000\.txt:2: expected positive 3D dimensions"):
+    K3.evaluate_kitti_3d(root, ["0000"], res, iou3d=reference_iou3d_pairs)
+  with pytest.raises(ValueError, match="classes"):
+    K3.evaluate_kitti_3d(root, ["0000"], res, classes=("truck",), iou3d=reference_iou3d_pairs)
