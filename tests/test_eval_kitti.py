@@ -12,26 +12,29 @@ agree to 0.1 on MOTA / HOTA and exactly on IDsw, FP, FN; every other count is ch
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import find_data_root, require_data
 from mot_jax.data.kitti import read_labels
 from mot_jax.errors import DataFormatError
 from mot_jax.eval import kitti as K
 
 
-def _data_root() -> Path:
-  env = os.environ.get("MOT_JAX_DATA")
-  return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
+KITTI = (find_data_root() or Path("/nonexistent")) / "KITTI"
 
 
-KITTI = _data_root() / "KITTI"
-needs_kitti = pytest.mark.skipif(
-    not (KITTI / "tracking" / "training" / "label_02").is_dir(),
-    reason=f"KITTI data not found at {KITTI} (set MOT_JAX_DATA to the shared data folder)")
+def needs_kitti(fn):
+  """Runs ``fn`` only with the KITTI tracking labels (conftest.require_data)."""
+  @functools.wraps(fn)
+  def wrapped(*args, **kwargs):
+    require_data("KITTI", "tracking", "training", "label_02")
+    return fn(*args, **kwargs)
+  return wrapped
+
+
 # Val sequences with Cars, Vans, Pedestrians, sitting Persons, Cyclists and DontCare regions.
 GOLDEN_SEQS = ("0001", "0006", "0012", "0013", "0014")
 
@@ -157,6 +160,7 @@ def perturbed_dir(tmp_root: str) -> Path:
 
 @pytest.fixture(scope="module")
 def golden_results(tmp_path_factory):
+  require_data("KITTI", "tracking", "training", "label_02")
   return perturbed_dir(str(tmp_path_factory.mktemp("kitti_golden")))
 
 
