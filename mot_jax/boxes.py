@@ -27,27 +27,38 @@ def xyxy_to_cxcywh(b, xp=np):
   return xp.concatenate([(b[..., :2] + b[..., 2:]) / 2, b[..., 2:] - b[..., :2]], axis=-1)
 
 
-def _intersection(a, b, xp):
-  """Pairwise intersection areas of cxcywh boxes a [T, 4] and b [D, 4] -> [T, D]."""
-  a = cxcywh_to_xyxy(a, xp)[:, None, :]
-  b = cxcywh_to_xyxy(b, xp)[None, :, :]
+def _intersection_elementwise(a, b, xp):
+  """Intersection areas of cxcywh boxes a [..., 4] and b [..., 4] (broadcast) -> [...]."""
+  a, b = cxcywh_to_xyxy(a, xp), cxcywh_to_xyxy(b, xp)
   iw = xp.clip(xp.minimum(a[..., 2], b[..., 2]) - xp.maximum(a[..., 0], b[..., 0]), 0, None)
   ih = xp.clip(xp.minimum(a[..., 3], b[..., 3]) - xp.maximum(a[..., 1], b[..., 1]), 0, None)
   return iw * ih
+
+
+def _intersection(a, b, xp):
+  """Pairwise intersection areas of cxcywh boxes a [T, 4] and b [D, 4] -> [T, D]."""
+  return _intersection_elementwise(a[:, None, :], b[None, :, :], xp)
 
 
 def area(b):
   return b[..., 2] * b[..., 3]
 
 
-def iou_matrix(a, b, xp=jnp):
-  """Intersection over union of cxcywh boxes a [T, 4] against b [D, 4] -> [T, D].
+def iou_elementwise(a, b, xp=np):
+  """IoU of cxcywh boxes a [..., 4] and b [..., 4], broadcast elementwise -> [...].
 
-  Degenerate (zero-area) pairs give 0 rather than NaN.
+  The one IoU of the code base (``iou_matrix`` is its pairwise broadcast); degenerate
+  (zero-area) pairs give 0 rather than NaN. The evaluators keep TrackEval's own corner
+  arithmetic (``eval/metrics.py``), so that matches at exactly 0.5 fall as TrackEval's do.
   """
-  inter = _intersection(a, b, xp)
-  union = area(a)[:, None] + area(b)[None, :] - inter
+  inter = _intersection_elementwise(a, b, xp)
+  union = area(a) + area(b) - inter
   return xp.where(union > 0, inter / xp.where(union > 0, union, 1), 0)
+
+
+def iou_matrix(a, b, xp=jnp):
+  """Intersection over union of cxcywh boxes a [T, 4] against b [D, 4] -> [T, D]."""
+  return iou_elementwise(a[:, None, :], b[None, :, :], xp)
 
 
 def iou_within_reach(a, b, reach, xp=jnp):

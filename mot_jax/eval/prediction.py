@@ -38,18 +38,15 @@ import numpy as np
 
 from mot_jax.motion import kalman, lstm
 from mot_jax.motion.base import MotionModel
+from mot_jax.boxes import iou_elementwise
 from mot_jax.data.tracklets import Tracklet
 
 HORIZON = 5
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-  """Elementwise IoU of cxcywh boxes a [..., 4] and b [..., 4]."""
-  lo = np.maximum(a[..., :2] - a[..., 2:] / 2, b[..., :2] - b[..., 2:] / 2)
-  hi = np.minimum(a[..., :2] + a[..., 2:] / 2, b[..., :2] + b[..., 2:] / 2)
-  inter = np.prod(np.clip(hi - lo, 0, None), axis=-1)
-  union = np.prod(a[..., 2:], -1) + np.prod(b[..., 2:], -1) - inter
-  return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
+  """Elementwise IoU of cxcywh boxes a [..., 4] and b [..., 4] (``boxes.iou_elementwise``)."""
+  return iou_elementwise(np.asarray(a), np.asarray(b), np)
 
 
 def average_precision(conf: np.ndarray, hit: np.ndarray) -> float:
