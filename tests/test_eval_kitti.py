@@ -619,3 +619,21 @@ def test_kitti_3d_input_errors(tmp_path):
     K3.evaluate_kitti_3d(root, ["0000"], res, iou3d=reference_iou3d_pairs)
   with pytest.raises(ValueError, match="classes"):
     K3.evaluate_kitti_3d(root, ["0000"], res, classes=("truck",), iou3d=reference_iou3d_pairs)
+
+
+@needs_kitti
+def test_kitti_2d_matches_trackeval_on_all_val_sequences(tmp_path):
+  from mot_jax.data.kitti import read_seqmap
+  seqs = read_seqmap(KITTI / "tracking" / "splits" / "val.seqmap")
+  out = tmp_path / "trackers" / "pert" / "data"
+  out.mkdir(parents=True)
+  for i, seq in enumerate(seqs):
+    labels = read_labels(K.label_path(KITTI, seq))
+    (out / f"{seq}.txt").write_text("\n".join(perturb(labels, seed=200 + i)) + "\n")
+  per_seq, comb = K.evaluate_kitti_2d(KITTI, seqs, out)
+  te_seq, te_comb = trackeval_kitti_2d(KITTI, seqs, out, K.CLASSES, tmp_path)
+  for c in K.CLASSES:
+    for seq in seqs:
+      assert_matches_trackeval(per_seq[c][seq], te_seq[c][seq], f"{c}/{seq}")
+    assert_matches_trackeval(comb[c], te_comb[c], f"{c}/combined")
+  assert comb["pedestrian"]["IDsw"] > 20 and comb["car"]["IDsw"] > 20
