@@ -200,3 +200,32 @@ def image_size(seq_root: str | os.PathLike, default=(1242.0, 375.0)) -> tuple[fl
     if img is not None:
       return float(img.shape[1]), float(img.shape[0])
   return default
+
+
+RESULT_COLUMNS = "frame id type truncated occluded alpha x1 y1 x2 y2 h w l x y z ry score"
+
+
+def format_results(frame, ids, types, box2d, dims=None, loc=None, rot_y=None,
+                   scores=None) -> str:
+  """KITTI tracking result rows (18 columns, frames from 0), sorted by frame then id.
+
+  Args:
+    frame: [N] int frames counted from 0; ids: [N] int track ids; types: [N] str KITTI types.
+    box2d: [N, 4] x1, y1, x2, y2 pixels (the image-plane box the 2D evaluation scores).
+    dims, loc, rot_y: [N, 3] h, w, l, [N, 3] x, y, z (bottom centre), [N] rotation_y of a 3D
+      box, or None for 2D-only results (KITTI's placeholders -1, -1000, -10 are written).
+    scores: [N] confidences (the 3D evaluation sweeps thresholds over them), default 1.
+  """
+  n = len(frame)
+  dims = np.full((n, 3), -1.0) if dims is None else np.asarray(dims, np.float64)
+  loc = np.full((n, 3), -1000.0) if loc is None else np.asarray(loc, np.float64)
+  rot_y = np.full(n, -10.0) if rot_y is None else np.asarray(rot_y, np.float64)
+  scores = np.ones(n) if scores is None else np.asarray(scores, np.float64)
+  order = np.lexsort((np.asarray(ids), np.asarray(frame)))
+  lines = []
+  for i in order:
+    b, d, p = box2d[i], dims[i], loc[i]
+    lines.append(f"{int(frame[i])} {int(ids[i])} {types[i]} -1 -1 -10 "
+                 f"{b[0]:.2f} {b[1]:.2f} {b[2]:.2f} {b[3]:.2f} {d[0]:.4f} {d[1]:.4f} {d[2]:.4f} "
+                 f"{p[0]:.4f} {p[1]:.4f} {p[2]:.4f} {rot_y[i]:.4f} {scores[i]:.6f}")
+  return "".join(line + "\n" for line in lines)

@@ -1,0 +1,143 @@
+"""Library side of ``mot-jax track --kitti-root`` (2D, RRC detections) and ``mot-jax track3d``
+(3D, PointRCNN detections): KITTI sequences streamed through the same tracker loop.
+
+The KITTI layout is that of ``../shared/data/KITTI`` (see its README): labels and calibration in
+``tracking/training/{label_02,calib}``, detections in ``detections/{rrc,pointrcnn}/training/
+<Class>/NNNN.txt``, frames counted from 0. Results go to ``OUT_DIR/NNNN.txt`` in KITTI tracking
+result format, all classes in one file (:func:`mot_jax.data.kitti.format_results`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mot_jax.data import kitti
+from mot_jax.data.motchallenge import write_atomic
+from mot_jax.errors import DataFormatError
+
+CLASSES_2D = ("Car", "Pedestrian")  # RRC detects these two
+CLASSES_3D = ("Car", "Pedestrian", "Cyclist")  # PointRCNN's classes
+
+
+@dataclasses.dataclass(frozen=True)
+class KittiSequence:
+  name: str  # "0001"
+  num_frames: int
+  image_size: tuple[float, float]  # (W, H)
+  P2: np.ndarray  # [3, 4] left colour camera projection
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackStats:
+  name: str
+  frames: int
+  seconds: float  # tracker-only time
+
+
+def load_sequence(root: str | os.PathLike, seq: str) -> KittiSequence:
+  """Length (seqmap, else labels), image size and camera of one KITTI training sequence."""
+  from mot_jax.eval.kitti import sequence_length
+  root = Path(root)
+  seq = str(seq).zfill(4)
+  calib = root / "tracking" / "training" / "calib" / f"{seq}.txt"
+  if not calib.is_file():
+    raise DataFormatError(calib, None, f"a KITTI calib file for sequence {seq} (is --kitti-root "
+                          f"{root} a KITTI folder with tracking/training/calib?)")
+  size = kitti.image_size(root / "tracking" / "training" / "image_02" / seq)
+  return KittiSequence(name=seq, num_frames=sequence_length(root, seq), image_size=size,
+                       P2=kitti.read_calib(calib).P[2])
+
+
+def _detection_file(root, detector, cls, seq) -> Path:
+  path = Path(root) / "detections" / detector / "training" / cls / f"{seq}.txt"
+  if not path.is_file():
+    raise DataFormatError(path, None, f"{detector} detections of class {cls} for sequence {seq}")
+  return path
+
+
+def _frames(frame, per_class, num_frames):
+  """Yields, for frames 0..num_frames-1, (boxes, scores, classes) of that frame."""
+  bounds = np.searchsorted(frame, np.arange(num_frames + 1))
+  boxes, scores, classes = per_class
+  for k in range(num_frames):
+    lo, hi = bounds[k], bounds[k + 1]
+    yield boxes[lo:hi], scores[lo:hi], classes[lo:hi], None
+
+
+def rrc_frames(root, seq: KittiSequence, classes=CLASSES_2D):
+  """RRC 2D detections streamed per frame: boxes (x, y, w, h), scores, class index."""
+  parts = []
+  for c, name in enumerate(classes):
+    d = kitti.read_rrc(_detection_file(root, "rrc", name, seq.name), seq.num_frames)
+    xywh = np.column_stack([d.box2d[:, :2], d.box2d[:, 2:] - d.box2d[:, :2]])
+    parts.append((d.frame, xywh, d.score, np.full(len(d.frame), c)))
+  return _merge(parts, seq.num_frames)
+
+
+def pointrcnn_frames(root, seq: KittiSequence, classes=CLASSES_3D):
+  """PointRCNN 3D detections streamed per frame: boxes (x, y, z, h, w, l, ry) in camera
+  coordinates, scores (the detector's logit through a sigmoid, so thresholds live in [0, 1];
+  the 3D evaluation sweeps them and is unaffected by a monotone map), class index."""
+  parts = []
+  for c, name in enumerate(classes):
+    d = kitti.read_pointrcnn(_detection_file(root, "pointrcnn", name, seq.name), seq.num_frames)
+    box7 = np.column_stack([d.loc, d.dims, d.rot_y])
+    parts.append((d.frame, box7, 1.0 / (1.0 + np.exp(-d.score)), np.full(len(d.frame), c)))
+  return _merge(parts, seq.num_frames)
+
+
+def _merge(parts, num_frames):
+  frame = np.concatenate([p[0] for p in parts])
+  order = np.argsort(frame, kind="stable")
+  cat = [np.concatenate([p[i] for p in parts])[order] for i in (1, 2, 3)]
+  return _frames(frame[order], cat, num_frames)
+
+
+def _clip_to_image(box2d, size):
+  w, h = size
+  out = np.asarray(box2d, np.float64).copy()
+  out[:, [0, 2]] = np.clip(out[:, [0, 2]], 0, w - 1)
+  out[:, [1, 3]] = np.clip(out[:, [1, 3]], 0, h - 1)
+  return out
+
+
+def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
+                   classes=None) -> TrackStats:
+  """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt."""
+  seq = load_sequence(root, seq_name)
+  classes = classes or (CLASSES_3D if three_d else CLASSES_2D)
+  frames = (pointrcnn_frames if three_d else rrc_frames)(root, seq, classes)
+  tracker.warmup(image_size=seq.image_size)
+  t0 = time.perf_counter()
+  res = tracker.run(frames, image_size=seq.image_size)
+  seconds = time.perf_counter() - t0
+  types = np.array(classes)[res.classes] if len(res.classes) else np.zeros(0, str)
+  if three_d:
+    from mot_jax.boxes3d import project_to_image
+    box2d = _clip_to_image(project_to_image(res.boxes, seq.P2), seq.image_size)
+    text = kitti.format_results(res.frame - 1, res.ids, types, box2d, dims=res.boxes[:, 3:6],
+                                loc=res.boxes[:, :3], rot_y=res.boxes[:, 6], scores=res.scores)
+  else:
+    xyxy = np.column_stack([res.boxes[:, :2], res.boxes[:, :2] + res.boxes[:, 2:]])
+    text = kitti.format_results(res.frame - 1, res.ids, types, xyxy, scores=res.scores)
+  write_atomic(Path(out_dir) / f"{seq.name}.txt", text)
+  return TrackStats(seq.name, seq.num_frames, seconds)
+
+
+def parse_seqs(root, seqs: str | list[str]) -> list[str]:
+  """``"0001,0006"``, a list, or a seqmap name (``val``, ``train``) -> sequence names."""
+  if isinstance(seqs, str):
+    if seqs in ("val", "train"):
+      return kitti.read_seqmap(Path(root) / "tracking" / "splits" / f"{seqs}.seqmap")
+    seqs = [s for s in seqs.split(",") if s.strip()]
+  return [str(s).strip().zfill(4) for s in seqs]
+
+
+def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list[TrackStats]:
+  Path(out_dir).mkdir(parents=True, exist_ok=True)
+  return [track_sequence(tracker, root, s, out_dir, three_d) for s in parse_seqs(root, seqs)]
