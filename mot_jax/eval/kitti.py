@@ -259,9 +259,11 @@ def box_ioa_xyxy(a: np.ndarray, regions: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- evaluation
 
-def _frame_slices(frame: np.ndarray, num_frames: int) -> tuple[np.ndarray, np.ndarray]:
-  """Row indices in stable frame order and the [num_frames + 1] bounds of frames 0..n-1."""
+def _by_frame(frame: np.ndarray, mask: np.ndarray, num_frames: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+  """Rows where ``mask`` in stable frame order, and the [num_frames + 1] bounds of each frame."""
   order = np.argsort(frame, kind="stable")
+  order = order[mask[order]]
   return order, np.searchsorted(frame[order], np.arange(num_frames + 1))
 
 
@@ -287,14 +289,9 @@ def preprocess_2d(gt: KittiLabels, res: KittiResults, num_frames: int, cls: str)
   h_part = (res.type == cls) & (res.ids >= 0)
   check_unique_ids(res, h_part, cls)
 
-  g_order, g_bounds = _frame_slices(gt.frame, num_frames)
-  dc_order = g_order[g_dc[g_order]]
-  dc_bounds = np.searchsorted(gt.frame[dc_order], np.arange(num_frames + 1))
-  g_order = g_order[g_part[g_order]]
-  g_bounds = np.searchsorted(gt.frame[g_order], np.arange(num_frames + 1))
-  h_order = np.argsort(res.frame, kind="stable")
-  h_order = h_order[h_part[h_order]]
-  h_bounds = np.searchsorted(res.frame[h_order], np.arange(num_frames + 1))
+  g_order, g_bounds = _by_frame(gt.frame, g_part, num_frames)
+  dc_order, dc_bounds = _by_frame(gt.frame, g_dc, num_frames)
+  h_order, h_bounds = _by_frame(res.frame, h_part, num_frames)
 
   frames = []
   for t in range(num_frames):
