@@ -1,0 +1,74 @@
+"""Crop-and-resize of all detection boxes of a frame (host side, OpenCV), the Siamese input.
+
+Each box becomes one ``S x S`` crop: the box's pixel window (rounded to whole pixels; the part
+outside the image padded) resized with ``cv2.INTER_AREA`` (area averaging when shrinking, so a
+200-pixel person does not alias; bilinear-like when enlarging). The aspect ratio is not kept:
+every box fills its square crop, as the network was trained. One OpenCV call per box, never a
+Python loop over pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+PAD_MODES = ("edge", "constant")
+
+
+def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int, *,
+                    pad: str = "edge", margin: float = 0.0, fill: int = 0) -> np.ndarray:
+  """All boxes of one frame as square crops, in one pass.
+
+  Args:
+    image: [H, W, 3] uint8 (BGR, as OpenCV reads frames).
+    boxes_xywh: [n, 4] top-left x, y, width, height in pixels (floats; n may be 0).
+    size: S, the side of the output crops.
+    pad: how the part of a box outside the image is filled: "edge" (the nearest image row or
+      column repeated) or "constant" (``fill``). A box wholly outside the image is ``fill``
+      either way.
+    margin: grow each box by this fraction of its width (height) on the left and right (top and
+      bottom) before cropping (0 = the box itself; training stores crops with a margin so that
+      it can jitter them).
+    fill: the constant pad value (0..255).
+
+  Returns:
+    [n, S, S, 3] uint8.
+  """
+  image = np.asarray(image)
+  if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+    raise ValueError(f"crop_and_resize: expected an [H, W, 3] uint8 image, got "
+                     f"{image.shape} {image.dtype}")
+  boxes = np.asarray(boxes_xywh, np.float64).reshape(-1, 4)
+  if not np.all(np.isfinite(boxes)):
+    raise ValueError("crop_and_resize: boxes must be finite")
+  if not isinstance(size, (int, np.integer)) or size < 1:
+    raise ValueError(f"crop_and_resize: size must be an int >= 1, got {size!r}")
+  if pad not in PAD_MODES:
+    raise ValueError(f"crop_and_resize: pad must be one of {PAD_MODES}, got {pad!r}")
+  if margin < 0:
+    raise ValueError(f"crop_and_resize: margin must be >= 0, got {margin}")
+  out = np.full((len(boxes), size, size, 3), fill, np.uint8)
+  if not len(boxes):
+    return out
+  H, W = image.shape[:2]
+  w = np.maximum(boxes[:, 2], 0.0)
+  h = np.maximum(boxes[:, 3], 0.0)
+  x0 = np.rint(boxes[:, 0] - margin * w).astype(np.int64)
+  y0 = np.rint(boxes[:, 1] - margin * h).astype(np.int64)
+  x1 = np.maximum(np.rint(boxes[:, 0] + (1 + margin) * w).astype(np.int64), x0 + 1)
+  y1 = np.maximum(np.rint(boxes[:, 1] + (1 + margin) * h).astype(np.int64), y0 + 1)
+  border = cv2.BORDER_REPLICATE if pad == "edge" else cv2.BORDER_CONSTANT
+  value = (int(fill),) * 3
+  for i in range(len(boxes)):
+    cx0, cy0 = max(x0[i], 0), max(y0[i], 0)
+    cx1, cy1 = min(x1[i], W), min(y1[i], H)
+    if cx1 <= cx0 or cy1 <= cy0:
+      continue  # wholly outside: stays `fill`
+    window = image[cy0:cy1, cx0:cx1]
+    top, bottom = cy0 - y0[i], y1[i] - cy1
+    left, right = cx0 - x0[i], x1[i] - cx1
+    if top or bottom or left or right:
+      window = cv2.copyMakeBorder(window, int(top), int(bottom), int(left), int(right), border,
+                                  value=value)
+    out[i] = cv2.resize(window, (size, size), interpolation=cv2.INTER_AREA)
+  return out
