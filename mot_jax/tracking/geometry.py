@@ -61,3 +61,24 @@ def box2d(class_aware: bool = False) -> Geometry:
                   to_user=lambda b: bx.cxcywh_to_xywh(np.asarray(b, np.float64)),
                   overlap=bx.iou_matrix, occlusion=bx.occluded_fraction,
                   class_aware=class_aware)
+
+
+OVERLAPS_3D = ("iou3d", "bev_iou")
+
+
+def box3d(overlap: str = "iou3d", class_aware: bool = True) -> Geometry:
+  """KITTI 3D boxes (x, y, z, h, w, l, ry) in camera coordinates (users and tracker alike);
+  gating by 3D IoU or BEV IoU, both from the one rotated-rectangle intersection of
+  :mod:`mot_jax.boxes3d` (Sutherland-Hodgman, the paper's eq. 9 overlap)."""
+  from mot_jax import boxes3d
+  if overlap not in OVERLAPS_3D:
+    raise ValueError(f"tracker.overlap must be one of {OVERLAPS_3D} for 3D boxes, got "
+                     f"{overlap!r}")
+  fn = boxes3d.iou3d_matrix if overlap == "iou3d" else boxes3d.bev_iou_matrix
+  return Geometry(name="box3d", box_fields=("x", "y", "z", "h", "w", "l", "ry"),
+                  user_fields=("x", "y", "z", "h", "w", "l", "ry"),
+                  # far behind the camera: an empty slot overlaps nothing
+                  dummy_box=(0.0, 0.0, -1000.0, 1.5, 1.6, 3.9, 0.0),
+                  to_internal=lambda b: np.asarray(b, np.float32),
+                  to_user=lambda b: np.asarray(b, np.float64),
+                  overlap=fn, occlusion=None, class_aware=class_aware)

@@ -1,0 +1,22 @@
+"""The 3D tracker with a constant-velocity 3D Kalman filter (the AB3DMOT-style baseline):
+KITTI camera-coordinate boxes, 3D IoU gating and Hungarian matching per class.
+
+Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/k3d
+--config kalman3d`` then ``mot-jax eval3d --kitti-root ../shared/data/KITTI --seqs val
+--results runs/k3d``. Results: README.md, "3D tracking on KITTI".
+"""
+
+import dataclasses
+
+from mot_jax.config import Config
+from mot_jax.tracking.tracker import TrackerConfig
+
+# AB3DMOT (v1) settings: a pair is admissible at any 3D IoU above 0.01, confirmed after 3 hits,
+# deleted after 2 missed frames; every detection is used (the evaluation sweeps the scores).
+TRACKER_3D = dataclasses.replace(TrackerConfig(), iou_gate=0.99, n_init=3, max_age=2,
+                                 det_score_threshold=0.0, class_aware=True, cascade=False)
+
+
+def get_config() -> Config:
+  return Config(name="kalman3d", motion="kalman3d", geometry="box3d", overlap3d="iou3d",
+                tracker=TRACKER_3D)

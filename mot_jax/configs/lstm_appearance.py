@@ -1,0 +1,19 @@
+"""The paper's full 2D tracker: the anchor LSTM motion model (Sec. III-A) with the Siamese
+appearance cost (eq. 4), IoU-gated Hungarian association (eq. 5) with Deep SORT's cascade, and
+the occlusion-aware template update (eq. 6). Default weights committed in mot_jax/weights/
+(lstm_2d.*, siamese.*). Needs frames (img1/ or a video).
+
+Run: ``mot-jax track ../shared/data/MOT15/train/PETS09-S2L1 --out runs/la --config
+lstm_appearance``. Results: README.md, "Appearance".
+"""
+
+import dataclasses
+
+from mot_jax.config import AppearanceConfig, Config
+from mot_jax.configs import lstm
+
+
+def get_config() -> Config:
+  base = lstm.get_config()
+  return dataclasses.replace(base, name="lstm_appearance",
+                             appearance=AppearanceConfig(enabled=True))
