@@ -1,11 +1,16 @@
-"""`mot-jax`: track MOTChallenge sequences, evaluate results, run the synthetic demo.
+"""`mot-jax`: track MOTChallenge sequences, evaluate and draw results, run the synthetic demo.
 
   mot-jax track SEQ_DIR [SEQ_DIR ...] --out OUT_DIR [--config NAME_OR_FILE] [--set k=v ...]
-                [--workers N]
-  mot-jax eval --gt SEQ_DIR [SEQ_DIR ...] --results OUT_DIR [--json FILE]
+                [--workers N] [--no-pin] [--no-progress]
+  mot-jax eval --gt SEQ_DIR [SEQ_DIR ...] --results OUT_DIR [--json FILE] [--allow-missing]
+  mot-jax render SEQ_DIR --results OUT_DIR_OR_FILE --out FILE.mp4|FILE.jpg [--max-frames N]
   mot-jax demo [--out DIR] [--seed N]
+  mot-jax config show [NAME_OR_FILE] [--set k=v ...]
+  mot-jax --version
 
-The entry points stay thin: they parse arguments and call `mot_jax.runner`.
+Every subcommand takes ``--debug``. A failure prints one line ``mot-jax CMD: error: ...`` and
+exits with code 2 (``--debug`` adds the traceback); see :func:`mot_jax.errors.run_reported`.
+The entry points stay thin: one function per subcommand that calls :mod:`mot_jax.runner`.
 """
 
 from __future__ import annotations
@@ -13,52 +18,102 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mot_jax.errors import DataFormatError
+from mot_jax import __version__
+from mot_jax.errors import run_reported
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+  p.add_argument("--config", default="kalman", metavar="NAME_OR_FILE",
+                 help="kalman (default), lstm, lstm_appearance, or a .py/.json file")
+  p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                 help="override a config field, e.g. --set tracker.max_age=50 (repeatable; "
+                      "`mot-jax config show` lists the keys)")
 
 
 def _parser() -> argparse.ArgumentParser:
   p = argparse.ArgumentParser(prog="mot-jax", description=__doc__.split("\n\n")[0])
+  p.add_argument("--version", action="version", version=f"mot-jax {__version__}")
+  common = argparse.ArgumentParser(add_help=False)
+  common.add_argument("--debug", action="store_true",
+                      help="on an error, also print the Python traceback")
   sub = p.add_subparsers(dest="command", required=True)
 
-  t = sub.add_parser("track", help="track MOTChallenge sequence folders")
+  t = sub.add_parser("track", parents=[common], help="track MOTChallenge sequence folders")
   t.add_argument("seqs", nargs="+", metavar="SEQ_DIR")
   t.add_argument("--out", required=True, metavar="OUT_DIR")
-  t.add_argument("--config", default="kalman", metavar="NAME_OR_FILE",
-                 help="kalman (default), lstm, lstm_appearance, or a .py/.json file")
-  t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                 help="override a config field, e.g. --set tracker.max_age=50")
-  t.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+  _add_config_args(t)
+  t.add_argument("--workers", type=int, default=1, help="parallel worker processes (>= 1)")
   t.add_argument("--no-pin", action="store_true",
                  help="do not pin each tracking process to one CPU core (see README, Speed)")
+  t.add_argument("--no-progress", action="store_true", help="no progress bars")
+  t.set_defaults(run=_track)
 
-  e = sub.add_parser("eval", help="score result files against ground truth")
+  e = sub.add_parser("eval", parents=[common], help="score result files against ground truth")
   e.add_argument("--gt", nargs="+", required=True, metavar="SEQ_DIR")
   e.add_argument("--results", required=True, metavar="OUT_DIR")
   e.add_argument("--json", metavar="FILE", help="also write all metrics as JSON")
+  e.add_argument("--allow-missing", action="store_true",
+                 help="score a sequence without a result file as empty (default: an error)")
+  e.set_defaults(run=_eval)
 
-  d = sub.add_parser("demo", help="generate a synthetic scene, track, evaluate, render")
+  r = sub.add_parser("render", parents=[common],
+                     help="draw a result file's tracks: H.264 .mp4 video or .jpg contact sheet")
+  r.add_argument("seq", metavar="SEQ_DIR")
+  r.add_argument("--results", required=True, metavar="OUT_DIR_OR_FILE",
+                 help="the folder `track` wrote (its <sequence>.txt is used) or a result file")
+  r.add_argument("--out", required=True, metavar="FILE",
+                 help=".mp4 (H.264, plays in browsers) or .jpg/.png (contact sheet)")
+  r.add_argument("--max-frames", type=int, default=None, metavar="N",
+                 help="draw only the first N frames")
+  r.add_argument("--no-progress", action="store_true", help="no progress bar")
+  r.set_defaults(run=_render)
+
+  d = sub.add_parser("demo", parents=[common],
+                     help="generate a synthetic scene, track, evaluate, render")
   d.add_argument("--out", default="runs/demo", metavar="DIR")
   d.add_argument("--seed", type=int, default=0)
-  d.add_argument("--config", default="kalman", metavar="NAME_OR_FILE")
-  d.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+  _add_config_args(d)
+  d.set_defaults(run=_demo)
+
+  c = sub.add_parser("config", parents=[common], help="show a tracker config's keys and values")
+  c.add_argument("action", choices=["show"])
+  c.add_argument("name", nargs="?", default="kalman", metavar="NAME_OR_FILE",
+                 help="kalman (default), lstm, or a .py/.json file")
+  c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+  c.set_defaults(run=_config)
   return p
+
+
+def _track(args) -> None:
+  from mot_jax import runner
+  runner.track_command(args.seqs, args.out, args.config, args.set, args.workers,
+                       pin=not args.no_pin, progress=not args.no_progress)
+
+
+def _eval(args) -> None:
+  from mot_jax import runner
+  runner.eval_command(args.gt, args.results, args.json, allow_missing=args.allow_missing)
+
+
+def _render(args) -> None:
+  from mot_jax import runner
+  runner.render_command(args.seq, args.results, args.out, max_frames=args.max_frames,
+                        progress=not args.no_progress)
+
+
+def _demo(args) -> None:
+  from mot_jax import runner
+  runner.demo_command(args.out, args.seed, args.config, args.set)
+
+
+def _config(args) -> None:
+  from mot_jax.config import config_lines, load_config
+  print("\n".join(config_lines(load_config(args.name, args.set))))
 
 
 def main(argv: list[str] | None = None) -> int:
   args = _parser().parse_args(argv)
-  from mot_jax import runner
-  try:
-    if args.command == "track":
-      runner.track_command(args.seqs, args.out, args.config, args.set, args.workers,
-                           pin=not args.no_pin)
-    elif args.command == "eval":
-      runner.eval_command(args.gt, args.results, args.json)
-    else:
-      runner.demo_command(args.out, args.seed, args.config, args.set)
-  except (DataFormatError, ValueError, FileNotFoundError) as e:
-    print(f"mot-jax {args.command}: error: {e}", file=sys.stderr)
-    return 2
-  return 0
+  return run_reported(f"mot-jax {args.command}", lambda: args.run(args), debug=args.debug)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,8 @@ import importlib.util
 import json
 from pathlib import Path
 
-from mot_jax.config_utils import apply_overrides
+from mot_jax.config_utils import apply_overrides, config_keys, exec_config_module
+from mot_jax.errors import DataFormatError
 from mot_jax.motion.kalman import KalmanConfig
 from mot_jax.tracking.geometry import box2d
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
@@ -46,7 +47,13 @@ def _flatten(d: dict, prefix: str = "") -> list[str]:
 
 
 def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Config:
-  """Returns a named or file config with ``key=value`` overrides applied."""
+  """Returns a named or file config with ``key=value`` overrides applied.
+
+  Raises:
+    ValueError: (config_utils.ConfigError, errors.DataFormatError) an unknown name or key, a
+      value of the wrong type or out of its range (the message names the key and the range),
+      a malformed config file, or settings that contradict each other (:func:`check_config`).
+  """
   path = Path(name_or_file)
   if name_or_file in NAMED_CONFIGS:
     if importlib.util.find_spec(f"mot_jax.configs.{name_or_file}") is None:
@@ -55,22 +62,73 @@ def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Conf
     module = importlib.import_module(f"mot_jax.configs.{name_or_file}")
     cfg = module.get_config()
   elif path.suffix == ".py" and path.is_file():
-    spec = importlib.util.spec_from_file_location(f"_mot_jax_config_{path.stem}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = exec_config_module(path)
     if not hasattr(module, "get_config"):
       raise ValueError(f"{path}: a config file must define get_config()")
     cfg = module.get_config()
+    if not isinstance(cfg, Config):
+      raise ValueError(f"{path}: get_config() must return a mot_jax.config.Config, got "
+                       f"{type(cfg).__name__} (a dict of overrides belongs in a .json file)")
   elif path.suffix == ".json" and path.is_file():
     try:
       data = json.loads(path.read_text())
     except json.JSONDecodeError as e:
-      raise ValueError(f"{path}:{e.lineno}: expected JSON ({e.msg})") from None
+      raise DataFormatError(path, e.lineno, f"expected JSON ({e.msg})") from None
+    except UnicodeDecodeError:
+      raise DataFormatError(path, None, "expected a UTF-8 JSON file") from None
+    if not isinstance(data, dict):
+      raise DataFormatError(path, None, "expected a JSON object of nested overrides, e.g. "
+                            f'{{"tracker": {{"max_age": 50}}}}, got a {type(data).__name__}')
     cfg = apply_overrides(Config(), _flatten(data))
   else:
     raise ValueError(f"--config {name_or_file!r}: expected one of {NAMED_CONFIGS} or an "
                      f"existing .py/.json file")
-  return apply_overrides(cfg, list(overrides))
+  cfg = apply_overrides(cfg, list(overrides))
+  check_config(cfg)
+  return cfg
+
+
+def check_config(cfg: Config) -> None:
+  """Checks settings that depend on each other (each field checks its own range).
+
+  Run after all overrides, so that their order does not matter.
+  """
+  # The Kalman noise levels are declared in motion/kalman.py without range checks: the
+  # measurement noise (std_weight_position, std_aspect_measurement) must be > 0, or the
+  # innovation covariance is singular and every box becomes NaN; the others must be >= 0.
+  for f in dataclasses.fields(cfg.kalman):
+    value = getattr(cfg.kalman, f.name)
+    positive = f.name in ("std_weight_position", "std_aspect_measurement")
+    if not (value > 0 if positive else value >= 0):
+      raise ValueError(f"kalman.{f.name} must be {'> 0' if positive else '>= 0'} (a noise "
+                       f"standard deviation), got {value!r}")
+  if cfg.lstm_weights:
+    if cfg.motion != "lstm":
+      raise ValueError(f"lstm_weights is set ({cfg.lstm_weights!r}) but motion is "
+                       f"{cfg.motion!r}: it would be ignored (set motion=lstm or drop it)")
+    base = Path(cfg.lstm_weights).with_suffix("")
+    missing = [str(p) for p in (base.with_suffix(".msgpack"), base.with_suffix(".json"))
+               if not p.is_file()]
+    if missing:
+      raise ValueError(f"lstm_weights={cfg.lstm_weights!r}: expected the weights files "
+                       f"PATH.msgpack and PATH.json, missing {', '.join(missing)}")
+
+
+def describe(cfg: Config) -> str:
+  """A short label for progress bars and logs: the config's name, and its motion model where
+  an override changed it (``kalman, motion=lstm``)."""
+  return cfg.name if cfg.motion == cfg.name else f"{cfg.name}, motion={cfg.motion}"
+
+
+def config_lines(cfg: Config) -> list[str]:
+  """Every key of a config with its value, as ``--set`` takes them (``tracker.max_age=30``)."""
+  lines = []
+  for key in config_keys(cfg):
+    value = cfg
+    for part in key.split("."):
+      value = getattr(value, part)
+    lines.append(f"{key}={value!r}")
+  return lines
 
 
 def build_motion_model(cfg: Config):

@@ -2,8 +2,8 @@
 
 ``apply_overrides(cfg, ["loss.lambda_c=0.5", "model.anchors=[-0.1,0,0.1]"])`` returns a new
 config. Values are parsed with ``ast.literal_eval`` (a bare word is kept as a string) and must
-match the type of the field's current value: bool for bool, int for int (not bool), float for
-float (ints accepted), str for str, tuple for tuple (lists accepted, elements checked against
+match the type of the field's current value: bool for bool (True/False, or true/false as in
+JSON), int for int (not bool), float for float (ints accepted), str for str, tuple for tuple (lists accepted, elements checked against
 the current elements' type when there are any), anything for a field that is currently None.
 An unknown key fails with the list of valid keys.
 """
@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import difflib
 import importlib.util
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,9 @@ def _parse(text: str) -> Any:
     return text  # a bare word, e.g. reg_mask=true -> "true"
 
 
+_BOOL_WORDS = {"true": True, "false": False}
+
+
 def _coerce(key: str, current: Any, value: Any) -> Any:
   def fail(want):
     raise ConfigError(f"{key}: expected {want} (like the current value {current!r}), got "
@@ -49,8 +54,10 @@ def _coerce(key: str, current: Any, value: Any) -> Any:
   if current is None:
     return value
   if isinstance(current, bool):
+    if isinstance(value, str) and value.lower() in _BOOL_WORDS:
+      return _BOOL_WORDS[value.lower()]  # --set tracker.cascade=false, as JSON writes it
     if not isinstance(value, bool):
-      fail("a bool (True/False)")
+      fail("a bool (true/false)")
     return value
   if isinstance(current, int):
     if isinstance(value, bool) or not isinstance(value, int):
@@ -84,8 +91,10 @@ def _coerce(key: str, current: Any, value: Any) -> Any:
 def _set(cfg: Any, path: list[str], value: Any, full_key: str, root: Any) -> Any:
   names = {f.name for f in dataclasses.fields(cfg)}
   if path[0] not in names:
-    raise ConfigError(f"unknown config key {full_key!r}; valid keys: "
-                      f"{', '.join(config_keys(root))}")
+    keys = config_keys(root)
+    close = difflib.get_close_matches(full_key, keys, n=1)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    raise ConfigError(f"unknown config key {full_key!r}; {hint}valid keys: {', '.join(keys)}")
   current = getattr(cfg, path[0])
   if len(path) > 1:
     if not dataclasses.is_dataclass(current):
@@ -100,7 +109,10 @@ def _set(cfg: Any, path: list[str], value: Any, full_key: str, root: Any) -> Any
   except (TypeError, ValueError) as e:
     if isinstance(e, ConfigError):
       raise
-    raise ConfigError(f"{full_key}: {e}") from None
+    # The config's own range check names the key already ("tracker.max_age must be >= 0, got
+    # -1"); name it only when it does not.
+    text = str(e)
+    raise ConfigError(text if full_key in text else f"{full_key}: {text}") from None
 
 
 def apply_overrides(cfg: Any, overrides: Iterable[str]) -> Any:
@@ -165,10 +177,26 @@ def load_config_file(spec: str) -> Any:
   path, _, variant = spec.partition(":")
   file = Path(path)
   if not file.is_file():
-    raise ConfigError(f"config file {path!r} not found")
-  module_spec = importlib.util.spec_from_file_location(f"_config_{file.stem}", file)
-  module = importlib.util.module_from_spec(module_spec)
-  module_spec.loader.exec_module(module)
+    raise ConfigError(f"config file {path!r} not found" if not file.exists() else
+                      f"config file {path!r} is not a file")
+  module = exec_config_module(file)
   if not hasattr(module, "get_config"):
     raise ConfigError(f"{path} defines no get_config()")
-  return module.get_config(variant) if variant else module.get_config()
+  cfg = module.get_config(variant) if variant else module.get_config()
+  if not dataclasses.is_dataclass(cfg) or isinstance(cfg, type):
+    raise ConfigError(f"{path}: get_config() must return a config dataclass, got "
+                      f"{type(cfg).__name__}")
+  return cfg
+
+
+def exec_config_module(file: str | os.PathLike):
+  """Imports a ``.py`` config file as a module; a syntax error names the file and line."""
+  from mot_jax.errors import DataFormatError
+  file = Path(file)
+  module_spec = importlib.util.spec_from_file_location(f"_config_{file.stem}", file)
+  module = importlib.util.module_from_spec(module_spec)
+  try:
+    module_spec.loader.exec_module(module)
+  except SyntaxError as e:
+    raise DataFormatError(file, e.lineno, f"expected valid Python ({e.msg})") from None
+  return module

@@ -1,4 +1,13 @@
-"""Library side of the command line: batch tracking, evaluation and the demo."""
+"""Library side of the command line: batch tracking, evaluation, rendering and the demo.
+
+Each command checks everything it can before any work: the config (each field's range, see
+``TrackerConfig``), every sequence folder and det file (:func:`load_sequences`, which also
+rejects two folders of the same sequence name), and the output folder or file
+(:func:`check_output_folder`, :func:`check_output_file`). Tracking writes this run's results
+into a temporary folder beside OUT_DIR and moves them in only when every sequence is done, so
+OUT_DIR never mixes a failed run's results with an earlier run's; on failure the temporary
+folder is removed and the error says which earlier files remain (:class:`_Staging`).
+"""
 
 from __future__ import annotations
 
@@ -6,13 +15,20 @@ import concurrent.futures as cf
 import dataclasses
 import json
 import multiprocessing as mp
+import os
+import queue as queue_lib
+import shutil
+import tempfile
 import time
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from mot_jax import errors
 from mot_jax.cpu_affinity import single_core
 from mot_jax.data import motchallenge as mc
+from mot_jax.errors import RunError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,17 +38,52 @@ class TrackStats:
   seconds: float  # tracker-only time (no file reading or writing)
 
 
-def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True) -> TrackStats:
-  """Tracks one sequence folder and writes OUT_DIR/<name>.txt atomically."""
-  seq = mc.load_sequence(seq_dir)
+def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
+                   sequence: mc.Sequence | None = None,
+                   progress: Callable[[int], None] | None = None) -> TrackStats:
+  """Tracks one sequence folder and writes OUT_DIR/<name>.txt atomically.
+
+  Args:
+    tracker: a :class:`~mot_jax.tracking.tracker.Tracker`.
+    seq_dir: the MOTChallenge sequence folder.
+    out_dir: where ``<name>.txt`` goes.
+    warmup: compile first, so that the returned time is tracking only.
+    sequence: the folder already loaded (:func:`mc.load_sequence`), to skip reading it again.
+    progress: called with the number of frames tracked since its last call.
+
+  Raises:
+    RunError: the tracker produced a non-finite box (nothing is written).
+  """
+  seq = sequence if sequence is not None else mc.load_sequence(seq_dir)
   size = (seq.info.im_width, seq.info.im_height)
   if warmup:
     warm_up(tracker, seq)
+  frames = seq.iter_frames(images=tracker.needs_images)
+  if progress is not None:
+    frames = _counted(frames, progress)
   t0 = time.perf_counter()
-  res = tracker.run(seq.iter_frames(images=tracker.needs_images), size)
+  res = tracker.run(frames, size)
   seconds = time.perf_counter() - t0
+  bad = ~(np.isfinite(res.boxes).all(axis=1) & np.isfinite(res.scores))
+  if bad.any():
+    raise RunError(f"{seq.root}: the tracker produced {int(bad.sum())} non-finite boxes (first "
+                   f"in frame {int(res.frame[bad][0])}); {seq.name}.txt was not written. Check "
+                   f"the config's values (mot-jax config show NAME)")
   mc.write_results(Path(out_dir) / f"{seq.name}.txt", res.frame, res.ids, res.boxes, res.scores)
   return TrackStats(seq.name, seq.info.seq_length, seconds)
+
+
+def _counted(frames: Iterable, progress: Callable[[int], None], every: int = 16):
+  """Passes the frames through, calling ``progress(n)`` every ``every`` frames and at the end."""
+  n = 0
+  for f in frames:
+    yield f
+    n += 1
+    if n == every:
+      progress(n)
+      n = 0
+  if n:
+    progress(n)
 
 
 def warm_up(tracker, seq) -> None:
@@ -51,62 +102,292 @@ def warm_up(tracker, seq) -> None:
     d *= 2
 
 
-_WORKER_TRACKER = None
+# ----------------------------------------------------------------------------- checks
+
+def load_sequences(seq_dirs: Sequence[str | os.PathLike], *, need_det: bool = True,
+                   need_gt: bool = False,
+                   score_threshold: float | None = None) -> list[mc.Sequence]:
+  """Loads and checks every sequence folder before any work.
+
+  Args:
+    seq_dirs: MOTChallenge sequence folders.
+    need_det, need_gt: which files each folder must have (see :func:`mc.load_sequence`).
+    score_threshold: warn about a det.txt with no detection at or above it.
+
+  Raises:
+    DataFormatError: a folder or file is missing or malformed.
+    ValueError: no folders, or two folders of one sequence name (their results would
+      overwrite each other).
+  """
+  if not seq_dirs:
+    raise ValueError("no sequence folders given")
+  seqs, seen = [], {}
+  for d in seq_dirs:
+    seq = mc.load_sequence(d, need_det=need_det, need_gt=need_gt)
+    if seq.name in seen:
+      other = seen[seq.name]
+      same = Path(other).resolve() == Path(d).resolve()
+      raise ValueError(f"{d}: given twice" if same else
+                       f"{d} and {other} are both sequence {seq.name!r} (the name in their "
+                       f"seqinfo.ini): their results would overwrite each other")
+    seen[seq.name] = d
+    if seq.det is not None and score_threshold is not None:
+      if not len(seq.det.frame):
+        errors.warn(f"{seq.det.path}: no detections; {seq.name}.txt will be empty")
+      elif not np.any(seq.det.scores >= score_threshold):
+        errors.warn(f"{seq.det.path}: no detection scores >= tracker.det_score_threshold="
+                    f"{score_threshold:g} (max {seq.det.scores.max():g}); {seq.name}.txt will "
+                    f"be empty")
+    seqs.append(seq)
+  return seqs
 
 
-def _worker_init(config_name, overrides, counter, pin):
-  global _WORKER_TRACKER, _WORKER_CORE
+def _nearest_existing(path: Path) -> Path:
+  p = path
+  while not p.exists() and p != p.parent:
+    p = p.parent
+  return p
+
+
+def _check_creatable(path: Path, what: str) -> None:
+  """Checks that ``path`` (not existing yet) can be created: its nearest existing ancestor is a
+  writable folder."""
+  base = _nearest_existing(path.parent)
+  if not base.is_dir():
+    raise ValueError(f"{path}: cannot create the {what}: {base} is a file, not a folder")
+  if not os.access(base, os.W_OK | os.X_OK):
+    raise ValueError(f"{path}: cannot create the {what}: {base} is not writable")
+
+
+def check_output_folder(path: str | os.PathLike) -> Path:
+  """Checks that ``path`` is, or can be created as, a writable folder (nothing is created).
+
+  Raises:
+    ValueError: naming the folder and the reason (a file, under a file, not writable, which
+      includes a read-only file system).
+  """
+  path = Path(path)
+  if path.exists():
+    if not path.is_dir():
+      raise ValueError(f"{path}: expected an output folder, got a file")
+    if not os.access(path, os.W_OK | os.X_OK):
+      raise ValueError(f"{path}: the output folder is not writable")
+  else:
+    _check_creatable(path, "output folder")
+  return path
+
+
+def check_output_file(path: str | os.PathLike) -> Path:
+  """Checks that ``path`` can be written as a file (nothing is created).
+
+  Raises:
+    ValueError: ``path`` is a folder, or its folder cannot be created or written.
+  """
+  path = Path(path)
+  if path.is_dir():
+    raise ValueError(f"{path}: expected a file name, got a folder")
+  if path.parent.exists():
+    if not path.parent.is_dir():
+      raise ValueError(f"{path}: {path.parent} is a file, not a folder")
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+      raise ValueError(f"{path}: its folder {path.parent} is not writable")
+  else:
+    _check_creatable(path.parent, "folder")
+  return path
+
+
+class _Staging:
+  """This run's result files: written into a temporary folder beside OUT_DIR (inside it when
+  its parent is not writable), moved into OUT_DIR by :meth:`commit` once all are done.
+
+  Used as a context manager: leaving it by an exception removes the temporary folder (and
+  OUT_DIR when this run created it and it is empty) and adds a note to the error saying that
+  nothing of this run was written and which earlier files for these sequences remain.
+  """
+
+  def __init__(self, out_dir: str | os.PathLike, names: Sequence[str]):
+    self.out = check_output_folder(out_dir)
+    self.names = [f"{n}.txt" for n in names]
+    for n in self.names:
+      if (self.out / n).is_dir():
+        raise ValueError(f"{self.out / n}: expected a result file, got a folder")
+    self.created = []
+    p = self.out
+    while not p.exists():
+      self.created.append(p)
+      p = p.parent
+    try:
+      self.out.mkdir(parents=True, exist_ok=True)
+      try:
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-",
+                                         dir=self.out.parent))
+      except OSError:
+        self.tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.out))
+    except OSError as e:
+      self._remove_created()
+      raise ValueError(f"{self.out}: cannot write the output folder ({errors.message(e)})") from e
+
+  def __enter__(self) -> _Staging:
+    return self
+
+  def commit(self) -> None:
+    """Moves the finished files into OUT_DIR (each an atomic rename)."""
+    for n in self.names:
+      if (self.tmp / n).exists():
+        os.replace(self.tmp / n, self.out / n)
+    shutil.rmtree(self.tmp, ignore_errors=True)
+
+  def _remove_created(self) -> None:
+    for p in self.created:  # innermost first
+      try:
+        p.rmdir()
+      except OSError:
+        break
+
+  def __exit__(self, exc_type, exc, tb) -> None:
+    if exc is None:
+      return
+    shutil.rmtree(self.tmp, ignore_errors=True)
+    self._remove_created()
+    if self.out.exists():
+      earlier = [n for n in self.names if (self.out / n).exists()]
+      note = f"no results of this run were written to {self.out}"
+      if earlier:
+        shown = ", ".join(earlier[:5]) + (f" and {len(earlier) - 5} more" if len(earlier) > 5
+                                          else "")
+        note += f"; it still holds earlier results for {len(earlier)} of its sequences ({shown})"
+    else:
+      note = f"{self.out} was not created"
+    errors.add_note(exc, note)
+
+
+# ----------------------------------------------------------------------------- progress
+
+class _Bars:
+  """One progress bar per sequence, advancing by frames (none when disabled)."""
+
+  def __init__(self, seqs: Sequence[mc.Sequence], label: str, enabled: bool):
+    self.seqs, self.label, self.enabled = seqs, label, enabled
+    self.bars = {}
+
+  def update(self, i: int, n: int) -> None:
+    if not self.enabled:
+      return
+    bar = self.bars.get(i)
+    if bar is None:
+      from tqdm import tqdm
+      seq = self.seqs[i]
+      bar = self.bars[i] = tqdm(total=seq.info.seq_length, desc=f"{seq.name} [{self.label}]",
+                                unit="frame", leave=True, dynamic_ncols=True)
+    bar.update(n)
+
+  def close(self, i: int | None = None) -> None:
+    for k in ([i] if i is not None else list(self.bars)):
+      bar = self.bars.pop(k, None)
+      if bar is not None:
+        bar.close()
+
+
+# ----------------------------------------------------------------------------- tracking
+
+_WORKER = {}
+
+
+def _worker_init(config_name, overrides, counter, pin, progress_queue):
   with counter.get_lock():
-    _WORKER_CORE = counter.value if pin else None
+    _WORKER["core"] = counter.value if pin else None
     counter.value += 1
-  from mot_jax.config import build_tracker, load_config
-  _WORKER_TRACKER = build_tracker(load_config(config_name, overrides))
+  _WORKER.update(config=config_name, overrides=overrides, queue=progress_queue, tracker=None)
 
 
-_WORKER_CORE = None
-
-
-def _worker_track(seq_dir, out_dir):
+def _worker_track(index, seq_dir, out_dir):
+  # Built on the first task, not in the initializer: a failure then comes back as this task's
+  # exception (the same one-line error as in one process) instead of breaking the pool.
+  if _WORKER["tracker"] is None:
+    from mot_jax.config import build_tracker, load_config
+    _WORKER["tracker"] = build_tracker(load_config(_WORKER["config"], _WORKER["overrides"]))
+  q = _WORKER["queue"]
+  core = _WORKER["core"]
   # Each worker on its own core, spread over the allowed ones (cpu_affinity.single_core).
-  with single_core(_WORKER_CORE or 0, enable=_WORKER_CORE is not None):
-    return track_sequence(_WORKER_TRACKER, seq_dir, out_dir)
+  with single_core(core or 0, enable=core is not None):
+    return track_sequence(_WORKER["tracker"], seq_dir, out_dir,
+                          progress=lambda n: q.put((index, n)))
 
 
 def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
                progress=True, pin=False) -> list[TrackStats]:
   """Tracks sequences (in ``workers`` processes when > 1) and returns their timings.
 
+  Everything is checked first (config, every folder and det file, duplicate names, the output
+  folder); results appear in ``out_dir`` only when every sequence is done (module docstring).
   With ``pin``, tracking runs on one core (each worker process on its own), scoped to the
   tracking calls (:func:`mot_jax.cpu_affinity.single_core`).
+
+  Raises:
+    ValueError, DataFormatError: bad config, input or output folder (before any work).
+    RunError: a worker process died.
   """
-  from tqdm import tqdm
-  from mot_jax.config import build_tracker, load_config
-  cfg = load_config(config_name, overrides)  # fail fast on a bad config, before any work
-  for d in seq_dirs:  # and on a bad sequence folder
-    mc.read_seqinfo(d)
-  Path(out_dir).mkdir(parents=True, exist_ok=True)
-  bar = tqdm(total=len(seq_dirs), desc=f"track [{cfg.name}]", unit="seq", disable=not progress)
-  stats = []
-  if min(workers, len(seq_dirs)) <= 1:
-    tracker = build_tracker(cfg)
-    with single_core(0, enable=pin):
-      for d in seq_dirs:
-        stats.append(track_sequence(tracker, d, out_dir))
-        bar.update()
-  else:
-    # spawn, not fork: XLA's thread pools do not survive a fork.
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(min(workers, len(seq_dirs)), mp_context=ctx,
-                                initializer=_worker_init,
-                                initargs=(config_name, list(overrides), ctx.Value("i", 0),
-                                          pin)) as pool:
-      futures = [pool.submit(_worker_track, str(d), str(out_dir)) for d in seq_dirs]
-      for f in cf.as_completed(futures):
-        stats.append(f.result())
-        bar.update()
-  bar.close()
-  order = {Path(d).name: i for i, d in enumerate(seq_dirs)}
-  return sorted(stats, key=lambda s: order.get(s.name, 0))
+  from mot_jax.config import build_tracker, describe, load_config
+  if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    raise ValueError(f"workers (--workers) must be an integer >= 1, got {workers!r}")
+  cfg = load_config(config_name, overrides)
+  tracker = build_tracker(cfg)  # loads the weights: a bad file fails here, before any work
+  seqs = load_sequences(seq_dirs, score_threshold=cfg.tracker.det_score_threshold)
+  bars = _Bars(seqs, describe(cfg), progress)
+  stats = [None] * len(seqs)
+  with _Staging(out_dir, [s.name for s in seqs]) as staging:
+    try:
+      if min(workers, len(seqs)) <= 1:
+        with single_core(0, enable=pin):
+          for i, seq in enumerate(seqs):
+            bars.update(i, 0)
+            stats[i] = track_sequence(tracker, seq.root, staging.tmp, sequence=seq,
+                                      progress=lambda n, i=i: bars.update(i, n))
+            bars.close(i)
+      else:
+        _track_parallel(seqs, staging.tmp, config_name, overrides, min(workers, len(seqs)), pin,
+                        bars, stats)
+    finally:
+      bars.close()
+    staging.commit()
+  return stats
+
+
+def _track_parallel(seqs, tmp, config_name, overrides, workers, pin, bars, stats):
+  # spawn, not fork: XLA's thread pools do not survive a fork.
+  ctx = mp.get_context("spawn")
+  progress_queue = ctx.Queue()
+
+  def drain():
+    while True:
+      try:
+        i, n = progress_queue.get_nowait()
+      except queue_lib.Empty:
+        return
+      bars.update(i, n)
+
+  try:
+    with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                initargs=(config_name, list(overrides), ctx.Value("i", 0), pin,
+                                          progress_queue)) as pool:
+      futures = {pool.submit(_worker_track, i, str(s.root), str(tmp)): i
+                 for i, s in enumerate(seqs)}
+      pending = set(futures)
+      try:
+        while pending:
+          done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+          drain()
+          for f in sorted(done, key=futures.get):
+            stats[futures[f]] = f.result()
+            bars.close(futures[f])
+      except BaseException:
+        # Let running sequences end before the caller removes their folder.
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+  except cf.process.BrokenProcessPool as e:
+    raise RunError(f"a worker process died ({e}); rerun with --workers 1 to see why") from e
+  finally:
+    progress_queue.close()
 
 
 def format_speed(stats: list[TrackStats]) -> str:
@@ -119,16 +400,30 @@ def format_speed(stats: list[TrackStats]) -> str:
   return "\n".join(lines)
 
 
-def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True):
-  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin)
+def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True, progress=True):
+  stats = track_many(seq_dirs, out_dir, config_name, overrides, workers, pin=pin,
+                     progress=progress)
   print(format_speed(stats))
 
 
-def eval_command(gt_dirs, results_dir, json_path=None, print_table=True):
+# ----------------------------------------------------------------------------- evaluation
+
+def eval_command(gt_dirs, results_dir, json_path=None, print_table=True, *,
+                 allow_missing: bool = False):
+  """Scores ``results_dir/<seq>.txt`` against each sequence's gt; prints the table.
+
+  Args:
+    allow_missing: score a sequence without a result file as empty (a warning) instead of
+      failing.
+  """
   from mot_jax.eval import metrics
-  if not Path(results_dir).is_dir():
-    raise FileNotFoundError(f"{results_dir}: no such results folder")
-  per_seq, combined = metrics.evaluate_folders(gt_dirs, results_dir)
+  results = Path(results_dir)
+  if not results.is_dir():
+    raise ValueError(f"{results}: expected a results folder, got a file" if results.exists()
+                     else f"{results}: no such results folder")
+  if json_path:
+    check_output_file(json_path)
+  per_seq, combined = metrics.evaluate_folders(gt_dirs, results, allow_missing=allow_missing)
   table = metrics.format_table(per_seq, combined)
   if print_table:
     print(f"Evaluator: {metrics.EVALUATOR_NAME}\n")
@@ -152,10 +447,68 @@ def to_jsonable(x):
   return x
 
 
+# ----------------------------------------------------------------------------- rendering
+
+def result_file(results: str | os.PathLike, seq_dir: str | os.PathLike,
+                info: mc.SeqInfo) -> Path:
+  """``results`` itself when it is a file, else ``results/<name>.txt`` (the seqinfo name, or
+  the folder's name as ``mot-jax eval`` also accepts)."""
+  results = Path(results)
+  if results.is_file():
+    return results
+  if not results.is_dir():
+    raise ValueError(f"{results}: no such results folder or file")
+  for name in (info.name, Path(seq_dir).name):
+    if (results / f"{name}.txt").is_file():
+      return results / f"{name}.txt"
+  raise mc.DataFormatError(results / f"{info.name}.txt", None,
+                           f"file not found (the result file of sequence {info.name})")
+
+
+def render_command(seq_dir, results, out_path, *, max_frames: int | None = None,
+                   progress: bool = True) -> Path:
+  """Draws a result file's tracks on a sequence's frames: an H.264 .mp4 or a contact sheet."""
+  from mot_jax import visualize
+  info = mc.read_seqinfo(seq_dir)
+  path = result_file(results, seq_dir, info)
+  visualize.check_render_path(out_path)
+  check_output_file(out_path)
+  rows = mc.read_results(path, info.seq_length)
+  tracks = np.column_stack([rows.frame, rows.ids, rows.boxes])
+  bar = None
+  if progress:
+    from tqdm import tqdm
+    bar = tqdm(desc=f"{info.name} [render]", unit="frame", leave=True, dynamic_ncols=True)
+  try:
+    out = visualize.render_tracks(seq_dir, tracks, out_path, max_frames=max_frames,
+                                  progress=_bar_progress(bar))
+  finally:
+    if bar is not None:
+      bar.close()
+  print(f"wrote {out}")
+  return out
+
+
+def _bar_progress(bar):
+  if bar is None:
+    return None
+
+  def progress(done: int, total: int) -> None:
+    bar.total = total
+    bar.update(done - bar.n)
+
+  return progress
+
+
+# ----------------------------------------------------------------------------- demo
+
 def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
   """Synthetic scene -> track -> evaluate -> contact sheet and video."""
   from mot_jax import synthetic, visualize
+  from mot_jax.config import load_config
   out = Path(out_dir)
+  load_config(config_name, overrides)  # a bad config fails before the scene is generated
+  check_output_folder(out)
   t0 = time.perf_counter()
   seq_dir = synthetic.generate_sequence(out / "data", synthetic.SceneConfig(seed=seed),
                                         name=f"synthetic-{seed:02d}")

@@ -1,5 +1,10 @@
 """Drawing tracks on a sequence's frames: an .mp4 video or a contact sheet (.jpg/.png).
 
+Videos are H.264 (yuv420p, moov atom first) written by the ffmpeg binary that the
+``imageio-ffmpeg`` wheel ships, so that a browser plays them; OpenCV's wheels only write
+MPEG-4 Part 2 ('mp4v'), which browsers do not play (used, with a warning, only when
+imageio-ffmpeg is missing). ``mot-jax render`` is the command-line entry.
+
 Example::
 
   from mot_jax.visualize import render_tracks
@@ -17,10 +22,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mot_jax.data.motchallenge import FrameSource, read_seqinfo, write_atomic
-from mot_jax.errors import DataFormatError
+from mot_jax import errors
+from mot_jax.data.motchallenge import FrameSource, file_mode, read_seqinfo, write_atomic
+from mot_jax.errors import RunError
 
 _SHEET_EXTS = (".jpg", ".jpeg", ".png")
+OUTPUT_EXTS = (".mp4",) + _SHEET_EXTS
+
+
+def check_render_path(out_path: str | os.PathLike) -> Path:
+  """Checks the output name's extension (.mp4 for a video, .jpg/.jpeg/.png for a sheet)."""
+  out_path = Path(out_path)
+  if out_path.suffix.lower() not in OUTPUT_EXTS:
+    raise ValueError(f"{out_path}: expected a .mp4 (video), .jpg or .png (contact sheet) "
+                     f"file name")
+  return out_path
 
 
 def id_colour(track_id: int) -> tuple[int, int, int]:
@@ -63,30 +79,34 @@ def draw_tracks(image: np.ndarray, rows: np.ndarray, thickness: int = 2) -> np.n
 
 def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str | os.PathLike,
                   max_frames: int | None = None, every: int = 1, *, sheet_tiles: int = 12,
-                  sheet_width: int = 1600) -> Path:
+                  sheet_width: int = 1600, progress=None) -> Path:
   """Draws tracks on a sequence and writes a video or a contact sheet.
 
   Frames come from the sequence's ``img1/`` or its video file (``FrameSource``). The candidate
   frames are 1..seqLength, thinned to every ``every``-th and cut to the first ``max_frames``;
-  missing images are skipped.
+  missing images are skipped (MOT17 ships only its first frames); an image that exists but
+  cannot be read, or a video shorter than seqLength, is an error.
 
   Args:
     seq_dir: a MOTChallenge sequence folder.
     tracks: [N, >=6] float rows frame,id,x,y,w,h (frame from 1); extra columns are ignored, so
       a MOT result file's 10 columns work as they are.
-    out_path: ``.mp4`` for a video (cv2 'mp4v'), ``.jpg``/``.png`` for a contact sheet of
+    out_path: ``.mp4`` for an H.264 video, ``.jpg``/``.png`` for a contact sheet of
       ``sheet_tiles`` evenly spaced frames scaled to fit ``sheet_width`` pixels.
     max_frames: keep at most this many candidate frames (None: all).
     every: take every ``every``-th frame.
     sheet_tiles: number of frames on a contact sheet.
     sheet_width: contact sheet width in pixels (at most).
+    progress: called as ``progress(done, total)`` with the frames drawn so far.
 
   Returns:
     ``out_path`` as a Path (written atomically: a temporary file, then a rename).
 
   Raises:
     FileNotFoundError: none of the selected frames exists.
+    DataFormatError: a frame that exists cannot be read.
     ValueError: bad ``tracks`` shape, ``every`` < 1 or an unknown output extension.
+    RunError: the video encoder failed.
   """
   seq_dir, out_path = Path(seq_dir), Path(out_path)
   tracks = np.asarray(tracks, np.float64)
@@ -96,9 +116,7 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
     raise ValueError(f"tracks: expected rows frame,id,x,y,w,h ([N, >=6]), got {tracks.shape}")
   if every < 1:
     raise ValueError(f"every: expected >= 1, got {every}")
-  ext = out_path.suffix.lower()
-  if ext not in _SHEET_EXTS + (".mp4",):
-    raise ValueError(f"out_path: expected .mp4, .jpg or .png, got {out_path.name!r}")
+  ext = check_render_path(out_path).suffix.lower()
 
   info = read_seqinfo(seq_dir)
   source = FrameSource(seq_dir, info)  # img1/ or the sequence's video file
@@ -114,58 +132,110 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   order = np.argsort(track_frame, kind="stable")
   tracks, track_frame = tracks[order], track_frame[order]
 
-  def annotated(k: int) -> np.ndarray | None:
-    try:
-      img = source.read(k)
-    except DataFormatError:
-      return None  # unreadable counts as missing
+  def annotated(k: int) -> np.ndarray:
+    img = source.read(k)
     a, b = np.searchsorted(track_frame, [k, k + 1])
     return draw_tracks(img, tracks[a:b])
 
   out_path.parent.mkdir(parents=True, exist_ok=True)
-  if ext == ".mp4":
-    _write_video(out_path, (annotated(k) for k in frames), rate / every)
-  else:
-    _write_sheet(out_path, frames, annotated, sheet_tiles, sheet_width)
+  try:
+    if ext == ".mp4":
+      _write_video(out_path, _reported((annotated(k) for k in frames), len(frames), progress),
+                   rate / every)
+    else:
+      _write_sheet(out_path, frames, annotated, sheet_tiles, sheet_width, progress)
+  finally:
+    source.close()
   return out_path
 
 
+def _reported(images, total: int, progress):
+  for done, img in enumerate(images, start=1):
+    yield img
+    if progress is not None:
+      progress(done, total)
+
+
 def _write_video(out_path: Path, images, fps: float) -> None:
+  """Writes BGR frames as an H.264 .mp4 (atomically: a temporary file, then a rename)."""
   fd, tmp = tempfile.mkstemp(prefix=f".{out_path.stem}.", suffix=out_path.suffix,
                              dir=out_path.parent)
   os.close(fd)
-  writer, size, n = None, None, 0
   try:
-    for img in images:
-      if img is None:
-        continue
-      if writer is None:
-        size = (img.shape[1], img.shape[0])
-        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), max(fps, 1.0), size)
-        if not writer.isOpened():
-          raise RuntimeError(f"cv2.VideoWriter could not open {tmp} (mp4v)")
-      if (img.shape[1], img.shape[0]) != size:
-        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
-      writer.write(img)
-      n += 1
-    if writer is not None:
-      writer.release()
-      writer = None
+    try:
+      import imageio_ffmpeg
+    except ImportError:
+      errors.warn("imageio-ffmpeg is not installed: writing MPEG-4 Part 2 ('mp4v'), which "
+                  "browsers do not play (pip install imageio-ffmpeg for H.264)")
+      n = _write_mp4v(tmp, images, fps)
+    else:
+      n = _write_h264(imageio_ffmpeg, tmp, images, fps)
     if n == 0:
       raise FileNotFoundError(f"no readable frames for {out_path}")
+    os.chmod(tmp, file_mode())
     os.replace(tmp, out_path)
   finally:
-    if writer is not None:
-      writer.release()
     if os.path.exists(tmp):
       os.unlink(tmp)
 
 
-def _write_sheet(out_path: Path, frames: list[int], annotated, tiles: int, width: int) -> None:
+def _write_h264(imageio_ffmpeg, tmp: str, images, fps: float) -> int:
+  writer, size, n = None, None, 0
+  try:
+    for img in images:
+      if writer is None:
+        size = (img.shape[1], img.shape[0])
+        # yuv420p needs even sides: pad by a pixel where odd.
+        padded = (size[0] + size[0] % 2, size[1] + size[1] % 2)
+        writer = imageio_ffmpeg.write_frames(
+            tmp, padded, pix_fmt_in="bgr24", pix_fmt_out="yuv420p", fps=max(float(fps), 1.0),
+            codec="libx264", quality=None, macro_block_size=2, ffmpeg_log_level="error",
+            output_params=["-preset", "veryfast", "-crf", "23", "-movflags", "+faststart"])
+        writer.send(None)  # starts ffmpeg
+      if (img.shape[1], img.shape[0]) != size:
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+      if padded != size:
+        img = cv2.copyMakeBorder(img, 0, padded[1] - size[1], 0, padded[0] - size[0],
+                                 cv2.BORDER_REPLICATE)
+      writer.send(np.ascontiguousarray(img))
+      n += 1
+    if writer is not None:
+      w, writer = writer, None
+      w.close()  # waits for ffmpeg; raises when it failed
+  except (OSError, RuntimeError) as e:
+    raise RunError(f"the H.264 encoder (ffmpeg from imageio-ffmpeg) failed: "
+                   f"{errors.message(e)}") from e
+  finally:
+    if writer is not None:
+      writer.close()
+  return n
+
+
+def _write_mp4v(tmp: str, images, fps: float) -> int:
+  writer, size, n = None, None, 0
+  try:
+    for img in images:
+      if writer is None:
+        size = (img.shape[1], img.shape[0])
+        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), max(fps, 1.0), size)
+        if not writer.isOpened():
+          raise RunError(f"cv2.VideoWriter could not open {tmp} (mp4v)")
+      if (img.shape[1], img.shape[0]) != size:
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+      writer.write(img)
+      n += 1
+  finally:
+    if writer is not None:
+      writer.release()
+  return n
+
+
+def _write_sheet(out_path: Path, frames: list[int], annotated, tiles: int, width: int,
+                 progress=None) -> None:
   if len(frames) > tiles:
     pick = np.unique(np.round(np.linspace(0, len(frames) - 1, tiles)).astype(int))
     frames = [frames[i] for i in pick]
-  images = [(k, im) for k in frames if (im := annotated(k)) is not None]
+  images = list(zip(frames, _reported((annotated(k) for k in frames), len(frames), progress)))
   if not images:
     raise FileNotFoundError(f"no readable frames for {out_path}")
   cols = min(int(np.ceil(np.sqrt(len(images)))), 4)  # 12 tiles -> 4x3, 6 -> 3x2
@@ -183,5 +253,5 @@ def _write_sheet(out_path: Path, frames: list[int], annotated, tiles: int, width
     sheet[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w] = tile
   ok, buf = cv2.imencode(out_path.suffix.lower(), sheet)
   if not ok:
-    raise RuntimeError(f"image encoding failed for {out_path}")
+    raise RunError(f"image encoding failed for {out_path}")
   write_atomic(out_path, buf.tobytes())

@@ -84,12 +84,21 @@ def read_seqinfo(path: str | os.PathLike) -> SeqInfo:
   if path.is_dir():
     path = path / "seqinfo.ini"
   if not path.is_file():
-    raise DataFormatError(path, None, "file not found (a MOTChallenge seqinfo.ini)")
+    raise DataFormatError(path, None, "file not found (a MOTChallenge seqinfo.ini)"
+                          + _parent_hint(path.parent))
   parser = configparser.ConfigParser()
   try:
-    parser.read(path)
+    parser.read_string(path.read_text(), source=os.fspath(path))
+  except configparser.MissingSectionHeaderError as e:
+    raise DataFormatError(path, e.lineno, "expected the section header [Sequence] before "
+                          "the first key") from None
   except configparser.Error as e:
-    raise DataFormatError(path, getattr(e, "lineno", None), f"an ini file ({e.message})") from None
+    # Its message quotes the parser's internals over several lines: keep the first one.
+    first = str(getattr(e, "message", e)).splitlines()[0]
+    raise DataFormatError(path, getattr(e, "lineno", None),
+                          f"expected an ini file ({first})") from None
+  except UnicodeDecodeError:
+    raise DataFormatError(path, None, "expected a text file") from None
   if not parser.has_section("Sequence"):
     raise DataFormatError(path, None, "expected a [Sequence] section")
   sec = parser["Sequence"]
@@ -113,6 +122,19 @@ def read_seqinfo(path: str | os.PathLike) -> SeqInfo:
                  seq_length=get("seqLength", int), im_width=get("imWidth", int),
                  im_height=get("imHeight", int), im_ext=get("imExt", str, ".jpg"),
                  im_dir=get("imDir", str, "img1"))
+
+
+def _parent_hint(folder: Path) -> str:
+  """A hint when ``folder`` is not a sequence but holds sequences (``MOT15/train``)."""
+  try:
+    subs = sorted(p.name for p in folder.iterdir() if (p / "seqinfo.ini").is_file())
+  except OSError:
+    return ""
+  if not subs:
+    return ""
+  shown = ", ".join(subs[:3]) + (", ..." if len(subs) > 3 else "")
+  return (f"; {folder} holds {len(subs)} sequence folders ({shown}): pass them, e.g. "
+          f"{folder / '*'}")
 
 
 def _ini_line(path: Path, key: str) -> int | None:
@@ -174,7 +196,13 @@ def read_results(path: str | os.PathLike, seq_length: int | None = None) -> Trac
   ids = check_integer(path, vals[:, 1], lines, "track id")
   _check_boxes(path, vals, lines)
   scores = vals[:, 6] if vals.shape[1] > 6 else np.ones(len(vals))
-  order = np.lexsort((ids, frame))
+  order = np.lexsort((lines, ids, frame))
+  dup = np.flatnonzero((np.diff(frame[order]) == 0) & (np.diff(ids[order]) == 0))
+  if dup.size:
+    first, again = order[dup[0]], order[dup[0] + 1]
+    raise DataFormatError(path, int(lines[again]), f"expected each track id once per frame, "
+                          f"got id {ids[again]} in frame {frame[again]} again (first on line "
+                          f"{lines[first]})")
   return TrackRows(frame=frame[order], ids=ids[order], boxes=vals[order, 2:6].copy(),
                    scores=scores[order].copy(), path=os.fspath(path))
 
@@ -188,11 +216,27 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
   try:
     with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as f:
       f.write(data)
+    os.chmod(tmp, file_mode())  # mkstemp makes it 0600; a new file gets 0666 less the umask
     os.replace(tmp, path)
   except BaseException:
     if os.path.exists(tmp):
       os.unlink(tmp)
     raise
+
+
+def file_mode() -> int:
+  """The mode a newly created file gets (0666 less the process umask)."""
+  umask = None
+  try:  # Linux >= 4.7 reports it without changing it
+    for line in Path("/proc/self/status").read_text().splitlines():
+      if line.startswith("Umask:"):
+        umask = int(line.split()[1], 8)
+  except (OSError, ValueError):
+    pass
+  if umask is None:
+    umask = os.umask(0o022)
+    os.umask(umask)
+  return 0o666 & ~umask
 
 
 def format_results(frame, ids, boxes, scores=None) -> str:
@@ -250,7 +294,8 @@ def load_sequence(seq_dir: str | os.PathLike, *, need_det: bool = True,
   """Loads seqinfo.ini and, where present (or required), det/det.txt and gt/gt.txt."""
   root = Path(seq_dir)
   if not root.is_dir():
-    raise DataFormatError(root, None, "expected a MOTChallenge sequence folder")
+    raise DataFormatError(root, None, "expected a MOTChallenge sequence folder"
+                          + (", got a file" if root.exists() else " (no such folder)"))
   info = read_seqinfo(root)
   det_path, gt_path = root / "det" / "det.txt", root / "gt" / "gt.txt"
   det = read_det(det_path, info.seq_length) if (need_det or det_path.exists()) else None
@@ -290,26 +335,48 @@ class FrameSource:
       path = self._image_path(k)
       img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
       if img is None:
-        raise DataFormatError(path, None, f"a readable image for frame {k}")
+        raise DataFormatError(path, None, f"expected a readable image for frame {k}")
       return img
+    if not 1 <= k <= self.info.seq_length:
+      raise DataFormatError(self.video, None, f"expected a frame number in "
+                            f"1..{self.info.seq_length} (seqLength), got frame {k}")
     if self._cap is None or k < self._next:
-      if self._cap is not None:
-        self._cap.release()
-      self._cap = cv2.VideoCapture(str(self.video))
-      if not self._cap.isOpened():
-        raise DataFormatError(self.video, None, "a readable video file")
-      self._next = 1
+      self._open()
       if k > 1:
+        # Seeking lands on the wanted frame in the codecs and containers tried here, but not in
+        # every one: check where it landed, and decode from the start when it is not there.
         self._cap.set(cv2.CAP_PROP_POS_FRAMES, k - 1)
-        self._next = k
+        if int(round(self._cap.get(cv2.CAP_PROP_POS_FRAMES))) == k - 1:
+          self._next = k
+        else:
+          self._open()
     while self._next < k:
-      self._cap.grab()
+      if not self._cap.grab():
+        raise DataFormatError(self.video, None, f"expected {self.info.seq_length} frames "
+                              f"(seqLength), the video ended at frame {self._next - 1}")
       self._next += 1
     ok, img = self._cap.read()
     if not ok:
-      raise DataFormatError(self.video, None, f"frame {k} (the video ended early)")
+      raise DataFormatError(self.video, None, f"expected {self.info.seq_length} frames "
+                            f"(seqLength), the video ended at frame {k - 1}")
     self._next = k + 1
     return img
+
+  def _open(self):
+    """(Re)opens the video at frame 1 and checks that it holds seqLength frames."""
+    import cv2
+    if self._cap is not None:
+      self._cap.release()
+    self._cap = cv2.VideoCapture(str(self.video))
+    if not self._cap.isOpened():
+      raise DataFormatError(self.video, None, "expected a readable video file")
+    self._next = 1
+    count = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    # The container's count (0 when it does not say): fewer than seqLength frames is an error
+    # before any is drawn; a count that is merely wrong is caught when the video ends early.
+    if 0 < count < self.info.seq_length:
+      raise DataFormatError(self.video, None, f"expected {self.info.seq_length} frames "
+                            f"(seqLength in seqinfo.ini), the video has {count}")
 
   def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
     for k in range(1, self.info.seq_length + 1):

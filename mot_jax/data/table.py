@@ -18,12 +18,18 @@ from mot_jax.errors import DataFormatError
 def read_lines(path: str | os.PathLike) -> list[tuple[int, str]]:
   """Returns the non-blank lines of a text file with their 1-based numbers."""
   path = Path(path)
+  if path.is_dir():
+    raise DataFormatError(path, None, "expected a file, got a folder")
   if not path.is_file():
-    raise DataFormatError(path, None, "file not found")
+    raise DataFormatError(path, None, "file not found" if not path.exists() else
+                          "expected a regular file")
   try:
     text = path.read_text()
   except UnicodeDecodeError as e:
-    raise DataFormatError(path, None, f"a text file (not decodable: {e.reason})") from None
+    raise DataFormatError(path, None,
+                          f"expected a text file (not decodable: {e.reason})") from None
+  except OSError as e:
+    raise DataFormatError(path, None, f"expected a readable file ({e.strerror})") from None
   return [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()]
 
 
@@ -61,7 +67,7 @@ def read_numeric_table(path: str | os.PathLike, ncols: Iterable[int], *, sep: st
     if width is None:
       if len(fields) not in allowed:
         raise DataFormatError(path, lineno, f"expected {_cols(allowed)} columns{fmt}, "
-                              f"got {len(fields)}")
+                              f"got {len(fields)}{_separator_hint(line, sep, allowed)}")
       width = len(fields)
     elif len(fields) != width:
       raise DataFormatError(path, lineno, f"expected {width} columns like the first row{fmt}, "
@@ -85,7 +91,7 @@ def check_integer(path, values: np.ndarray, lines: np.ndarray, name: str) -> np.
   bad = np.nonzero(values != np.round(values))[0]
   if bad.size:
     raise DataFormatError(path, int(lines[bad[0]]), f"expected an integer {name}, "
-                          f"got {values[bad[0]]!r}")
+                          f"got {float(values[bad[0]]):g}")
   return values.astype(np.int64)
 
 
@@ -110,6 +116,16 @@ def check_positive(path, values: np.ndarray, lines: np.ndarray, name: str):
   if idx.size:
     raise DataFormatError(path, int(lines[idx[0]]), f"expected a positive {name}, "
                           f"got {values[idx[0]]:g}")
+
+
+def _separator_hint(line: str, sep: str | None, allowed: tuple[int, ...]) -> str:
+  """Why a row may have split into the wrong number of fields: another separator."""
+  if sep is None:
+    return ""
+  for other, name in ((None, "spaces or tabs"), (";", "semicolons"), (",", "commas")):
+    if other != sep and len(split_fields(line, other)) in allowed:
+      return f" (the fields look separated by {name}; expected {sep!r})"
+  return ""
 
 
 def _cols(allowed: tuple[int, ...]) -> str:

@@ -42,6 +42,7 @@ from scipy.optimize import linear_sum_assignment
 
 from mot_jax.data.motchallenge import (GroundTruth, TrackRows, read_gt, read_results,
                                        read_seqinfo)
+from mot_jax.errors import DataFormatError, MotJaxWarning
 
 EVALUATOR_NAME = "mot_jax.eval.metrics (follows TrackEval 1.3.0 MOTChallenge2DBox)"
 
@@ -89,16 +90,19 @@ def _frame_bounds(frame: np.ndarray, num_frames: int) -> tuple[np.ndarray, np.nd
   return order, np.searchsorted(frame[order], np.arange(1, num_frames + 2))
 
 
-def _check_rows(name: str, frame: np.ndarray, ids: np.ndarray, num_frames: int) -> None:
+def _check_rows(name: str, frame: np.ndarray, ids: np.ndarray, num_frames: int,
+                path: str = "") -> None:
+  # The readers check the same per line; this names the file for rows built in memory.
+  where = f"{path}: " if path else ""
   if frame.size and (frame.min() < 1 or frame.max() > num_frames):
-    raise ValueError(f"{name} has frames outside 1..{num_frames} "
+    raise ValueError(f"{where}{name} has frames outside 1..{num_frames} "
                      f"(got {frame.min()}..{frame.max()})")
   order = np.lexsort((ids, frame))
   f, i = frame[order], ids[order]
   dup = np.nonzero((f[1:] == f[:-1]) & (i[1:] == i[:-1]))[0]
   if dup.size:
-    raise ValueError(f"{name} repeats track id {i[dup[0]]} in frame {f[dup[0]]} (ids must be "
-                     "unique per frame)")
+    raise ValueError(f"{where}{name} repeats track id {i[dup[0]]} in frame {f[dup[0]]} (ids "
+                     "must be unique per frame)")
 
 
 def _resolve_benchmark(gt: GroundTruth, benchmark: str) -> str:
@@ -116,8 +120,8 @@ def _preprocess(gt: GroundTruth, hyp: TrackRows, num_frames: int, benchmark: str
   g_boxes = np.asarray(gt.boxes, np.float64).reshape(-1, 4)
   h_boxes = np.asarray(hyp.boxes, np.float64).reshape(-1, 4)
   g_cls = np.asarray(gt.cls, np.int64)
-  _check_rows("ground truth", g_frame, g_ids, num_frames)
-  _check_rows("hypothesis", h_frame, h_ids, num_frames)
+  _check_rows("ground truth", g_frame, g_ids, num_frames, gt.path)
+  _check_rows("hypothesis", h_frame, h_ids, num_frames, hyp.path)
   mot15 = benchmark == "MOT15"
   if not mot15:
     bad = np.setdiff1d(np.unique(g_cls), VALID_CLASSES)
@@ -363,31 +367,58 @@ def _empty_rows(path: str = "") -> TrackRows:
 
 
 def evaluate_folders(gt_seq_dirs: Sequence[str | os.PathLike], results_dir: str | os.PathLike,
-                     *, benchmark: str = "auto") -> tuple[dict[str, dict], dict]:
+                     *, benchmark: str = "auto",
+                     allow_missing: bool = True) -> tuple[dict[str, dict], dict]:
   """Evaluates ``results_dir/<seq name>.txt`` against each ``SEQ/gt/gt.txt``.
 
-  The sequence name and length come from ``SEQ/seqinfo.ini``. A missing result file is
-  evaluated as an empty hypothesis (every gt box a miss), with a warning.
+  The sequence name and length come from ``SEQ/seqinfo.ini``. Every folder and result file is
+  looked up before any sequence is scored.
+
+  Args:
+    allow_missing: a missing result file is evaluated as an empty hypothesis (every gt box a
+      miss) with a warning; False makes it an error (``mot-jax eval`` without
+      ``--allow-missing``).
 
   Returns:
     (per_seq: {name: result dict}, combined: result dict).
+
+  Raises:
+    DataFormatError: a missing or malformed seqinfo.ini, gt or result file.
+    ValueError: two folders of one sequence name.
   """
-  per_seq = {}
+  results_dir = Path(results_dir)
+  jobs, seen, missing = [], {}, []
   for seq_dir in gt_seq_dirs:
     seq_dir = Path(seq_dir)
     info = read_seqinfo(seq_dir)
+    if info.name in seen:
+      raise ValueError(f"{seq_dir}: given twice" if seen[info.name].resolve() == seq_dir.resolve()
+                       else f"{seq_dir} and {seen[info.name]} are both sequence {info.name!r} "
+                       "(the name in their seqinfo.ini)")
+    seen[info.name] = seq_dir
+    path = results_dir / f"{info.name}.txt"
+    if not path.is_file() and (results_dir / f"{seq_dir.name}.txt").is_file():
+      path = results_dir / f"{seq_dir.name}.txt"
+    if not path.is_file():
+      missing.append(path)
+    jobs.append((seq_dir, info, path))
+  if missing and not allow_missing:
+    more = ""
+    if len(missing) > 1:
+      others = [p.name for p in missing[1:4]] + (["..."] if len(missing) > 4 else [])
+      more = f", nor {len(missing) - 1} more ({', '.join(others)})"
+    raise DataFormatError(missing[0], None, f"file not found{more}: {len(missing)} of "
+                          f"{len(jobs)} sequences have no result file; pass --allow-missing "
+                          "to score them as empty")
+  per_seq = {}
+  for seq_dir, info, path in jobs:
     gt = read_gt(seq_dir / "gt" / "gt.txt", info.seq_length)
-    path = Path(results_dir) / f"{info.name}.txt"
-    if not path.is_file() and (Path(results_dir) / f"{seq_dir.name}.txt").is_file():
-      path = Path(results_dir) / f"{seq_dir.name}.txt"
     if path.is_file():
       hyp = read_results(path, info.seq_length)
     else:
       warnings.warn(f"no result file {path} for sequence {info.name}: evaluating it as an "
-                    "empty hypothesis", stacklevel=2)
+                    "empty hypothesis", MotJaxWarning, stacklevel=2)
       hyp = _empty_rows(os.fspath(path))
-    if info.name in per_seq:
-      raise ValueError(f"sequence {info.name} given twice")
     per_seq[info.name] = evaluate_sequence(gt, hyp, info.seq_length, benchmark=benchmark)
   return per_seq, combine(per_seq)
 
