@@ -215,3 +215,25 @@ def test_render_tracks_without_frames(tmp_path):
                                         "imWidth=64\nimHeight=48\n")
   with pytest.raises(FileNotFoundError, match="img1"):
     render_tracks(tmp_path, np.zeros((0, 6)), tmp_path / "x.jpg")
+
+
+def test_det_identity_labels_written(tmp_path):
+  """det/det_gt_ids.txt labels every det.txt row with the gt id it was drawn from."""
+  import numpy as np
+  from mot_jax import synthetic
+  from mot_jax.data import motchallenge as mc
+  seq = synthetic.generate_sequence(tmp_path, synthetic.SceneConfig(seed=1, num_frames=20),
+                                    write_images=False)
+  ids = np.loadtxt(seq / "det" / "det_gt_ids.txt", dtype=np.int64).reshape(-1)
+  scene = synthetic.simulate(synthetic.SceneConfig(seed=1, num_frames=20))
+  np.testing.assert_array_equal(ids, scene.det_gt_id)
+  det = np.loadtxt(seq / "det" / "det.txt", delimiter=",").reshape(-1, 10)
+  gt = mc.read_gt(seq / "gt" / "gt.txt")
+  # A labelled detection overlaps its gt box of the same frame.
+  for row, i in zip(det[:50], ids[:50]):
+    if i < 0:
+      continue
+    g = gt.boxes[(gt.frame == row[0]) & (gt.ids == i)][0]
+    lo = np.maximum(row[2:4], g[:2])
+    hi = np.minimum(row[2:4] + row[4:6], g[:2] + g[2:])
+    assert np.all(hi > lo)

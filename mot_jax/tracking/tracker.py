@@ -276,7 +276,7 @@ class Tracker:
     Returns:
       (the new state, this frame's reported :class:`Tracks`).
     """
-    cfg, geom = self.cfg, self.geometry
+    cfg = self.cfg
     slots, table, pending = state.slots, state.table, state.pending
     dets, kept_boxes, m = self._detections(boxes, scores, classes, slots.det_capacity)
     d = len(dets.scores)
