@@ -16,24 +16,48 @@ from pathlib import Path
 from mot_jax.config_utils import apply_overrides, config_keys, exec_config_module
 from mot_jax.errors import DataFormatError
 from mot_jax.motion.kalman import KalmanConfig
-from mot_jax.tracking.geometry import box2d
+from mot_jax.tracking.geometry import box2d, box3d
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
-NAMED_CONFIGS = ("kalman", "lstm", "lstm_appearance")
+NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
+                 "bev_lstm")
+MOTIONS_2D = ("kalman", "lstm")
+MOTIONS_3D = ("kalman3d", "bev_lstm")
+
+
+@dataclasses.dataclass(frozen=True)
+class AppearanceConfig:
+  """The Siamese appearance part (eq. 4-6). ``None`` = the value stored with the weights."""
+  enabled: bool = False
+  weights: str = ""  # "" = the default weights committed in mot_jax/weights/siamese.*
+  amplitude: float | None = None  # eq. 4's A
+  rate: float | None = None  # eq. 4's k
+  max_cost: float | None = None  # accept a pair when its eq. 4 cost is at most this
+  update_mode: str | None = None  # eq. 6's gamma: "occlusion", "replace" or "fixed"
+  fixed_gamma: float | None = None  # gamma of update_mode "fixed"
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-  """Everything `mot-jax track` needs to build a tracker."""
+  """Everything `mot-jax track` / `track3d` needs to build a tracker."""
   name: str = "kalman"
-  motion: str = "kalman"  # "kalman" or "lstm"
+  motion: str = "kalman"  # 2D: "kalman" or "lstm"; 3D: "kalman3d" or "bev_lstm"
+  geometry: str = "box2d"  # "box2d" (image boxes) or "box3d" (KITTI camera coordinates)
+  overlap3d: str = "iou3d"  # box3d's gating overlap: "iou3d" or "bev_iou"
   kalman: KalmanConfig = KalmanConfig()
   tracker: TrackerConfig = TrackerConfig()
+  appearance: AppearanceConfig = AppearanceConfig()
   lstm_weights: str = ""  # "" = the default weights committed in mot_jax/weights/
 
   def __post_init__(self):
-    if self.motion not in ("kalman", "lstm"):
-      raise ValueError(f"motion must be 'kalman' or 'lstm', got {self.motion!r}")
+    if self.geometry not in ("box2d", "box3d"):
+      raise ValueError(f"geometry must be 'box2d' or 'box3d', got {self.geometry!r}")
+    motions = MOTIONS_2D if self.geometry == "box2d" else MOTIONS_3D
+    if self.motion not in motions:
+      raise ValueError(f"motion must be one of {motions} for geometry {self.geometry!r}, got "
+                       f"{self.motion!r}")
+    if self.appearance.enabled and self.geometry != "box2d":
+      raise ValueError("appearance.enabled needs geometry 'box2d' (image crops)")
 
 
 def _flatten(d: dict, prefix: str = "") -> list[str]:
@@ -103,7 +127,7 @@ def check_config(cfg: Config) -> None:
       raise ValueError(f"kalman.{f.name} must be {'> 0' if positive else '>= 0'} (a noise "
                        f"standard deviation), got {value!r}")
   if cfg.lstm_weights:
-    if cfg.motion != "lstm":
+    if cfg.motion not in ("lstm", "bev_lstm"):
       raise ValueError(f"lstm_weights is set ({cfg.lstm_weights!r}) but motion is "
                        f"{cfg.motion!r}: it would be ignored (set motion=lstm or drop it)")
     base = Path(cfg.lstm_weights).with_suffix("")
@@ -136,10 +160,36 @@ def build_motion_model(cfg: Config):
   if cfg.motion == "kalman":
     from mot_jax.motion.kalman import make_kalman_motion_model
     return make_kalman_motion_model(cfg.kalman)
+  if cfg.motion == "kalman3d":
+    from mot_jax.motion.kalman3d import make_kalman3d_motion_model
+    return make_kalman3d_motion_model()
+  if cfg.motion == "bev_lstm":
+    from mot_jax.motion import bev_lstm
+    return bev_lstm.load_default(cfg.lstm_weights or None)
   from mot_jax.motion import lstm
   return lstm.load_default_lstm(cfg.lstm_weights or None)
 
 
+def build_appearance(cfg: AppearanceConfig):
+  """(SlotExtras, CostTerm) of the Siamese appearance part, or (None, None) when off."""
+  if not cfg.enabled:
+    return None, None
+  from mot_jax.appearance import parts, siamese
+  params, scfg = siamese.load_default(cfg.weights or None)
+  over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
+                                       "fixed_gamma") if getattr(cfg, k) is not None}
+  scfg = dataclasses.replace(scfg, **over)
+  return parts.template_extras(params, scfg), parts.appearance_cost(scfg)
+
+
+def build_geometry(cfg: Config):
+  if cfg.geometry == "box3d":
+    return box3d(cfg.overlap3d, cfg.tracker.class_aware)
+  return box2d(cfg.tracker.class_aware)
+
+
 def build_tracker(cfg: Config) -> Tracker:
   """The tracker a config describes: its geometry, motion model, cost term and extras."""
-  return Tracker(build_motion_model(cfg), cfg.tracker, geometry=box2d(cfg.tracker.class_aware))
+  extras, cost = build_appearance(cfg.appearance)
+  return Tracker(build_motion_model(cfg), cfg.tracker, geometry=build_geometry(cfg), cost=cost,
+                 extras=extras)
