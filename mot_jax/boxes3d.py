@@ -1,0 +1,299 @@
+"""3D boxes in KITTI camera coordinates: bird's-eye-view polygons, overlaps and projection.
+
+A 3D box is ``(x, y, z, h, w, l, ry)``: (x, y, z) the centre of the box's BOTTOM face in camera
+coordinates (metres; x right, y down, z forward), (h, w, l) its height, width and length, and
+``ry`` the rotation about the camera's y axis (radians). The box spans [y - h, y] vertically.
+The bird's-eye view (BEV) is the x-z plane.
+
+Corner convention (KITTI's, the one AB3DMOT uses): in the box's own frame the length runs along
+x and the width along z, and the rotation is ``R_y(ry) = [[c, 0, s], [0, 1, 0], [-s, 0, c]]``,
+so a BEV point (u, v) of the box frame lands at (x + c u + s v, z - s u + c v).
+:func:`bev_corners` lists the four BEV corners counter-clockwise in (x, z) axes:
+(-l/2, +w/2), (-l/2, -w/2), (+l/2, -w/2), (+l/2, +w/2) of the box frame.
+
+The BEV intersection (:func:`bev_intersection`) is the paper's differentiable overlap of eq. 9
+(Sec. III-F) and the one implementation behind BEV IoU and 3D IoU in association and
+evaluation: Sutherland-Hodgman clipping of one rectangle by the four edges of the other with a
+fixed budget of 8 vertices (a convex n-gon cut by one half-plane has at most n + 1 vertices, so
+4 + 4 cuts need at most 8), each stage's candidate points (two per edge) compacted into a
+zero-padded prefix with a count, then the shoelace area of that prefix. It is written for ONE
+pair; pairs are batched by broadcasting trailing dimensions (see :func:`_intersection` for why
+not vmap; vmap works too). Numerics:
+
+* Both polygons are translated so the midpoint of the two centres is the origin: the shoelace
+  sum of absolute KITTI coordinates (tens of metres) would lose ~1e-4 relative precision in
+  float32.
+* Every division has a positive floor and no branch computes a NaN, so values AND gradients are
+  finite at degenerate configurations (identical, touching, zero-size boxes), also inside the
+  ``jnp.where`` branches that are not selected (``jax.debug_nans`` checks those too).
+* Negative sizes count as zero; a box with zero BEV area intersects nothing.
+
+Functions keep the input's floating dtype (float32 by default; float64 under ``jax.enable_x64``
+for gradient checks). :func:`bev_iou_matrix_np` and :func:`iou3d_matrix_np` are thin NumPy
+wrappers of the same jitted code for host-side evaluation.
+"""
+
+from __future__ import annotations
+
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+MAX_VERTICES = 8  # Sutherland-Hodgman budget: 4 + one per clipping edge of the other box
+_FLOOR = 1e-12  # floor of |d_s| + |d_e| (length^2 units): far below float32 resolution
+
+
+def _float(x):
+  x = jnp.asarray(x)
+  return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.float32)
+
+
+def bev_corners(box7) -> jax.Array:
+  """The four BEV corners of a 3D box, counter-clockwise in (x, z) axes.
+
+  Args:
+    box7: [..., 7] (x, y, z, h, w, l, ry).
+
+  Returns:
+    [..., 4, 2] corners (x, z) in metres.
+  """
+  box7 = _float(box7)
+  x, z = box7[..., 0], box7[..., 2]
+  w = jnp.maximum(box7[..., 4], 0.0)
+  l = jnp.maximum(box7[..., 5], 0.0)
+  c, s = jnp.cos(box7[..., 6]), jnp.sin(box7[..., 6])
+  u = jnp.stack([-l, -l, l, l], axis=-1) / 2  # box frame, along the length
+  v = jnp.stack([w, -w, -w, w], axis=-1) / 2  # box frame, along the width
+  cx = x[..., None] + c[..., None] * u + s[..., None] * v
+  cz = z[..., None] - s[..., None] * u + c[..., None] * v
+  return jnp.stack([cx, cz], axis=-1)
+
+
+def _clip(px, pz, n, ax, az, bx, bz, out_slots: int):
+  """Sutherland-Hodgman: the convex polygons ``(px, pz)[:n]`` cut by the half-planes left of a -> b.
+
+  Layout: vertex slots lead, any batch shape trails (see :func:`_intersection`).
+
+  Args:
+    px, pz: [m, ...] vertex coordinates (counter-clockwise), valid in the prefix of length n.
+    n: [...] int32 vertex counts (0..m).
+    ax, az, bx, bz: [...] the clipping edges (inside on the left; points on it are inside).
+    out_slots: the output budget (m + 1 suffices for a convex polygon).
+
+  Returns:
+    (px, pz [out_slots, ...] zero-padded, n [...] int32). Candidates beyond the budget (only
+    possible through rounding at near-degenerate polygons) are dropped.
+  """
+  m = px.shape[0]
+  bshape = px.shape[1:]
+  idx = jnp.arange(m).reshape((m,) + (1,) * len(bshape))
+  edge_ok = idx < n
+  last = idx == n - 1  # its edge closes the polygon: it ends at vertex 0
+
+  def following(v):  # v[i + 1] on each polygon's cycle
+    return jnp.where(last, v[:1], jnp.roll(v, -1, axis=0))
+
+  ex, ez = following(px), following(pz)
+  dx, dz = bx - ax, bz - az
+  d_s = dx * (pz - az) - dz * (px - ax)  # > 0: left of a -> b (inside)
+  d_e = following(d_s)
+  s_in, e_in = d_s >= 0, d_e >= 0
+  # Where the signs differ t = d_s / (d_s - d_e) = |d_s| / (|d_s| + |d_e|) in [0, 1]; the floor
+  # only acts where the signs agree, where t is unused.
+  t = jnp.abs(d_s) / jnp.maximum(jnp.abs(d_s) + jnp.abs(d_e), _FLOOR)
+
+  def interleave(u, v):  # [u_0, v_0, u_1, v_1, ...] along the slot axis
+    return jnp.stack([u, v], axis=1).reshape((2 * m,) + bshape)
+
+  # Each edge s -> e emits [its crossing point if it crosses, e if e is inside], in this order.
+  cand_x = interleave(px + t * (ex - px), ex)
+  cand_z = interleave(pz + t * (ez - pz), ez)
+  keep = interleave(edge_ok & (s_in != e_in), edge_ok & e_in)
+  # Output slot of each kept candidate: an inclusive prefix sum, as a matmul (XLA:CPU runs the
+  # reduce-window of jnp.cumsum much slower at these sizes), then a one-hot gather.
+  tri = jnp.tril(jnp.ones((2 * m, 2 * m), px.dtype))
+  pos = jnp.tensordot(tri, keep.astype(px.dtype), axes=1) - 1
+  slots = jnp.arange(out_slots, dtype=px.dtype).reshape((out_slots, 1) + (1,) * len(bshape))
+  onehot = (keep[None] & (pos[None] == slots)).astype(px.dtype)  # [out, 2m, ...]
+  out_x = jnp.sum(onehot * cand_x[None], axis=1)
+  out_z = jnp.sum(onehot * cand_z[None], axis=1)
+  return out_x, out_z, jnp.minimum(jnp.sum(keep, axis=0), out_slots).astype(jnp.int32)
+
+
+def _shoelace(px, pz, n):
+  """Signed areas of the polygons ``(px, pz)[:n]`` ([m, ...] -> [...]; > 0 counter-clockwise)."""
+  m = px.shape[0]
+  idx = jnp.arange(m).reshape((m,) + (1,) * (px.ndim - 1))
+  last = idx == n - 1
+  nx = jnp.where(last, px[:1], jnp.roll(px, -1, axis=0))
+  nz = jnp.where(last, pz[:1], jnp.roll(pz, -1, axis=0))
+  return 0.5 * jnp.sum(jnp.where(idx < n, px * nz - pz * nx, 0.0), axis=0)
+
+
+def bev_area(box7) -> jax.Array:
+  """BEV area w * l of [..., 7] boxes -> [...] (negative sizes count as zero)."""
+  box7 = _float(box7)
+  return jnp.maximum(box7[..., 4], 0.0) * jnp.maximum(box7[..., 5], 0.0)
+
+
+def _intersection(a, b):
+  """BEV intersection areas of boxes a, b [7, ...] (parameter axis first), broadcast -> [...].
+
+  The single-pair algorithm with the pair index as trailing broadcast dimensions. Batching by
+  broadcasting instead of ``vmap`` is deliberate: vmap puts the batch axis first, so every
+  array is [pairs, slots] with a minor axis of 4-16 slots, which XLA:CPU runs ~3x slower than
+  [slots, pairs] (measured 12.0 ms vs 3.4 ms for a 64 x 64 matrix, 0.85 ms vs 0.29 ms for
+  16 x 16). ``vmap`` over :func:`bev_intersection` still works and gives the same numbers.
+  """
+  # Translation-invariant, so the shift carries no gradient (see the module docstring).
+  ox = jax.lax.stop_gradient(0.5 * (a[0] + b[0]))
+  oz = jax.lax.stop_gradient(0.5 * (a[2] + b[2]))
+  ca = bev_corners(jnp.moveaxis(a, 0, -1))  # [..., 4, 2]
+  cb = bev_corners(jnp.moveaxis(b, 0, -1))
+  shape = jnp.broadcast_shapes(a.shape[1:], b.shape[1:])
+  px = jnp.broadcast_to(jnp.moveaxis(ca[..., 0], -1, 0) - ox, (4,) + shape)
+  pz = jnp.broadcast_to(jnp.moveaxis(ca[..., 1], -1, 0) - oz, (4,) + shape)
+  qx = jnp.moveaxis(cb[..., 0], -1, 0) - ox  # [4, ...] the clipping polygon
+  qz = jnp.moveaxis(cb[..., 1], -1, 0) - oz
+  n = jnp.full(shape, 4, jnp.int32)
+  for k in range(4):  # one cut per edge of b; the budget grows by one per cut (4 + 4 = 8)
+    j = (k + 1) % 4
+    px, pz, n = _clip(px, pz, n, qx[k], qz[k], qx[j], qz[j], min(5 + k, MAX_VERTICES))
+  area = jnp.maximum(_shoelace(px, pz, n), 0.0)
+  ok = (bev_area(jnp.moveaxis(a, 0, -1)) > 0) & (bev_area(jnp.moveaxis(b, 0, -1)) > 0)
+  return jnp.where(ok, area, 0.0)
+
+
+def bev_intersection(box_a7, box_b7) -> jax.Array:
+  """Area of the intersection of two boxes' BEV rectangles (eq. 9's v_i,BEV ∩ v_j,BEV).
+
+  Differentiable in both boxes. Written for one pair; leading dimensions broadcast (so
+  ``bev_intersection(a[:, None], b[None])`` is the pairwise matrix), and it can be vmapped.
+
+  Args:
+    box_a7, box_b7: [..., 7] (x, y, z, h, w, l, ry); for one pair [7] each.
+
+  Returns:
+    [...] areas in square metres (0 for disjoint or zero-size boxes); [] for one pair.
+  """
+  a, b = _float(box_a7), _float(box_b7)
+  return _intersection(jnp.moveaxis(a, -1, 0), jnp.moveaxis(b, -1, 0))
+
+
+def vertical_overlap(box_a7, box_b7) -> jax.Array:
+  """Overlap of the vertical extents [y - h, y] of two boxes (metres, >= 0); broadcasts."""
+  box_a7, box_b7 = _float(box_a7), _float(box_b7)
+  top = jnp.maximum(box_a7[..., 1] - jnp.maximum(box_a7[..., 3], 0.0),
+                    box_b7[..., 1] - jnp.maximum(box_b7[..., 3], 0.0))
+  bottom = jnp.minimum(box_a7[..., 1], box_b7[..., 1])
+  return jnp.maximum(bottom - top, 0.0)
+
+
+def _safe_ratio(num, den):
+  ok = den > 0
+  return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def bev_iou(box_a7, box_b7) -> jax.Array:
+  """BEV IoU of two boxes (broadcasting like :func:`bev_intersection`) in [0, 1]."""
+  a, b = _float(box_a7), _float(box_b7)
+  inter = bev_intersection(a, b)
+  return jnp.minimum(_safe_ratio(inter, bev_area(a) + bev_area(b) - inter), 1.0)
+
+
+def iou3d(box_a7, box_b7) -> jax.Array:
+  """3D IoU of two boxes: BEV intersection x vertical overlap over the union volume."""
+  a, b = _float(box_a7), _float(box_b7)
+  inter = bev_intersection(a, b) * vertical_overlap(a, b)
+  vol_a = bev_area(a) * jnp.maximum(a[..., 3], 0.0)
+  vol_b = bev_area(b) * jnp.maximum(b[..., 3], 0.0)
+  return jnp.minimum(_safe_ratio(inter, vol_a + vol_b - inter), 1.0)
+
+
+def _pairs(a, b):
+  a, b = _float(a), _float(b)
+  return a[:, None, :], b[None, :, :]
+
+
+def bev_intersection_matrix(a, b) -> jax.Array:
+  """BEV intersection areas of all pairs: a [N, 7], b [M, 7] -> [N, M]."""
+  return bev_intersection(*_pairs(a, b))
+
+
+def bev_iou_matrix(a, b) -> jax.Array:
+  """BEV IoU of all pairs: a [N, 7], b [M, 7] -> [N, M] in [0, 1]."""
+  return bev_iou(*_pairs(a, b))
+
+
+def iou3d_matrix(a, b) -> jax.Array:
+  """3D IoU of all pairs (BEV intersection x vertical overlap): a [N, 7], b [M, 7] -> [N, M]."""
+  return iou3d(*_pairs(a, b))
+
+
+_bev_iou_jit = jax.jit(bev_iou_matrix)
+_iou3d_jit = jax.jit(iou3d_matrix)
+
+
+def _np_wrapper(fn, a, b) -> np.ndarray:
+  a = np.asarray(a, np.float32).reshape(-1, 7)
+  b = np.asarray(b, np.float32).reshape(-1, 7)
+  if len(a) == 0 or len(b) == 0:
+    return np.zeros((len(a), len(b)), np.float64)
+  return np.asarray(jax.device_get(fn(a, b)), np.float64)
+
+
+def bev_iou_matrix_np(a, b) -> np.ndarray:
+  """:func:`bev_iou_matrix` for host-side NumPy callers: a [N, 7], b [M, 7] -> [N, M] float64.
+
+  Computed in float32 by the same jitted code (values accurate to ~1e-6); empty inputs give an
+  empty matrix.
+  """
+  return _np_wrapper(_bev_iou_jit, a, b)
+
+
+def iou3d_matrix_np(a, b) -> np.ndarray:
+  """:func:`iou3d_matrix` for host-side NumPy callers: a [N, 7], b [M, 7] -> [N, M] float64."""
+  return _np_wrapper(_iou3d_jit, a, b)
+
+
+def corners_3d(box7, xp=np):
+  """The eight corners of 3D boxes in camera coordinates (AB3DMOT's ``box2corners3d_camcoord``).
+
+  Args:
+    box7: [N, 7] (x, y, z, h, w, l, ry).
+    xp: ``numpy`` or ``jax.numpy``.
+
+  Returns:
+    [N, 8, 3] corners (x, y, z): 0-3 the bottom face (at y), 4-7 the top face (at y - h).
+  """
+  box7 = xp.asarray(box7)
+  x, y, z, h, w, l, ry = (box7[..., i, None] for i in range(7))
+  zeros = xp.zeros_like(l)
+  u = xp.concatenate([l, l, -l, -l, l, l, -l, -l], axis=-1) / 2
+  up = xp.concatenate([zeros] * 4 + [-h] * 4, axis=-1)
+  v = xp.concatenate([w, -w, -w, w, w, -w, -w, w], axis=-1) / 2
+  c, s = xp.cos(ry), xp.sin(ry)
+  return xp.stack([x + c * u + s * v, y + up, z - s * u + c * v], axis=-1)
+
+
+def project_to_image(box7, P2, xp=np, min_depth: float = 1e-3):
+  """2D boxes of 3D boxes: the bounding rectangle of their 8 projected corners.
+
+  Args:
+    box7: [N, 7] (x, y, z, h, w, l, ry) in camera coordinates.
+    P2: [3, 4] camera projection matrix (KITTI calib ``P2``).
+    xp: ``numpy`` (the default, host-side result writing) or ``jax.numpy``.
+    min_depth: corners closer than this in depth are projected as if at this depth, so a box
+      reaching behind the camera gives a large but finite rectangle.
+
+  Returns:
+    [N, 4] (x1, y1, x2, y2) pixels, NOT clipped to the image (the caller clips).
+  """
+  corners = corners_3d(box7, xp)  # [N, 8, 3]
+  P2 = xp.asarray(P2)
+  hom = xp.concatenate([corners, xp.ones_like(corners[..., :1])], axis=-1)
+  uvw = hom @ P2.T  # [N, 8, 3]
+  depth = xp.maximum(uvw[..., 2], min_depth)
+  u, v = uvw[..., 0] / depth, uvw[..., 1] / depth
+  return xp.stack([u.min(-1), v.min(-1), u.max(-1), v.max(-1)], axis=-1)
