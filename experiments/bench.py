@@ -53,8 +53,20 @@ def main():
   ap.add_argument("--latency-tracks", nargs="*", type=int, default=[1, 16, 64, 256, 1024])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--no-pin", action="store_true", help="leave the process on all cores")
+  ap.add_argument("--sections", nargs="+", default=["mot17", "appearance", "kitti3d", "penalty"],
+                  help="mot17 (2D trackers vs SORT), appearance (PETS09 + a 30-person synthetic "
+                       "scene), kitti3d (3D tracker on KITTI val Car), penalty (eq. 9 timing)")
   args = ap.parse_args()
   root = resolve_data_root(args.data_root)
+  with single_core(enable=not args.no_pin):
+    if "appearance" in args.sections:
+      appearance_table(root, args.repeats, overrides=args.set)
+    if "kitti3d" in args.sections:
+      kitti3d_table(root, args.repeats)
+    if "penalty" in args.sections:
+      penalty_table()
+  if "mot17" not in args.sections:
+    return
   seqs = [mc.load_sequence(d) for d in sorted((root / "MOT17" / "train").glob("MOT17-*"))]
   inputs = [(s.det.split_by_frame(s.info.seq_length), (s.info.im_width, s.info.im_height),
              s.info.frame_rate) for s in seqs]
@@ -105,6 +117,149 @@ def main():
       if other:
         r = np.median(np.array(times[other[0]]) / np.array(times[key]))
         print(f"\n{key} / {other[0]}: {r:.2f}x the Kalman tracker's speed", end="")
+  print()
+
+
+class _Timer:
+  """Wraps a callable; accumulates its wall time (blocking on JAX results)."""
+
+  def __init__(self, fn):
+    self.fn, self.seconds = fn, 0.0
+
+  def __call__(self, *a, **k):
+    import jax
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(self.fn(*a, **k))
+    self.seconds += time.perf_counter() - t0
+    return out
+
+
+def _timed_appearance_run(config, frames, size, overrides=()):
+  """Runs an appearance config over decoded frames; returns (seconds per part, total)."""
+  import dataclasses
+  tracker = build_tracker(load_config(config, list(overrides)))
+  crop = _Timer(tracker.extras.prepare)
+  tracker.extras = dataclasses.replace(tracker.extras, prepare=crop)
+  embed, step = _Timer(tracker._embed), _Timer(tracker._step)
+  tracker._embed, tracker._step = embed, step
+  tracker.run(frames[:3], size)  # compile the buckets the first frames need
+  for t in (crop, embed, step):
+    t.seconds = 0.0
+  t0 = time.perf_counter()
+  tracker.run(frames, size)
+  total = time.perf_counter() - t0
+  return {"crop": crop.seconds, "embed": embed.seconds, "step": step.seconds,
+          "host": total - crop.seconds - embed.seconds - step.seconds}, total
+
+
+def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_appearance"),
+                     overrides=()):
+  """Frames per second of the appearance trackers on PETS09-S2L1 (795 frames, video) and on a
+  synthetic scene with 30 people per frame; split into crop (host, OpenCV), embed (stage 1,
+  jitted), step (motion + eq. 4 correlation of all pairs + IoU, jitted) and host (association,
+  lifecycle); video decoding timed separately (frames decoded before the clock starts)."""
+  from mot_jax import synthetic
+  from mot_jax.tracking.types import Frame
+  import tempfile
+  seqs = [root / "MOT15" / "train" / "PETS09-S2L1"]
+  tmp = Path(tempfile.mkdtemp(prefix="bench_synth_"))
+  seqs.append(synthetic.generate_sequence(
+      tmp, synthetic.SceneConfig(seed=7, num_frames=150, num_objects=45, width=1280,
+                                 height=720), name="synthetic-crowd"))
+  print("Appearance trackers, median of", repeats, "runs (seconds per frame split, ms)\n")
+  print("| sequence | tracker | people/frame | decode ms | crop ms | embed ms | step ms | "
+        "host ms | frames/s (tracking) |")
+  print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+  for seq_dir in seqs:
+    seq = mc.load_sequence(seq_dir)
+    t0 = time.perf_counter()
+    src = seq.frames()
+    images = [src.read(k) for k in range(1, seq.info.seq_length + 1)]
+    src.close()
+    decode = (time.perf_counter() - t0) / len(images)
+    dets = seq.det.split_by_frame(seq.info.seq_length)
+    frames = [Frame(b, s, None, img) for (b, s), img in zip(dets, images)]
+    size = (seq.info.im_width, seq.info.im_height)
+    per_frame = np.mean([np.sum(s >= 0.5) for _, s in dets])
+    for config in configs:
+      runs = [_timed_appearance_run(config, frames, size, overrides) for _ in range(repeats)]
+      totals = np.array([r[1] for r in runs])
+      k = int(np.argsort(totals)[len(totals) // 2])
+      parts, total = runs[k]
+      n = len(frames)
+      ms = {p: 1e3 * v / n for p, v in parts.items()}
+      print(f"| {seq.name} | {config} | {per_frame:.1f} | {1e3 * decode:.2f} | {ms['crop']:.2f} "
+            f"| {ms['embed']:.2f} | {ms['step']:.2f} | {ms['host']:.2f} | {n / total:.1f} |")
+  print()
+
+
+def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
+  """Frames per second of the 3D trackers on KITTI val, Car only and all three classes."""
+  from mot_jax import kitti_runner as kr
+  kroot = root / "KITTI"
+  seqs = [kr.load_sequence(kroot, s) for s in kr.parse_seqs(kroot, "val")]
+  print("3D trackers on KITTI val (PointRCNN detections), tracking only, median of", repeats,
+        "runs\n")
+  print("| tracker | classes | frames | frames/s |")
+  print("|---|---|---:|---:|")
+  for config in configs:
+    try:
+      tracker = build_tracker(load_config(config))
+    except (ImportError, OSError, ValueError) as e:
+      print(f"| {config} | - | - | not available: {e} |")
+      continue
+    for classes in (("Car",), kr.CLASSES_3D):
+      frames = [list(kr.pointrcnn_frames(kroot, s, classes)) for s in seqs]
+      for s in seqs:
+        tracker.warmup(image_size=s.image_size)
+      for f, s in zip(frames, seqs):
+        tracker.run(f, image_size=s.image_size)
+      ts = []
+      for _ in range(repeats):
+        t0 = time.perf_counter()
+        for f, s in zip(frames, seqs):
+          tracker.run(f, image_size=s.image_size)
+        ts.append(time.perf_counter() - t0)
+      n = sum(len(f) for f in frames)
+      print(f"| {config} | {'+'.join(classes)} | {n} | {n / np.median(ts):.0f} |")
+  print()
+
+
+def penalty_table(counts=(8, 64, 256), calls: int = 50):
+  """Time of the batched eq. 9 BEV-overlap penalty (value and gradient) per frame."""
+  import jax
+  import jax.numpy as jnp
+  try:
+    from mot_jax.losses import bev as bev_loss
+    from mot_jax import boxes3d
+  except ImportError as e:
+    print(f"eq. 9 penalty: not available ({e})\n")
+    return
+  print(f"Eq. 9 BEV-overlap penalty over all pairs of one frame, median of {calls} calls (ms)\n")
+  print("| boxes | value ms | value + grad ms |")
+  print("|---:|---:|---:|")
+  rng = np.random.default_rng(0)
+  for n in counts:
+    box = np.column_stack([rng.uniform(-20, 20, n), np.full(n, 1.6), rng.uniform(5, 60, n),
+                           np.full(n, 1.5), rng.uniform(1.5, 2, n), rng.uniform(3.5, 4.5, n),
+                           rng.uniform(-np.pi, np.pi, n)]).astype(np.float32)
+    box = jnp.asarray(box)
+
+    def pen(b):
+      inter = boxes3d.bev_intersection_matrix(b, b)
+      return jnp.sum(jnp.triu(inter, 1))
+
+    val, grad = jax.jit(pen), jax.jit(jax.grad(pen))
+    res = []
+    for fn in (val, grad):
+      jax.block_until_ready(fn(box))
+      ts = []
+      for _ in range(calls):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(box))
+        ts.append(time.perf_counter() - t0)
+      res.append(1e3 * np.median(ts))
+    print(f"| {n} | {res[0]:.3f} | {res[1]:.3f} |")
   print()
 
 

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from mot_jax.appearance import crops, siamese
@@ -42,11 +43,26 @@ def template_extras(params, config: siamese.SiameseConfig) -> SlotExtras:
       needs_occluders=True)  # eq. 6's gamma counts below-threshold detections as occluders
 
 
+def pairwise_similarity(config: siamese.SiameseConfig, track_templates, det_templates):
+  """``sum f`` of every (track, detection) pair, [T, D]: the same numbers as
+  :func:`siamese.pairwise_similarity`, as ONE matmul of the track templates against the
+  (2r + 1)^2 shifted copies of each detection template (shifted once per detection, not once
+  per pair), which is what keeps the whole matrix inside a frame's budget on the CPU."""
+  r = config.xcorr_radius
+  n = (2 * r + 1) ** 2
+  shifted = jax.vmap(lambda b: siamese._shifts(b, r))(det_templates)  # [D, S, h, w, c]
+  raw = jnp.einsum("thwc,dshwc->td", track_templates, shifted)  # summed over the shifts
+  norm_t = jnp.sqrt(jnp.sum(jnp.square(track_templates), axis=(1, 2, 3)))
+  norm_d = jnp.sqrt(jnp.sum(jnp.square(det_templates), axis=(1, 2, 3)))
+  return raw / (jnp.maximum(norm_t[:, None] * norm_d[None, :], 1e-12) * n)
+
+
 def appearance_cost(config: siamese.SiameseConfig) -> CostTerm:
   """Eq. 4, A * exp(-k * sum f), of every (slot template, detection template) pair."""
 
   def fn(params, slots, dets, det_features, ctx):
     del params, dets, ctx
-    return siamese.pairwise_cost(config, slots.extras, det_features)
+    sim = pairwise_similarity(config, slots.extras, det_features)
+    return siamese.cost_from_similarity(config, sim)
 
   return CostTerm(name="appearance", params=None, fn=fn, max_cost=config.max_cost)

@@ -347,7 +347,8 @@ class Tracker:
   def _features(self, dets, kept_boxes, image, d):
     """Stage 1 of the appearance pipeline: per-detection features for this frame, [D, ...]."""
     ex = self.extras
-    n = int(dets.present.sum())
+    # Only matchable detections need features; occluder-only rows (eq. 6) get zeros.
+    n = int(dets.valid.sum())
     if ex.needs_image and callable(image):
       image = image()
     if ex.needs_image and image is None and n:
