@@ -3,6 +3,10 @@
   mot-jax track SEQ_DIR [SEQ_DIR ...] --out OUT_DIR [--config NAME_OR_FILE] [--set k=v ...]
                 [--workers N] [--no-pin] [--no-progress]
   mot-jax eval --gt SEQ_DIR [SEQ_DIR ...] --results OUT_DIR [--json FILE] [--allow-missing]
+  mot-jax track --kitti-root ROOT [--seqs 0001,0006|val] --out OUT_DIR [--config kalman|lstm]
+  mot-jax eval --kitti-root ROOT [--seqs ...] --results OUT_DIR [--json FILE]
+  mot-jax track3d --kitti-root ROOT [--seqs ...] --out OUT_DIR [--config kalman3d|bev_lstm]
+  mot-jax eval3d --kitti-root ROOT [--seqs ...] --results OUT_DIR [--json FILE]
   mot-jax render SEQ_DIR --results OUT_DIR_OR_FILE --out FILE.mp4|FILE.jpg [--max-frames N]
   mot-jax demo [--out DIR] [--seed N]
   mot-jax config show [NAME_OR_FILE] [--set k=v ...]
@@ -38,9 +42,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="on an error, also print the Python traceback")
   sub = p.add_subparsers(dest="command", required=True)
 
-  t = sub.add_parser("track", parents=[common], help="track MOTChallenge sequence folders")
-  t.add_argument("seqs", nargs="+", metavar="SEQ_DIR")
+  t = sub.add_parser("track", parents=[common],
+                     help="track MOTChallenge sequence folders (or KITTI with --kitti-root)")
+  t.add_argument("seqs", nargs="*", metavar="SEQ_DIR")
   t.add_argument("--out", required=True, metavar="OUT_DIR")
+  _add_kitti_args(t, required=False)
   _add_config_args(t)
   t.add_argument("--workers", type=int, default=1, help="parallel worker processes (>= 1)")
   t.add_argument("--no-pin", action="store_true",
@@ -49,12 +55,32 @@ def _parser() -> argparse.ArgumentParser:
   t.set_defaults(run=_track)
 
   e = sub.add_parser("eval", parents=[common], help="score result files against ground truth")
-  e.add_argument("--gt", nargs="+", required=True, metavar="SEQ_DIR")
+  e.add_argument("--gt", nargs="+", metavar="SEQ_DIR")
+  _add_kitti_args(e, required=False)
   e.add_argument("--results", required=True, metavar="OUT_DIR")
   e.add_argument("--json", metavar="FILE", help="also write all metrics as JSON")
   e.add_argument("--allow-missing", action="store_true",
                  help="score a sequence without a result file as empty (default: an error)")
   e.set_defaults(run=_eval)
+
+  t3 = sub.add_parser("track3d", parents=[common],
+                      help="track KITTI sequences in 3D on the PointRCNN detections")
+  _add_kitti_args(t3, required=True)
+  t3.add_argument("--out", required=True, metavar="OUT_DIR")
+  t3.add_argument("--config", default="kalman3d", metavar="NAME_OR_FILE",
+                  help="kalman3d (default), bev_lstm, or a .py/.json file")
+  t3.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+  t3.add_argument("--no-pin", action="store_true", help="do not pin to one CPU core")
+  t3.set_defaults(run=_track3d)
+
+  e3 = sub.add_parser("eval3d", parents=[common],
+                      help="KITTI 3D tracking metrics (AB3DMOT's sAMOTA, AMOTA, MOTA, ...)")
+  _add_kitti_args(e3, required=True)
+  e3.add_argument("--results", required=True, metavar="OUT_DIR")
+  e3.add_argument("--json", metavar="FILE", help="also write all metrics as JSON")
+  e3.add_argument("--allow-missing", action="store_true",
+                  help="score a sequence without a result file as empty (default: an error)")
+  e3.set_defaults(run=_eval3d)
 
   r = sub.add_parser("render", parents=[common],
                      help="draw a result file's tracks: H.264 .mp4 video or .jpg contact sheet")
@@ -84,15 +110,52 @@ def _parser() -> argparse.ArgumentParser:
   return p
 
 
+def _add_kitti_args(p: argparse.ArgumentParser, required: bool) -> None:
+  p.add_argument("--kitti-root", required=required, metavar="ROOT",
+                 help="a KITTI folder (tracking/training/{calib,label_02}, detections/...)")
+  p.add_argument("--seqs", dest="kitti_seqs", default="val", metavar="LIST",
+                 help="KITTI sequences: 0001,0006 or a seqmap name (val, train); default val")
+
+
 def _track(args) -> None:
+  if args.kitti_root:
+    if args.seqs:
+      raise ValueError("give either SEQ_DIRs or --kitti-root, not both")
+    from mot_jax import kitti_runner
+    kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out, args.config,
+                               args.set, three_d=False, pin=not args.no_pin)
+    return
+  if not args.seqs:
+    raise ValueError("expected SEQ_DIR arguments (or --kitti-root ROOT --seqs LIST)")
   from mot_jax import runner
   runner.track_command(args.seqs, args.out, args.config, args.set, args.workers,
                        pin=not args.no_pin, progress=not args.no_progress)
 
 
+def _track3d(args) -> None:
+  from mot_jax import kitti_runner
+  kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out, args.config, args.set,
+                             three_d=True, pin=not args.no_pin)
+
+
 def _eval(args) -> None:
+  if args.kitti_root:
+    if args.gt:
+      raise ValueError("give either --gt SEQ_DIRs or --kitti-root, not both")
+    from mot_jax import kitti_runner
+    kitti_runner.eval_command(args.kitti_root, args.kitti_seqs, args.results, args.json,
+                              three_d=False, allow_missing=args.allow_missing)
+    return
+  if not args.gt:
+    raise ValueError("expected --gt SEQ_DIR ... (or --kitti-root ROOT --seqs LIST)")
   from mot_jax import runner
   runner.eval_command(args.gt, args.results, args.json, allow_missing=args.allow_missing)
+
+
+def _eval3d(args) -> None:
+  from mot_jax import kitti_runner
+  kitti_runner.eval_command(args.kitti_root, args.kitti_seqs, args.results, args.json,
+                            three_d=True, allow_missing=args.allow_missing)
 
 
 def _render(args) -> None:

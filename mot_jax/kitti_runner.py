@@ -141,3 +141,80 @@ def parse_seqs(root, seqs: str | list[str]) -> list[str]:
 def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list[TrackStats]:
   Path(out_dir).mkdir(parents=True, exist_ok=True)
   return [track_sequence(tracker, root, s, out_dir, three_d) for s in parse_seqs(root, seqs)]
+
+
+def _check_root(root) -> Path:
+  root = Path(root)
+  need = root / "tracking" / "training" / "label_02"
+  if not need.is_dir():
+    raise ValueError(f"--kitti-root {root}: expected a KITTI folder with tracking/training/"
+                     f"label_02 (the layout of ../shared/data/KITTI)")
+  return root
+
+
+def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_d: bool,
+                  pin: bool = True) -> list[TrackStats]:
+  """``mot-jax track --kitti-root`` (2D on RRC) / ``mot-jax track3d`` (3D on PointRCNN).
+
+  Everything is checked before the first sequence is tracked (config, sequences, detection
+  files, output folder); each result file is written atomically.
+  """
+  from mot_jax.config import build_tracker, load_config
+  from mot_jax.cpu_affinity import single_core
+  from mot_jax.runner import check_output_folder, format_speed
+  root = _check_root(root)
+  names = parse_seqs(root, seqs)
+  if len(set(names)) != len(names):
+    raise ValueError(f"--seqs: a sequence is given twice in {names}")
+  # 2D on KITTI is class-aware (Car and Pedestrian tracks never exchange detections).
+  cfg = load_config(config_name, ([] if three_d else ["tracker.class_aware=True"])
+                    + list(overrides))
+  if (cfg.geometry == "box3d") != three_d:
+    want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
+    raise ValueError(f"--config {config_name}: expected {want} for this command")
+  classes = CLASSES_3D if three_d else CLASSES_2D
+  for s in names:  # check before work
+    load_sequence(root, s)
+    for c in classes:
+      _detection_file(root, "pointrcnn" if three_d else "rrc", c, s)
+  out = check_output_folder(out_dir)
+  out.mkdir(parents=True, exist_ok=True)
+  tracker = build_tracker(cfg)
+  with single_core(enable=pin):
+    stats = [track_sequence(tracker, root, s, out, three_d) for s in names]
+  print(format_speed(stats))
+  return stats
+
+
+def eval_command(root, seqs, results_dir, json_path=None, *, three_d: bool,
+                 allow_missing: bool = False):
+  """``mot-jax eval --kitti-root`` (KITTI 2D, TrackEval's rules) / ``mot-jax eval3d``
+  (AB3DMOT's 3D evaluation); prints the table with the evaluator's name."""
+  import json
+  from mot_jax.runner import check_output_file, to_jsonable
+  root = _check_root(root)
+  names = parse_seqs(root, seqs)
+  results = Path(results_dir)
+  if not results.is_dir():
+    raise ValueError(f"{results}: no such results folder")
+  missing = [s for s in names if not (results / f"{s}.txt").is_file()]
+  if missing and not allow_missing:
+    raise ValueError(f"{results}: no result file for sequence(s) {', '.join(missing)} "
+                     f"(--allow-missing scores them as empty)")
+  if json_path:
+    check_output_file(json_path)
+  if three_d:
+    from mot_jax.eval import kitti3d as ev
+    res = ev.evaluate_kitti_3d(root, names, results)
+    table, data = ev.format_kitti3d_table(res), {"classes": res}
+  else:
+    from mot_jax.eval import kitti as ev
+    per_seq, combined = ev.evaluate_kitti_2d(root, names, results)
+    table = ev.format_kitti_table(per_seq, combined)
+    data = {"sequences": per_seq, "combined": combined}
+  print(f"Evaluator: {ev.EVALUATOR_NAME}\n")
+  print(table)
+  if json_path:
+    data["evaluator"] = ev.EVALUATOR_NAME
+    write_atomic(json_path, json.dumps(to_jsonable(data), indent=1, default=str))
+  return data
