@@ -14,14 +14,17 @@ Venice-2 and KITTI tracking train.seqmap; held out (every reported number): MOT1
 ETH-Sunnyday, KITTI-13, TUD-Campus and KITTI val.seqmap.
 
 Expected result (held-out next-frame prediction from exact gt boxes, see
-``mot_jax/motion/predict_eval.py``; Kalman = Deep SORT's constant-velocity filter), as
-trained for the committed ``mot_jax/weights/lstm_2d``:
+``mot_jax/eval/prediction.py``; Kalman = the tracker's Deep SORT constant-velocity filter,
+``mot_jax/motion/kalman.py``), for the committed ``mot_jax/weights/lstm_2d``, printed by
+``python experiments/eval_motion_2d.py --weights mot_jax/weights/lstm_2d`` (about 25 s)::
 
-    set          predictor  avg IoU %  AP@0.5  centre err 1-step  5-step (px)
-    KITTI val    LSTM         89.2     0.977        3.0            15.2
-                 Kalman       79.0     0.858        7.8            27.8
-    MOT17-10/13  LSTM         90.1     0.990        2.3            11.9
-                 Kalman       84.6     0.973        3.6            13.2
+    set           predictor  avg IoU %  AP@0.5  centre err 1-step  5-step (px)
+    KITTI val     LSTM         89.17    0.977        3.00            15.17
+                  Kalman       76.74    0.828        7.79            27.76
+    MOT17-10/13   LSTM         90.07    0.990        2.28            11.86
+                  Kalman       83.67    0.973        3.63            13.23
+    MOT15 (3)     LSTM         82.60    0.966        4.46            13.88
+                  Kalman       76.78    0.827        7.05            20.48
 
 Training ends at loss ~2.36 (held-out windows, clean observations: ~2.40). A run is a
 deterministic function of the config on one machine; two code revisions that compiled the

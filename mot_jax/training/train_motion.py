@@ -230,13 +230,8 @@ class MetricWriter:
     self.workdir.mkdir(parents=True, exist_ok=True)
     cfg_path = self.workdir / "config.json"
     new = json.loads(json.dumps(config_utils.to_dict(config)))  # tuples -> lists, as on disk
-    if cfg_path.exists() and resume_step > 0:
-      old = json.loads(cfg_path.read_text())
-      diff = sorted(k for k in set(old) | set(new)
-                    if k not in RESUMABLE_FIELDS and old.get(k) != new.get(k))
-      if diff:
-        raise ValueError(f"{self.workdir} holds a run with a different config (fields {diff}); "
-                         "use a new --workdir or the same settings to resume")
+    if resume_step > 0:
+      check_resumable(self.workdir, config)
     cfg_path.write_text(json.dumps(new, indent=2) + "\n")
     self.path = self.workdir / "metrics.jsonl"
     # Drop lines written after the checkpoint we resume from (an interrupted run's tail).
@@ -254,6 +249,49 @@ class MetricWriter:
       row[k] = v
     with self.path.open("a") as f:
       f.write(json.dumps(row) + "\n")
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+  if not isinstance(d, dict):
+    return {prefix[:-1]: d}
+  out = {}
+  for k, v in d.items():
+    out.update(_flat(v, f"{prefix}{k}."))
+  return out
+
+
+def has_checkpoint(workdir: str | os.PathLike) -> bool:
+  """Whether ``workdir/checkpoints`` holds a step (Orbax names step folders by number)."""
+  ckpt = Path(workdir) / "checkpoints"
+  return ckpt.is_dir() and any(p.name.isdigit() for p in ckpt.iterdir())
+
+
+def check_resumable(workdir: str | os.PathLike, config: TrainConfig) -> None:
+  """Checks that a workdir's run can resume under ``config``.
+
+  Raises:
+    DataFormatError: ``config.json`` is missing or not JSON.
+    ValueError: a field other than :data:`RESUMABLE_FIELDS` differs (each named, with the
+      workdir's value and the new one).
+  """
+  from mot_jax.errors import DataFormatError
+  path = Path(workdir) / "config.json"
+  try:
+    old = _flat(json.loads(path.read_text()))
+  except FileNotFoundError:
+    raise DataFormatError(path, None, "file not found (the workdir has checkpoints but no "
+                          "config.json: use a new --workdir)") from None
+  except json.JSONDecodeError as e:
+    raise DataFormatError(path, e.lineno, f"expected JSON ({e.msg})") from None
+  new = _flat(json.loads(json.dumps(config_utils.to_dict(config))))
+  diff = sorted(k for k in set(old) | set(new)
+                if k.split(".")[0] not in RESUMABLE_FIELDS and old.get(k) != new.get(k))
+  if diff:
+    shown = ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:4])
+    more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
+    raise ValueError(f"{workdir} holds a run with a different config ({shown}{more}): use a new "
+                     "--workdir, or the same settings to resume (only "
+                     f"{', '.join(RESUMABLE_FIELDS)} may change)")
 
 
 def read_metrics(workdir: str | os.PathLike) -> list[dict]:
@@ -409,6 +447,10 @@ def train_and_evaluate(config: TrainConfig, workdir: str | os.PathLike,
     summary dict (training summary, and the held-out evaluation when ``evaluate``).
   """
   workdir = Path(workdir)
+  if workdir.exists() and not workdir.is_dir():
+    raise ValueError(f"{workdir}: expected a workdir folder, got a file")
+  if has_checkpoint(workdir):  # before the data is loaded: a changed config fails at once
+    check_resumable(workdir, config)
   t0 = time.perf_counter()
   train_tr = tracklets.load_tracklets(data_root, config.data, "train")
   val_tr = tracklets.load_tracklets(data_root, config.data, "val")
