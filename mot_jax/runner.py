@@ -461,18 +461,20 @@ def result_file(results: str | os.PathLike, seq_dir: str | os.PathLike,
   for name in (info.name, Path(seq_dir).name):
     if (results / f"{name}.txt").is_file():
       return results / f"{name}.txt"
-  raise mc.DataFormatError(results / f"{info.name}.txt", None,
-                           f"file not found (the result file of sequence {info.name})")
+  raise errors.DataFormatError(results / f"{info.name}.txt", None,
+                               f"file not found (the result file of sequence {info.name})")
 
 
 def render_command(seq_dir, results, out_path, *, max_frames: int | None = None,
                    progress: bool = True) -> Path:
   """Draws a result file's tracks on a sequence's frames: an H.264 .mp4 or a contact sheet."""
   from mot_jax import visualize
-  info = mc.read_seqinfo(seq_dir)
-  path = result_file(results, seq_dir, info)
+  if max_frames is not None and max_frames < 1:
+    raise ValueError(f"--max-frames must be >= 1, got {max_frames}")
   visualize.check_render_path(out_path)
   check_output_file(out_path)
+  info = mc.read_seqinfo(seq_dir)
+  path = result_file(results, seq_dir, info)
   rows = mc.read_results(path, info.seq_length)
   tracks = np.column_stack([rows.frame, rows.ids, rows.boxes])
   bar = None

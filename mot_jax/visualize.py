@@ -17,6 +17,7 @@ from __future__ import annotations
 import colorsys
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import cv2
@@ -191,7 +192,11 @@ def _write_h264(imageio_ffmpeg, tmp: str, images, fps: float) -> int:
             tmp, padded, pix_fmt_in="bgr24", pix_fmt_out="yuv420p", fps=max(float(fps), 1.0),
             codec="libx264", quality=None, macro_block_size=2, ffmpeg_log_level="error",
             output_params=["-preset", "veryfast", "-crf", "23", "-movflags", "+faststart"])
-        writer.send(None)  # starts ffmpeg
+        with warnings.catch_warnings():
+          # JAX warns at every fork; subprocess forks and execs ffmpeg at once (in C), which
+          # is safe.
+          warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)
+          writer.send(None)  # starts ffmpeg
       if (img.shape[1], img.shape[0]) != size:
         img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
       if padded != size:

@@ -115,3 +115,45 @@ def test_pinning_is_scoped_and_covers_every_thread():
   finally:
     stop.set()
     t.join()
+
+
+def test_render_writes_browser_playable_h264_and_a_sheet(tmp_path, capsys):
+  import cv2
+  from mot_jax import synthetic
+  seq = synthetic.generate_sequence(tmp_path, synthetic.SceneConfig(
+      seed=2, num_frames=9, width=161, height=120, num_objects=3), name="odd")  # odd width
+  res = tmp_path / "res"
+  assert cli.main(["track", str(seq), "--out", str(res), "--no-progress"]) == 0
+  capsys.readouterr()
+  video = tmp_path / "v" / "tracks.mp4"
+  assert cli.main(["render", str(seq), "--results", str(res), "--out", str(video)]) == 0
+  cap = capsys.readouterr()
+  assert f"wrote {video}" in cap.out and "odd [render]" in cap.err and "9/9" in cap.err
+  v = cv2.VideoCapture(str(video))
+  fourcc = int(v.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode()
+  assert fourcc in ("h264", "avc1") and int(v.get(cv2.CAP_PROP_FRAME_COUNT)) == 9
+  ok, frame = v.read()
+  v.release()
+  assert ok and frame.shape == (120, 162, 3)  # padded to even sides for yuv420p
+  data = video.read_bytes()
+  assert data.index(b"moov") < data.index(b"mdat")  # playable while it downloads
+  sheet = tmp_path / "sheet.jpg"
+  assert cli.main(["render", str(seq), "--results", str(res / "odd.txt"), "--out", str(sheet),
+                   "--no-progress"]) == 0
+  assert cv2.imread(str(sheet)) is not None
+  assert sorted(p.name for p in (tmp_path / "v").iterdir()) == ["tracks.mp4"]  # no temp file
+
+
+def test_render_errors_are_one_line(tmp_path, capsys):
+  from mot_jax import synthetic
+  seq = synthetic.generate_sequence(tmp_path, synthetic.SceneConfig(
+      seed=2, num_frames=4, width=64, height=48, num_objects=1), name="s", write_images=False)
+  for argv, want in (
+      (["--results", str(tmp_path), "--out", str(tmp_path / "x.gif")], "expected a .mp4"),
+      (["--results", str(tmp_path), "--out", str(tmp_path / "x.mp4")],
+       f"{tmp_path / 's.txt'}: file not found"),
+      (["--results", str(tmp_path / "nope"), "--out", str(tmp_path / "x.mp4")],
+       "no such results folder")):
+    assert cli.main(["render", str(seq)] + argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mot-jax render: error: ") and want in err and err.count("\n") == 1
