@@ -216,13 +216,14 @@ class _Staging:
     while not p.exists():
       self.created.append(p)
       p = p.parent
+    self.moved = []
     try:
       self.out.mkdir(parents=True, exist_ok=True)
+      real = self.out.resolve()  # OUT_DIR "." has no name and is its own parent
       try:
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-",
-                                         dir=self.out.parent))
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{real.name}.partial-", dir=real.parent))
       except OSError:
-        self.tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.out))
+        self.tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=real))
     except OSError as e:
       self._remove_created()
       raise ValueError(f"{self.out}: cannot write the output folder ({errors.message(e)})") from e
@@ -235,6 +236,7 @@ class _Staging:
     for n in self.names:
       if (self.tmp / n).exists():
         os.replace(self.tmp / n, self.out / n)
+        self.moved.append(n)
     shutil.rmtree(self.tmp, ignore_errors=True)
 
   def _remove_created(self) -> None:
@@ -249,7 +251,11 @@ class _Staging:
       return
     shutil.rmtree(self.tmp, ignore_errors=True)
     self._remove_created()
-    if self.out.exists():
+    if self.moved:  # failed while moving the files in (rare: a rename refused)
+      note = (f"{len(self.moved)} of this run's {len(self.names)} result files were moved into "
+              f"{self.out} before the failure ({', '.join(self.moved[:5])}"
+              f"{', ...' if len(self.moved) > 5 else ''}); the others were not written")
+    elif self.out.exists():
       earlier = [n for n in self.names if (self.out / n).exists()]
       note = f"no results of this run were written to {self.out}"
       if earlier:
