@@ -140,8 +140,8 @@ def run(args) -> None:
            "(KITTI val.seqmap, MOT17-10/13). Kalman reference: " + "; ".join(
                f"{s.upper()} avg IoU {k['avg_iou']:.2f}, AP {k['ap50']:.3f}, 5-step "
                f"{k['center_err_5']:.1f} px" for s, k in ref.items()) + ".", "",
-           "| # | variant | KITTI IoU | KITTI AP@.5 | KITTI 5-step (px) | MOT17 IoU | MOT17 AP@.5 | "
-           "MOT17 5-step (px) | KITTI cov. 2sd |",
+           "| # | variant | KITTI IoU | KITTI AP@.5 | KITTI 5-step (px) | MOT17 IoU | "
+           "MOT17 AP@.5 | MOT17 5-step (px) | KITTI cov. 2sd |",
            "|---|---|---|---|---|---|---|---|---|"]
   for i, r in enumerate(rows):
     k, m = r["eval"]["kitti"]["lstm"], r["eval"]["mot17"]["lstm"]

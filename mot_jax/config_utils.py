@@ -3,8 +3,9 @@
 ``apply_overrides(cfg, ["loss.lambda_c=0.5", "model.anchors=[-0.1,0,0.1]"])`` returns a new
 config. Values are parsed with ``ast.literal_eval`` (a bare word is kept as a string) and must
 match the type of the field's current value: bool for bool (True/False, or true/false as in
-JSON), int for int (not bool), float for float (ints accepted), str for str, tuple for tuple (lists accepted, elements checked against
-the current elements' type when there are any), anything for a field that is currently None.
+JSON), int for int (not bool), float for float (ints accepted), str for str, tuple for tuple
+(lists accepted, elements checked against the current elements' type when there are any),
+anything for a field that is currently None.
 An unknown key fails with the list of valid keys.
 """
 
