@@ -130,7 +130,7 @@ def run(args) -> None:
       ev = redecode(trained, workdir, config, args.data_root)
     else:
       ev = train_motion.train_and_evaluate(config, workdir, args.data_root)["eval"]
-    rows.append({"name": name, "overrides": overrides or ([f"config :{variant}"] if variant
+    rows.append({"index": i, "name": name, "overrides": overrides or ([f"config :{variant}"] if variant
                                                           else []),
                  "eval": ev, "seconds": time.perf_counter() - t0})
     print(f"{name}: KITTI IoU {ev['kitti']['lstm']['avg_iou']:.2f}, MOT17 IoU "
@@ -143,9 +143,9 @@ def run(args) -> None:
            "| # | variant | KITTI IoU | KITTI AP@.5 | KITTI 5-step (px) | MOT17 IoU | "
            "MOT17 AP@.5 | MOT17 5-step (px) | KITTI cov. 2sd |",
            "|---|---|---|---|---|---|---|---|---|"]
-  for i, r in enumerate(rows):
+  for r in rows:
     k, m = r["eval"]["kitti"]["lstm"], r["eval"]["mot17"]["lstm"]
-    lines.append(f"| {i} | {r['name']} | {k['avg_iou']:.2f} | {k['ap50']:.3f} | "
+    lines.append(f"| {r['index']} | {r['name']} | {k['avg_iou']:.2f} | {k['ap50']:.3f} | "
                  f"{k['center_err_5']:.1f} | {m['avg_iou']:.2f} | {m['ap50']:.3f} | "
                  f"{m['center_err_5']:.1f} | {k['coverage_2sd']:.2f} |")
   write_atomic(out, "\n".join(lines) + "\n")
