@@ -1,0 +1,1 @@
+"""Losses with their own learnable parameters (the BEV extension's eq. 7-11: :mod:`.bev`)."""
