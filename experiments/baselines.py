@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import external  # noqa: E402  (experiments/external.py)
-from mot_jax import runner  # noqa: E402
+from mot_jax import errors, runner  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
@@ -28,11 +28,18 @@ def main():
   ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   ap.add_argument("--data-root", default=None)
   ap.add_argument("--out", default="runs/baselines")
-  ap.add_argument("--configs", nargs="+", default=["kalman", "lstm"])
+  # NAME or NAME:RULE (tracker.matching): both matching rules of both trackers by default.
+  ap.add_argument("--configs", nargs="+", default=["kalman", "kalman:max_matches", "lstm",
+                                                    "lstm:deepsort"])
   ap.add_argument("--external", nargs="*", default=["sort", "sort_default", "bytetrack", "ocsort"])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--workers", type=int, default=2)
+  ap.add_argument("--debug", action="store_true", help="on an error, print the traceback")
   args = ap.parse_args()
+  return errors.run_reported(Path(__file__).name, lambda: run(args), debug=args.debug)
+
+
+def run(args) -> None:
   root = resolve_data_root(args.data_root)
   benchmarks = {"MOT17": sorted((root / "MOT17" / "train").glob("MOT17-*")),
                 "MOT15": sorted(p for p in (root / "MOT15" / "train").iterdir() if p.is_dir())}
@@ -44,9 +51,14 @@ def main():
   benchmarks["MOT15 held-out"] = [root / "MOT15" / "train" / n for n in held.mot15_val]
   out = Path(args.out)
   results = {}
-  for name in args.configs:
-    runner.track_many(all_seqs, out / name, name, args.set, args.workers)
-    results[f"mot_jax {name}"] = out / name
+  for spec in args.configs:
+    name, _, rule = spec.partition(":")
+    rule_set = [f"tracker.matching={rule}"] if rule else []
+    folder = out / spec.replace(":", "_")
+    runner.track_many(all_seqs, folder, name, args.set + rule_set, args.workers,
+                      progress=False)
+    rule = rule or runner_default_rule(name)
+    results[f"mot_jax {name} ({rule})"] = folder
   for name in args.external:
     for s in all_seqs:
       external.track_sequence_external(name, s, out / name)
@@ -59,7 +71,7 @@ def main():
   summary = {}
   for bench, seqs in benchmarks.items():
     for label, res_dir in results.items():
-      _, comb = metrics.evaluate_folders(seqs, res_dir)
+      _, comb = metrics.evaluate_folders(seqs, res_dir, allow_missing=False)
       summary[f"{bench}/{label}"] = {k: comb[k] for k in keys}
       vals = [f"{comb[k]:.1f}" if isinstance(comb[k], float) else str(comb[k]) for k in keys]
       lines.append(f"| {bench} ({len(seqs)} seqs) | {label} | " + " | ".join(vals) + " |")
@@ -69,5 +81,10 @@ def main():
   write_atomic(out / "baselines.json", json.dumps(runner.to_jsonable(summary), indent=1))
 
 
+def runner_default_rule(name: str) -> str:
+  from mot_jax.config import load_config
+  return load_config(name).tracker.matching
+
+
 if __name__ == "__main__":
-  main()
+  sys.exit(main())

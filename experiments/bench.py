@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import external  # noqa: E402  (experiments/external.py)
-from mot_jax import runner  # noqa: E402
+from mot_jax import errors, runner  # noqa: E402
 from mot_jax.config import build_tracker, load_config  # noqa: E402
 from mot_jax.cpu_affinity import single_core  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
@@ -56,7 +56,12 @@ def main():
   ap.add_argument("--sections", nargs="+", default=["mot17", "appearance", "kitti3d", "penalty"],
                   help="mot17 (2D trackers vs SORT), appearance (PETS09 + a 30-person synthetic "
                        "scene), kitti3d (3D tracker on KITTI val Car), penalty (eq. 9 timing)")
+  ap.add_argument("--debug", action="store_true", help="on an error, print the traceback")
   args = ap.parse_args()
+  return errors.run_reported(Path(__file__).name, lambda: run(args), debug=args.debug)
+
+
+def run(args) -> None:
   root = resolve_data_root(args.data_root)
   with single_core(enable=not args.no_pin):
     if "appearance" in args.sections:
@@ -155,7 +160,7 @@ def _timed_appearance_run(config, frames, size, overrides=()):
 def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_appearance"),
                      overrides=()):
   """Frames per second of the appearance trackers on PETS09-S2L1 (795 frames, video) and on a
-  synthetic scene with 30 people per frame; split into crop (host, OpenCV), embed (stage 1,
+  synthetic scene with about 30 detected people per frame (1280x720, 75 people); split into crop (host, OpenCV), embed (stage 1,
   jitted), step (motion + eq. 4 correlation of all pairs + IoU, jitted) and host (association,
   lifecycle); video decoding timed separately (frames decoded before the clock starts)."""
   from mot_jax import synthetic
@@ -164,7 +169,7 @@ def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_app
   seqs = [root / "MOT15" / "train" / "PETS09-S2L1"]
   tmp = Path(tempfile.mkdtemp(prefix="bench_synth_"))
   seqs.append(synthetic.generate_sequence(
-      tmp, synthetic.SceneConfig(seed=7, num_frames=150, num_objects=45, width=1280,
+      tmp, synthetic.SceneConfig(seed=7, num_frames=150, num_objects=75, width=1280,
                                  height=720), name="synthetic-crowd"))
   print("Appearance trackers, median of", repeats, "runs (seconds per frame split, ms)\n")
   print("| sequence | tracker | people/frame | decode ms | crop ms | embed ms | step ms | "
@@ -299,4 +304,4 @@ def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
 
 
 if __name__ == "__main__":
-  main()
+  sys.exit(main())

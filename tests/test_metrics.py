@@ -235,7 +235,7 @@ def test_evaluate_folders_missing_result_and_table(tmp_path):
   (res / "SEQ-A.txt").write_text("".join(f"{f},{i},{x},{y},{w},{h},1,-1,-1,-1\n"
                                          for f, i, x, y, w, h in rows_a))
   with pytest.warns(UserWarning, match="SEQ-B"):
-    per_seq, comb = M.evaluate_folders([seq_a, seq_b], res)
+    per_seq, comb = M.evaluate_folders([seq_a, seq_b], res, allow_missing=True)
   assert per_seq["SEQ-A"]["MOTA"] == pytest.approx(100.0)
   assert per_seq["SEQ-B"]["FN"] == len(rows_b) and per_seq["SEQ-B"]["FP"] == 0
   assert comb["FN"] == len(rows_b) and comb["TP"] == len(rows_a)

@@ -11,9 +11,13 @@ import dataclasses
 from mot_jax.config import Config
 from mot_jax.tracking.tracker import TrackerConfig
 
-# AB3DMOT (v1) settings: a pair is admissible at any 3D IoU above 0.01, confirmed after 3 hits,
-# deleted after 2 missed frames; every detection is used (the evaluation sweeps the scores).
-TRACKER_3D = dataclasses.replace(TrackerConfig(), iou_gate=0.99, n_init=3, max_age=2,
+# AB3DMOT's Car settings in our terms: a pair is admissible at any 3D IoU above 0.01 (its v1
+# gate; v2 gates on GIoU > -0.2, which also admits disjoint boxes), reported from 3 hits on and
+# while missed for at most 1 frame, deleted at the 2nd consecutive miss (AB3DMOT's max_age 2
+# counts the frame of deletion), tentative tracks not deleted on a miss (SORT's rule, not Deep
+# SORT's), no cascade; every detection is used (the evaluation sweeps the scores).
+TRACKER_3D = dataclasses.replace(TrackerConfig(), iou_gate=0.99, n_init=3, max_age=1,
+                                 output_max_misses=1, delete_tentative_on_miss=False,
                                  det_score_threshold=0.0, class_aware=True, cascade=False)
 
 

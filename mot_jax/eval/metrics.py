@@ -368,7 +368,7 @@ def _empty_rows(path: str = "") -> TrackRows:
 
 def evaluate_folders(gt_seq_dirs: Sequence[str | os.PathLike], results_dir: str | os.PathLike,
                      *, benchmark: str = "auto",
-                     allow_missing: bool = True) -> tuple[dict[str, dict], dict]:
+                     allow_missing: bool = False) -> tuple[dict[str, dict], dict]:
   """Evaluates ``results_dir/<seq name>.txt`` against each ``SEQ/gt/gt.txt``.
 
   The sequence name and length come from ``SEQ/seqinfo.ini``. Every folder and result file is

@@ -30,6 +30,15 @@ class KalmanConfig:
   std_aspect_velocity: float = 1e-5
   std_aspect_measurement: float = 1e-1
 
+  def __post_init__(self):
+    # The measurement noise must be > 0 (else the innovation covariance is singular and every
+    # box becomes NaN); the process noise may be 0.
+    for name, value in dataclasses.asdict(self).items():
+      positive = name in ("std_weight_position", "std_aspect_measurement")
+      if not (value > 0 if positive else value >= 0):
+        raise ValueError(f"kalman.{name} must be {'> 0' if positive else '>= 0'} (a noise "
+                         f"standard deviation), got {value!r}")
+
 
 def _xyah(box):
   return jnp.stack([box[0], box[1], box[2] / box[3], box[3]])

@@ -58,7 +58,8 @@ def tick(table: TrackTable) -> TrackTable:
 
 def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: np.ndarray,
             born_cls: np.ndarray, *, n_init: int, max_age: int,
-            output_max_misses: int = 0) -> tuple[TrackTable, np.ndarray]:
+            output_max_misses: int = 0,
+            delete_tentative_on_miss: bool = True) -> tuple[TrackTable, np.ndarray]:
   """Applies one frame's association to the lifecycle.
 
   Args:
@@ -68,6 +69,8 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
     born_ids, born_cls: [T] the new tracks' ids and classes (read where ``born``).
     n_init, max_age: Deep SORT's confirmation and deletion settings.
     output_max_misses: confirmed tracks missed for up to this many frames are still reported.
+    delete_tentative_on_miss: Deep SORT's rule (True); SORT and AB3DMOT keep a tentative
+      track through misses like a confirmed one (False).
   Returns:
     (table after this frame, emit [T] bool: the slots reported for this frame).
   """
@@ -77,7 +80,7 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   confirmed = alive & (table.confirmed | (hits >= n_init))
   emit = confirmed & (tsu <= output_max_misses)
   missed = alive & ~matched & ~born
-  dead = (missed & ~confirmed) | (tsu > max_age)
+  dead = (missed & ~confirmed & delete_tentative_on_miss) | (tsu > max_age)
   alive &= ~dead
   track_id = np.where(born, born_ids, table.track_id)
   new = TrackTable(alive=alive, confirmed=confirmed & alive, hits=hits.astype(np.int32),

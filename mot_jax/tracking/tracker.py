@@ -48,7 +48,7 @@ OUTPUT_BOXES = ("filtered", "detection", "fused")
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """Association and lifecycle settings (Deep SORT's names where they exist)."""
-  capacity: int = 64  # initial track slots; doubles when full (MOT17 peaks at 43 live)
+  capacity: int = 64  # initial track slots; doubles when full
   min_det_bucket: int = 32  # initial detection rows per frame; doubles when a frame needs more
   det_score_threshold: float = 0.5  # detections below are not matched (occluders only)
   iou_gate: float = 0.7  # T of eq. 5: a pair is admissible iff IoU distance < T
@@ -56,6 +56,7 @@ class TrackerConfig:
   matching: str = "deepsort"  # "deepsort" or "max_matches" (see tracking/association.py)
   n_init: int = 3  # matches before a tentative track is confirmed
   max_age: int = 30  # missed frames before a confirmed track is deleted
+  delete_tentative_on_miss: bool = True  # Deep SORT; False: SORT / AB3DMOT
   cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
   class_aware: bool = False  # detections match only tracks of their class (KITTI)
   # "filtered" (the motion model's posterior), "detection", or "fused" (prediction and
@@ -255,12 +256,9 @@ class Tracker:
       order = np.flatnonzero(keep)
     n, m = len(order), int(keep.sum())
     d = max(det_capacity, det_bucket(n, self.cfg.min_det_bucket))
-    dets = Detections.empty(d, self._dummy)
-    dets.boxes[:n] = self.geometry.to_internal(boxes[order])
-    dets.scores[:n], dets.classes[:n] = scores[order], classes[order]
-    dets.valid[:m] = True
-    dets.present[:n] = True
-    return dets, boxes[order], m
+    packed, dets = Detections.pack_host(self.geometry.to_internal(boxes[order]), scores[order],
+                                        classes[order], m, d, self._dummy)
+    return packed, dets, m
 
   def step(self, state: TrackerState, boxes, scores, classes=None,
            image=None) -> tuple[TrackerState, Tracks]:
@@ -278,14 +276,14 @@ class Tracker:
     """
     cfg = self.cfg
     slots, table, pending = state.slots, state.table, state.pending
-    dets, kept_boxes, m = self._detections(boxes, scores, classes, slots.det_capacity)
+    packed, dets, m = self._detections(boxes, scores, classes, slots.det_capacity)
     d = len(dets.scores)
     if d > slots.det_capacity:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     feats = None
     if self.extras is not None:
-      feats = self._features(dets, kept_boxes, image, d)
-    slots, out = self._step(self.params, slots, pending.pack(), dets.pack(), feats,
+      feats = self._features(dets, image, d)
+    slots, out = self._step(self.params, slots, pending.pack(), packed, feats,
                                   state.ctx)
     out = self._layout(d).unpack(jax.device_get(out))
 
@@ -318,10 +316,11 @@ class Tracker:
     born_ids = np.zeros(cap, np.int64)
     born_ids[born_slots] = np.arange(state.next_id, state.next_id + len(unmatched))
     born_cls = np.zeros(cap, np.int32)
-    born_cls[born_slots] = dets.classes[unmatched]
+    born_cls[born_slots] = dets.classes[unmatched].astype(np.int32)
     table, emit = lifecycle.advance(table, matched, born, born_ids, born_cls, n_init=cfg.n_init,
                                     max_age=cfg.max_age,
-                                    output_max_misses=cfg.output_max_misses)
+                                    output_max_misses=cfg.output_max_misses,
+                                    delete_tentative_on_miss=cfg.delete_tentative_on_miss)
     tracks = self._report(out, emit, matched, born, det_index, dets, table)
     new_state = state.replace(slots=slots, table=table, pending=Association(det_index, born),
                               next_id=state.next_id + len(unmatched), frame=state.frame + 1)
@@ -344,7 +343,7 @@ class Tracker:
                   boxes=self.geometry.to_user(box), scores=score.astype(np.float64),
                   classes=table.cls[slots].astype(np.int64))
 
-  def _features(self, dets, kept_boxes, image, d):
+  def _features(self, dets, image, d):
     """Stage 1 of the appearance pipeline: per-detection features for this frame, [D, ...]."""
     ex = self.extras
     # Only matchable detections need features; occluder-only rows (eq. 6) get zeros.

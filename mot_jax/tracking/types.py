@@ -41,6 +41,23 @@ class Detections(NamedTuple):
                                     axis=1).astype(np.float32)], axis=1)
 
   @classmethod
+  def pack_host(cls, boxes, scores, classes, num_valid: int, capacity: int,
+                dummy_box) -> tuple[np.ndarray, Detections]:
+    """Host: the packed [D, B + 4] array of n real rows (the first ``num_valid`` matchable)
+    padded to ``capacity`` with ``dummy_box``, and typed views into it (classes as float)."""
+    n, b = len(scores), len(dummy_box)
+    packed = np.zeros((capacity, b + 4), np.float32)
+    packed[:, :b] = dummy_box
+    packed[:n, :b] = boxes
+    packed[:n, b] = scores
+    packed[:n, b + 1] = classes
+    packed[:num_valid, b + 2] = 1.0
+    packed[:n, b + 3] = 1.0
+    view = cls(boxes=packed[:, :b], scores=packed[:, b], classes=packed[:, b + 1],
+               valid=packed[:, b + 2] > 0, present=packed[:, b + 3] > 0)
+    return packed, view
+
+  @classmethod
   def unpack(cls, packed: jax.Array, box_dim: int) -> Detections:
     """Device: the inverse of :meth:`pack`."""
     return cls(boxes=packed[:, :box_dim], scores=packed[:, box_dim],
