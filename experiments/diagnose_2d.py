@@ -27,10 +27,14 @@ not (a *divergence*), with what the loser had there and a category:
 * ``coasting miss``: the same, but the prediction is still on g (IoU >= 0.5): no detection
   was matched (a detector miss or a failed match) and coasting boxes are not reported;
 * ``matched elsewhere``: h*(g) took a detection that does not cover g;
-* ``lost``: nothing covers g and h*(g) is not alive (deleted, or not born yet).
+* ``lost``: nothing covers g and no track follows it: h*(g) is not alive (deleted, or not
+  born yet) and neither is the last id that covered g before.
 
-Each row also gives both trackers' gap of h*(g) and the IoU / centre error of its prediction
-into that frame, and the median gt motion in that frame (px / frame; a moving camera moves
+Where h*(g) is not alive yet, the last id that covered g stands in for it (the "loser had"
+column says which), so an identity that moves to a new id after drifting shows the drift.
+
+Each row also gives, for both trackers, the gap of the track that follows g (h*(g), or the
+stand-in above) and the IoU / centre error of its prediction into that frame, and the median gt motion in that frame (px / frame; a moving camera moves
 every box). A contact sheet shows the event frames that have images (both trackers' boxes side
 by side, the identity's gt box in white).
 """
@@ -249,6 +253,20 @@ def camera_motion(gt_frame, gt_id, gt_box) -> dict[int, float]:
   return {f: float(np.median(v)) for f, v in out.items()}
 
 
+def followed_track(view: IdentityView, trace: Trace, g: int, frame: int):
+  """(track id, its prediction into ``frame`` or None) of the track that follows gt id g:
+  h*(g) where it is alive, else the last id that covered g before ``frame``."""
+  main = int(view.main[np.flatnonzero(view.gt_ids == g)[0]])
+  pred = trace.prediction(frame, main) if main >= 0 else None
+  if pred is not None:
+    return main, pred
+  earlier = np.flatnonzero((view.gid == g) & (view.frame < frame) & (view.best_id >= 0))
+  if not len(earlier):
+    return main, None
+  track = int(view.best_id[earlier[np.argmax(view.frame[earlier])]])
+  return track, trace.prediction(frame, track)
+
+
 def classify(view: IdentityView, trace: Trace, g: int, frame: int, row: int) -> tuple[str, str]:
   """(category, what the loser had) for gt id g in a frame where the loser does not cover g."""
   gi = int(np.flatnonzero(view.gt_ids == g)[0])
@@ -260,16 +278,19 @@ def classify(view: IdentityView, trace: Trace, g: int, frame: int, row: int) -> 
     if others:
       return "swap", f"id {other} (born {born}; also covers gt {', '.join(map(str, others[:3]))})"
     return "second id", f"id {other} (born {born}; covers only this identity)"
-  pred = trace.prediction(frame, main) if main >= 0 else None
+  track, pred = followed_track(view, trace, g, frame)
   if pred is None:
+    if track != main:
+      return "lost", f"id {main} not alive; id {track}, which covered g before, deleted"
     return "lost", f"id {main} not alive" if main >= 0 else "no id"
   box, gap, matched = pred
   iou = float(metrics.box_iou(view.box[row][None], box[None])[0, 0])
+  which = f"id {track}" + ("" if track == main else " (covered g before)")
   if matched:
-    return "matched elsewhere", f"id {main} took another detection (pred IoU {iou:.2f})"
+    return "matched elsewhere", f"{which} took another detection (pred IoU {iou:.2f})"
   if iou < IOU:
-    return "coasting drift", f"id {main} coasting, gap {gap}, pred IoU {iou:.2f}"
-  return "coasting miss", f"id {main} coasting on target (gap {gap}, pred IoU {iou:.2f})"
+    return "coasting drift", f"{which} coasting, gap {gap}, pred IoU {iou:.2f}"
+  return "coasting miss", f"{which} coasting on target (gap {gap}, pred IoU {iou:.2f})"
 
 
 def divergences(a: IdentityView, b: IdentityView, g: int) -> list[tuple[int, int, int]]:
@@ -314,8 +335,7 @@ def diagnose(seq: mc.Sequence, ta: Trace, tb: Trace, top: int = 5) -> dict:
             "frames": int(va.frame[e]) - frame + 1, "loser": loser.name, "category": cat,
             "loser_had": had, "camera_px": cam.get(frame)}
       for name, view, trace in (("a", va, ta), ("b", vb, tb)):
-        main = int(view.main[gi])
-        pred = trace.prediction(frame, main) if main >= 0 else None
+        _, pred = followed_track(view, trace, g, frame)
         if pred is None:
           ev.update({f"{name}_gap": None, f"{name}_iou": None, f"{name}_err_px": None})
         else:
@@ -346,9 +366,10 @@ def format_report(res: dict) -> str:
            f"IDF1 {a} {res['idf1'][a]:.1f}, {b} {res['idf1'][b]:.1f} (evaluator: "
            f"{metrics.EVALUATOR_NAME}). Identities whose IDF1 contribution differs most; "
            "events = runs of frames where exactly one tracker covers the identity with its "
-           "assigned id. gap = frames since that id's last match; IoU / err = its prediction "
-           "into the event's first frame against the gt box; camera = median gt motion "
-           "(px/frame).", ""]
+           "assigned id. gap, IoU, err: the track following the identity at the event's "
+           "first frame (its assigned id, else the last id that covered it): frames since its "
+           "last match, and its prediction into that frame against the gt box (IoU, centre "
+           "error); camera = median gt motion (px/frame).", ""]
   for ident in res["identities"]:
     ca, cb = ident["contribution"]
     lines += [f"## gt id {ident['gt_id']} ({ident['frames']} frames): IDTP {a} "
