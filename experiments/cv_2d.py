@@ -35,8 +35,13 @@ Design choices of the LSTM tracker are compared on these pooled numbers: ``--tra
 overrides the training config (``--train-set model.point_estimate=argmax``), ``--lstm-set`` the
 LSTM tracker (``--lstm-set tracker.output_box=detection``), ``--kalman-set`` the Kalman one.
 
-Run time: about 1 minute per fold at 300 steps on 2 shared CPU cores (training ~45 s at
-~7 steps/s, tracking both trackers a few seconds, compilation included).
+Run time, measured with ``--steps 300`` on 2 CPU cores shared with other jobs: 21.6 min wall
+(11 min CPU) for the 13 folds, ~65-130 s per fold (training at ~4 steps/s under that load);
+a rerun with only tracker overrides (trained models cached) took 2.0 min. That run printed,
+pooled over the 13 sequences: HOTA 43.2 (LSTM) vs 44.5 (Kalman), d -1.3 [-2.2, +0.2]; IDF1
+51.6 vs 53.0, d -1.5 [-2.9, +0.1]; IDsw 783 vs 699, d +84 [+32, +141]. 300 steps is a tenth
+of the default schedule: on 2 of the 5 MOT17 folds that model predicts the next frame worse
+than Kalman, which the 3,000-step model does not.
 """
 
 from __future__ import annotations
