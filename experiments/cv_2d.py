@@ -40,8 +40,8 @@ Run time, measured with ``--steps 300`` on 2 CPU cores shared with other jobs: 2
 a rerun with only tracker overrides (trained models cached) took 2.0 min. That run printed,
 pooled over the 13 sequences: HOTA 43.2 (LSTM) vs 44.5 (Kalman), d -1.3 [-2.2, +0.2]; IDF1
 51.6 vs 53.0, d -1.5 [-2.9, +0.1]; IDsw 783 vs 699, d +84 [+32, +141]. 300 steps is a tenth
-of the default schedule: on 2 of the 5 MOT17 folds that model predicts the next frame worse
-than Kalman, which the 3,000-step model does not.
+of the default schedule: on 2 of the 5 MOT17 folds (MOT17-02, -04) that model predicts the
+next frame of the held-out gt tracklets worse than Kalman (avg IoU 92.0 / 92.7 vs 95.7 / 96.6).
 """
 
 from __future__ import annotations
