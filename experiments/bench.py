@@ -288,8 +288,9 @@ def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
       det.boxes[:] = [500.0, 400.0, 40.0, 100.0]
       det.scores[:], det.valid[:], det.present[:] = 0.9, True, True
       packed = det.pack()
-      born = Association(np.arange(n, dtype=np.int32) % dets, np.ones(n, bool)).pack()
-      every = Association(np.arange(n, dtype=np.int32) % dets, np.zeros(n, bool)).pack()
+      slot_det = np.arange(n, dtype=np.int32) % dets
+      born = np.stack([slot_det, np.ones(n, np.int32)])  # Association.packed: every slot born
+      every = np.stack([slot_det, np.zeros(n, np.int32)])  # then matched, every frame
       slots, out = tracker._step(tracker.params, slots, born, packed, None, size)
       ts = []
       for i in range(calls + 1):

@@ -261,8 +261,8 @@ def test_grow_keeps_slots():
   for leaf in jax.tree.leaves((g.motion, g.pred, g.spread)):
     assert leaf.shape[0] == 8
   table = TrackTable.empty(4)
-  table = TrackTable(**{**table.__dict__, "alive": np.array([False, True, False, False]),
-                        "track_id": np.array([-1, 7, -1, -1])})
+  table = table._replace(alive=np.array([False, True, False, False]),
+                         track_id=np.array([-1, 7, -1, -1]))
   t2 = table.grow(8)
   assert t2.alive.tolist() == [False, True] + [False] * 6 and t2.track_id[1] == 7
 
@@ -433,3 +433,20 @@ def test_lifecycle_function():
     t, emit = lifecycle.advance(lifecycle.tick(t), np.zeros(3, bool), np.zeros(3, bool),
                                 np.zeros(3), np.zeros(3, np.int32), n_init=2, max_age=1)
     assert t.alive.tolist() == alive and not emit.any()
+
+
+def test_association_fast_path_equals_the_full_rules():
+  """The unique-candidates shortcut of associate() gives what the cascade and stage 2 give."""
+  rng = np.random.default_rng(11)
+  for trial in range(400):
+    t, d = rng.integers(1, 9), rng.integers(0, 9)
+    iou = rng.uniform(0, 1, (t, d)) * (rng.uniform(size=(t, d)) < 0.3)
+    kw = dict(alive=rng.uniform(size=t) < 0.8, confirmed=rng.uniform(size=t) < 0.6,
+              time_since_update=rng.integers(1, 5, t), num_dets=d, iou_gate=0.7,
+              cascade=bool(rng.integers(2)), max_age=3, rule="deepsort")
+    fast = association.associate(iou, **kw)
+    # The same call forced down the full path: an appearance cost equal to the IoU distance
+    # with the IoU acceptance threshold reproduces the IoU-only stage 1 exactly.
+    full = association.associate(iou, appearance_cost=1.0 - iou, appearance_max_cost=0.7, **kw)
+    assert sorted(map(tuple, fast[0].tolist())) == sorted(map(tuple, full[0].tolist())), trial
+    assert sorted(fast[1].tolist()) == sorted(full[1].tolist()), trial

@@ -51,18 +51,24 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
   """
   if len(track_idx) == 0 or len(det_idx) == 0:
     return _NO_MATCHES, track_idx, det_idx
-  sub = cost[track_idx][:, det_idx]
+  sub = cost[np.ix_(track_idx, det_idx)]
   admissible = sub <= max_cost
-  rows_ok = admissible.any(axis=1)
-  if not rows_ok.any():
+  per_row = admissible.sum(axis=1)
+  if not per_row.any():
     return _NO_MATCHES, track_idx, det_idx
-  r_idx, c_idx = np.flatnonzero(rows_ok), np.flatnonzero(admissible.any(axis=0))
-  sub = sub[r_idx][:, c_idx]
-  if rule == "deepsort":
-    sub = np.where(sub > max_cost, max_cost + _CLAMP_EPS, sub)
-  rows, cols = linear_sum_assignment(sub)
-  ok = sub[rows, cols] <= max_cost
-  rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
+  per_col = admissible.sum(axis=0)
+  if per_row.max() == 1 and per_col.max() == 1:
+    # Every admissible cell is alone in its row and column: under either rule the optimal
+    # assignment takes exactly these pairs (the common case with tight gates), no solver needed.
+    rows, cols = np.nonzero(admissible)
+  else:
+    r_idx, c_idx = np.flatnonzero(per_row), np.flatnonzero(per_col)
+    sub = sub[np.ix_(r_idx, c_idx)]
+    if rule == "deepsort":
+      sub = np.where(sub > max_cost, max_cost + _CLAMP_EPS, sub)
+    rows, cols = linear_sum_assignment(sub)
+    ok = sub[rows, cols] <= max_cost
+    rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
   matches = np.stack([track_idx[rows], det_idx[cols]], axis=1)
   t_left = np.ones(len(track_idx), bool)
   t_left[rows] = False
@@ -148,6 +154,18 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
                              gating_constant, same_class)
     max1 = appearance_max_cost
+  if appearance_cost is None:
+    # Fast path, exact: when every admissible cell of the tracks that may match is alone in its
+    # row and column, the cascade and stage 2 take exactly those pairs, whatever the rule or
+    # the order (no two candidates compete). Tracks the cascade never reaches (confirmed, missed
+    # for more than max_age frames) do not take part.
+    eligible = ~conf | (tsu <= max_age) if cascade else np.ones(len(slots), bool)
+    admissible = (iou_cost <= iou_max) & eligible[:, None]
+    if admissible.sum(axis=0).max(initial=0) <= 1 and admissible.sum(axis=1).max(initial=0) <= 1:
+      r, c = np.nonzero(admissible)
+      matched = np.zeros(num_dets, bool)
+      matched[c] = True
+      return np.stack([slots[r], c], axis=1), np.flatnonzero(~matched)
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:

@@ -12,16 +12,17 @@ confirmed one after more than ``max_age`` consecutive misses.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import ClassVar
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclasses.dataclass(frozen=True)
-class TrackTable:
-  """Per-slot lifecycle state (host NumPy, [T] each). A slot is live iff ``alive``."""
-  EMPTY: ClassVar[int] = -1
+class TrackTable(NamedTuple):
+  """Per-slot lifecycle state (host NumPy, [T] each). A slot is live iff ``alive``.
+
+  A NamedTuple (immutable, a pytree) rather than a dataclass: it is rebuilt every frame, and
+  on these CPUs a dataclass ``replace`` costs a noticeable share of a frame's host budget.
+  """
 
   alive: np.ndarray  # [T] bool
   confirmed: np.ndarray  # [T] bool (False = tentative)
@@ -40,20 +41,22 @@ class TrackTable:
     z = np.zeros(capacity, np.int32)
     return cls(alive=np.zeros(capacity, bool), confirmed=np.zeros(capacity, bool), hits=z,
                time_since_update=z.copy(), age=z.copy(),
-               track_id=np.full(capacity, cls.EMPTY, np.int64), cls=z.copy())
+               track_id=np.full(capacity, EMPTY, np.int64), cls=z.copy())
 
   def grow(self, capacity: int) -> TrackTable:
     """The table with ``capacity`` slots: old slots first, free slots after."""
     extra = TrackTable.empty(capacity - self.capacity)
-    return TrackTable(**{f.name: np.concatenate([getattr(self, f.name), getattr(extra, f.name)])
-                         for f in dataclasses.fields(self)})
+    return TrackTable(*(np.concatenate([a, b]) for a, b in zip(self, extra)))
+
+
+EMPTY = -1  # track_id of a free slot
 
 
 def tick(table: TrackTable) -> TrackTable:
   """A new frame: live tracks are one frame older and one frame further from their last match."""
   alive = table.alive.astype(np.int32)
-  return dataclasses.replace(table, time_since_update=table.time_since_update + alive,
-                             age=table.age * alive + alive)
+  return table._replace(time_since_update=table.time_since_update + alive,
+                        age=table.age * alive + alive)
 
 
 def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: np.ndarray,
@@ -83,8 +86,6 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   dead = (missed & ~confirmed & delete_tentative_on_miss) | (tsu > max_age)
   alive &= ~dead
   track_id = np.where(born, born_ids, table.track_id)
-  new = TrackTable(alive=alive, confirmed=confirmed & alive, hits=hits.astype(np.int32),
-                   time_since_update=tsu.astype(np.int32), age=np.where(born, 0, table.age),
-                   track_id=np.where(alive, track_id, TrackTable.EMPTY),
-                   cls=np.where(born, born_cls, table.cls).astype(np.int32))
+  new = TrackTable(alive, confirmed & alive, hits, tsu, np.where(born, 0, table.age),
+                   np.where(alive, track_id, EMPTY), np.where(born, born_cls, table.cls))
   return new, emit

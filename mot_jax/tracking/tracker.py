@@ -19,8 +19,8 @@ grown by doubling, so nothing recompiles in steady state.
 
 Host to device, the two packed NumPy inputs go straight into the jitted call: jit's argument
 path is cheaper on these CPUs than a separate ``jax.device_put``. Device to host, the loop reads
-only the packed result, through one explicit ``jax.device_get`` (tests/test_tracker.py proves
-it under ``jax.transfer_guard_device_to_host("disallow")``).
+only the packed result, through one explicit copy (:func:`_fetch`; tests/test_tracker.py proves
+there is no other under ``jax.transfer_guard_device_to_host("disallow")``).
 """
 
 from __future__ import annotations
@@ -107,22 +107,22 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
   """
   trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
   layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
-  a = Association.unpack(assoc)
+  det_index, birth = Association.unpack(assoc)
   d = Detections.unpack(dets, geometry.box_dim)
-  take = a.det_index >= 0
-  idx = jnp.maximum(a.det_index, 0)
-  matched = take & ~a.birth
+  take = det_index >= 0
+  idx = jnp.maximum(det_index, 0)
+  matched = take & ~birth
   obs_box = jnp.where(take[:, None], slots.last.boxes[idx], slots.pred)
   obs_score = jnp.where(take, slots.last.scores[idx], 0.0)
   step_fn = jax.vmap(update_or_init(model), in_axes=(None, 0, 0, 0, 0, 0, None))
-  motion = step_fn(params["motion"], slots.motion, obs_box, obs_score, matched, a.birth, ctx)
+  motion = step_fn(params["motion"], slots.motion, obs_box, obs_score, matched, birth, ctx)
   ext = slots.extras
   if extras is not None:
     feats = jax.tree.map(lambda f: f[idx], slots.last_features)
     obs = Observation(box=obs_box, score=obs_score, features=feats,
                       occlusion=slots.last_occlusion[idx])
     ext = jax.vmap(extras.update, in_axes=(None, 0, 0, 0, 0))(params["extras"], ext, obs,
-                                                             matched, a.birth)
+                                                             matched, birth)
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
                                                                           motion, ctx)
   occlusion = jnp.zeros(d.scores.shape, jnp.float32)
@@ -154,6 +154,14 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
                       in_axes=(None, 0, None, None, None))
       cand = post(params["motion"], motion, d.boxes, d.scores, ctx)
   return new, layout.pack(pred, overlap, gate, cost_matrix, cand)
+
+
+def _fetch(x: jax.Array) -> np.ndarray:
+  """The frame's one explicit device-to-host copy. ``np.asarray`` inside a scoped "allow"
+  costs a few microseconds where ``jax.device_get`` costs ~15 on these CPUs (a frame's budget
+  is a few hundred); every other transfer stays under the caller's transfer guard."""
+  with jax.transfer_guard_device_to_host("allow"):
+    return np.asarray(x)
 
 
 class Tracker:
@@ -247,17 +255,16 @@ class Tracker:
     """Host: threshold, convert to the internal layout, order matchable first, pad."""
     scores = np.asarray(scores, np.float32).reshape(-1)
     boxes = np.asarray(boxes, np.float32).reshape(len(scores), self.geometry.box_dim)
-    classes = (np.zeros(len(scores), np.int32) if classes is None
-               else np.asarray(classes, np.int32).reshape(-1))
     keep = scores >= self.cfg.det_score_threshold
+    order = np.flatnonzero(keep)
+    m = len(order)
     if self.needs_occluders:
-      order = np.concatenate([np.flatnonzero(keep), np.flatnonzero(~keep)])
-    else:
-      order = np.flatnonzero(keep)
-    n, m = len(order), int(keep.sum())
+      order = np.concatenate([order, np.flatnonzero(~keep)])
+    n = len(order)
     d = max(det_capacity, det_bucket(n, self.cfg.min_det_bucket))
-    packed, dets = Detections.pack_host(self.geometry.to_internal(boxes[order]), scores[order],
-                                        classes[order], m, d, self._dummy)
+    packed, dets = Detections.pack_host(
+        self.geometry.to_internal(boxes[order]), scores[order],
+        None if classes is None else np.asarray(classes).reshape(-1)[order], m, d, self._dummy)
     return packed, dets, m
 
   def step(self, state: TrackerState, boxes, scores, classes=None,
@@ -283,9 +290,9 @@ class Tracker:
     feats = None
     if self.extras is not None:
       feats = self._features(dets, image, d)
-    slots, out = self._step(self.params, slots, pending.pack(), packed, feats,
+    slots, out = self._step(self.params, slots, pending.packed, packed, feats,
                                   state.ctx)
-    out = self._layout(d).unpack(jax.device_get(out))
+    out = self._layout(d).unpack(_fetch(out))
 
     table = lifecycle.tick(table)
     matches, unmatched = association.associate(
@@ -306,41 +313,41 @@ class Tracker:
       free = np.concatenate([free, np.arange(cap, new_cap)])
       cap = new_cap
     born_slots = free[:len(unmatched)]
-    det_index = np.full(cap, -1, np.int32)
-    det_index[matches[:, 0]] = matches[:, 1]
-    det_index[born_slots] = unmatched
+    assoc = Association.build(cap, matches, born_slots, unmatched)
     matched = np.zeros(cap, bool)
     matched[matches[:, 0]] = True
-    born = np.zeros(cap, bool)
-    born[born_slots] = True
+    born = assoc.birth
     born_ids = np.zeros(cap, np.int64)
     born_ids[born_slots] = np.arange(state.next_id, state.next_id + len(unmatched))
     born_cls = np.zeros(cap, np.int32)
-    born_cls[born_slots] = dets.classes[unmatched].astype(np.int32)
+    born_cls[born_slots] = dets.classes[unmatched]
     table, emit = lifecycle.advance(table, matched, born, born_ids, born_cls, n_init=cfg.n_init,
                                     max_age=cfg.max_age,
                                     output_max_misses=cfg.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss)
-    tracks = self._report(out, emit, matched, born, det_index, dets, table)
-    new_state = state.replace(slots=slots, table=table, pending=Association(det_index, born),
-                              next_id=state.next_id + len(unmatched), frame=state.frame + 1)
+    tracks = self._report(out, emit, matched, assoc.det_index, dets, table)
+    # Built directly: a dataclass replace costs more than the rest of this line.
+    new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
+                             next_id=state.next_id + len(unmatched), frame=state.frame + 1)
     return new_state, tracks
 
-  def _report(self, out, emit, matched, born, det_index, dets, table) -> Tracks:
+  def _report(self, out, emit, matched, det_index, dets, table) -> Tracks:
     """This frame's tracks: the posterior (or detection) box of matched and new slots, the
     prediction for coasting ones (``output_max_misses``)."""
     slots = np.flatnonzero(emit)
     di = det_index[slots]
-    took = di >= 0  # matched or born this frame
     j = np.maximum(di, 0)
-    # Slots added by this frame's growth are births: they read neither row below.
-    old = np.minimum(slots, len(out.pred) - 1)
-    box = np.where(took[:, None], dets.boxes[j], out.pred[old])
+    box = dets.boxes[j]  # matched and new slots: the detection (a fresh copy)
+    score = dets.scores[j].astype(np.float64)
+    coast = di < 0
+    if coast.any():  # confirmed tracks reported while missed (output_max_misses)
+      box[coast] = out.pred[slots[coast]]
+      score[coast] = 0.0
     if out.candidates is not None:
-      box = np.where(matched[slots][:, None], out.candidates[old, j], box)
-    score = np.where(took, dets.scores[j], 0.0)
-    return Tracks(ids=table.track_id[slots].astype(np.int64),
-                  boxes=self.geometry.to_user(box), scores=score.astype(np.float64),
+      m = matched[slots]
+      if m.any():  # matched slots report their posterior; slots grown this frame are births
+        box[m] = out.candidate(slots[m], j[m])
+    return Tracks(ids=table.track_id[slots], boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls[slots].astype(np.int64))
 
   def _features(self, dets, image, d):
@@ -392,6 +399,6 @@ class Tracker:
     if self.extras is not None:
       one = self.extras.empty_features(self.extras.params)
       feats = jax.tree.map(lambda x: jnp.zeros((d,) + jnp.shape(x), x.dtype), one)
-    _, out = self._step(self.params, slots, state.pending.pack(), dets.pack(), feats,
+    _, out = self._step(self.params, slots, state.pending.packed, dets.pack(), feats,
                               state.ctx)
     jax.block_until_ready(out)

@@ -40,17 +40,23 @@ class Detections(NamedTuple):
                            np.stack([self.scores, self.classes, self.valid, self.present],
                                     axis=1).astype(np.float32)], axis=1)
 
+  @staticmethod
+  def pad_row(dummy_box) -> np.ndarray:
+    """The packed row of a padding detection: the dummy box, score 0, class 0, flags 0."""
+    return np.concatenate([np.asarray(dummy_box, np.float32), np.zeros(4, np.float32)])
+
   @classmethod
   def pack_host(cls, boxes, scores, classes, num_valid: int, capacity: int,
                 dummy_box) -> tuple[np.ndarray, Detections]:
     """Host: the packed [D, B + 4] array of n real rows (the first ``num_valid`` matchable)
     padded to ``capacity`` with ``dummy_box``, and typed views into it (classes as float)."""
     n, b = len(scores), len(dummy_box)
-    packed = np.zeros((capacity, b + 4), np.float32)
-    packed[:, :b] = dummy_box
+    packed = np.empty((capacity, b + 4), np.float32)
+    packed[n:] = cls.pad_row(dummy_box)
     packed[:n, :b] = boxes
     packed[:n, b] = scores
-    packed[:n, b + 1] = classes
+    packed[:n, b + 1] = 0.0 if classes is None else classes
+    packed[:n, b + 2] = 0.0
     packed[:num_valid, b + 2] = 1.0
     packed[:n, b + 3] = 1.0
     view = cls(boxes=packed[:, :b], scores=packed[:, b], classes=packed[:, b + 1],
@@ -74,23 +80,39 @@ class Detections(NamedTuple):
 class Association(NamedTuple):
   """A frame's association result per slot, applied at the start of the next step.
 
-  ``det_index[i]`` is the detection (row of the previous frame's :class:`Detections`) slot i
-  was matched to or born from, or -1; ``birth[i]`` says slot i starts a new track on it.
+  Held packed (the host builds it in place, the step takes it as is): row 0 ``det_index[i]``,
+  the detection (row of the previous frame's :class:`Detections`) slot i was matched to or
+  born from, or -1; row 1 ``birth[i]`` = 1 where slot i starts a new track on it.
   """
-  det_index: np.ndarray  # [T] int32
-  birth: np.ndarray  # [T] bool
+  packed: np.ndarray  # [2, T] int32
+
+  @property
+  def det_index(self) -> np.ndarray:
+    return self.packed[0]
+
+  @property
+  def birth(self) -> np.ndarray:
+    return self.packed[1] > 0
 
   @classmethod
   def none(cls, capacity: int) -> Association:
-    return cls(np.full(capacity, -1, np.int32), np.zeros(capacity, bool))
-
-  def pack(self) -> np.ndarray:
-    """Host: one int32 array [2, T]."""
-    return np.stack([self.det_index, self.birth.astype(np.int32)])
+    return cls(np.stack([np.full(capacity, -1, np.int32), np.zeros(capacity, np.int32)]))
 
   @classmethod
-  def unpack(cls, packed: jax.Array) -> Association:
-    return cls(det_index=packed[0], birth=packed[1] > 0)
+  def build(cls, capacity: int, matches: np.ndarray, born_slots: np.ndarray,
+            born_dets: np.ndarray) -> Association:
+    """From (slot, det) matches [M, 2] and births (slots, the detections they start from)."""
+    packed = np.zeros((2, capacity), np.int32)
+    packed[0] = -1
+    packed[0, matches[:, 0]] = matches[:, 1]
+    packed[0, born_slots] = born_dets
+    packed[1, born_slots] = 1
+    return cls(packed)
+
+  @staticmethod
+  def unpack(packed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Device: (det_index [T] int32, birth [T] bool)."""
+    return packed[0], packed[1] > 0
 
 
 class StepLayout(NamedTuple):
@@ -134,7 +156,7 @@ class StepLayout(NamedTuple):
     if self.cost:
       cost, pos = out[:, pos:pos + d], pos + d
     if self.candidates:
-      cand = out[:, pos:pos + d * b].reshape(out.shape[0], d, b)
+      cand = out[:, pos:pos + d * b]  # a view; StepOutput.candidate picks rows without a copy
     return StepOutput(pred=out[:, :b], overlap=overlap, gate=gate, cost=cost, candidates=cand)
 
 
@@ -144,7 +166,13 @@ class StepOutput(NamedTuple):
   overlap: np.ndarray  # [T, D] geometry overlap (IoU) of prediction and detection
   gate: np.ndarray | None  # [T, D] overlap used for gating, where it differs from ``overlap``
   cost: np.ndarray | None  # [T, D] matching cost of the cost term, where there is one
-  candidates: np.ndarray | None  # [T, D, B] box to report if slot i takes detection j
+  candidates: np.ndarray | None  # [T, D * B] box to report if slot i takes detection j
+
+  def candidate(self, slots: np.ndarray, dets: np.ndarray) -> np.ndarray:
+    """[n, B] the boxes slots[k] would report if matched to dets[k]."""
+    b = self.pred.shape[1]
+    cols = dets[:, None] * b + np.arange(b)
+    return self.candidates[slots[:, None], cols]
 
 
 class Frame(NamedTuple):
