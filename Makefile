@@ -4,6 +4,11 @@
 #   make bench       tracker-only speed vs SORT on MOT17 (needs ../shared/data)
 #   make baselines   Kalman tracker vs SORT on MOT17 + MOT15 (needs ../shared/data)
 #   make train-2d ARGS="--set loss.lambda_c=0.5"   train the LSTM motion model
+#   make kitti       2D trackers on KITTI val (RRC detections), KITTI 2D evaluation
+#   make kitti3d     3D trackers on KITTI val (PointRCNN detections), AB3DMOT's 3D evaluation
+#   make train-bev   train the BEV LSTM (eq. 7-11);  make train-siamese   the Siamese embedding
+#   make appearance  the appearance table (PETS09-S2L1, TUD-Campus, synthetic occlusions)
+#   make cv-2d       leave-one-sequence-out LSTM vs Kalman (long)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -14,7 +19,8 @@ export MOT_JAX_DATA := $(DATA)
 STAMP := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv demo test bench baselines train-2d eval-motion-2d ablate-2d clean
+.PHONY: venv demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+	train-bev eval-motion-bev train-siamese eval-reid appearance cv-2d clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -48,6 +54,38 @@ eval-motion-2d: $(STAMP)
 
 ablate-2d: $(STAMP)
 	$(BIN)/python experiments/ablate_2d.py $(ARGS)
+
+KITTI := $(DATA)/KITTI
+
+kitti: $(STAMP)
+	for c in kalman lstm; do \
+	  $(BIN)/mot-jax track --kitti-root $(KITTI) --seqs val --out runs/kitti2d_$$c --config $$c $(ARGS) && \
+	  $(BIN)/mot-jax eval --kitti-root $(KITTI) --seqs val --results runs/kitti2d_$$c \
+	    --json runs/kitti2d_$$c.json || exit 1; done
+
+kitti3d: $(STAMP)
+	for c in kalman3d bev_lstm; do \
+	  $(BIN)/mot-jax track3d --kitti-root $(KITTI) --seqs val --out runs/kitti3d_$$c --config $$c $(ARGS) && \
+	  $(BIN)/mot-jax eval3d --kitti-root $(KITTI) --seqs val --results runs/kitti3d_$$c \
+	    --json runs/kitti3d_$$c.json || exit 1; done
+
+train-bev: $(STAMP)
+	$(BIN)/python experiments/train_bev.py $(ARGS)
+
+eval-motion-bev: $(STAMP)
+	$(BIN)/python experiments/eval_motion_bev.py $(ARGS)
+
+train-siamese: $(STAMP)
+	$(BIN)/python experiments/train_siamese.py $(ARGS)
+
+eval-reid: $(STAMP)
+	$(BIN)/python experiments/eval_reid.py $(ARGS)
+
+appearance: $(STAMP)
+	$(BIN)/python experiments/appearance_table.py --data-root $(DATA) --out runs/appearance $(ARGS)
+
+cv-2d: $(STAMP)
+	$(BIN)/python experiments/cv_2d.py --data-root $(DATA) $(ARGS)
 
 clean:
 	rm -rf runs

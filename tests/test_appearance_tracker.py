@@ -1,0 +1,118 @@
+"""The Siamese appearance parts inside the tracker core (eq. 4-6 in the loop)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import jax
+import numpy as np
+import pytest
+
+from mot_jax.appearance import parts, siamese
+from mot_jax.config import build_tracker, load_config
+from mot_jax.tracking.tracker import Tracker, TrackerConfig
+from mot_jax.motion.kalman import make_kalman_motion_model
+
+
+def test_fast_pairwise_similarity_equals_xcorr():
+  cfg = siamese.SiameseConfig()
+  k1, k2 = jax.random.split(jax.random.key(0))
+  a = jax.random.normal(k1, (5,) + cfg.template_shape)
+  b = jax.random.normal(k2, (7,) + cfg.template_shape).at[3].set(0.0)
+  np.testing.assert_allclose(np.asarray(parts.pairwise_similarity(cfg, a, b)),
+                             np.asarray(siamese.pairwise_similarity(cfg, a, b)), atol=1e-6)
+
+
+def _paint(img, box, kind):
+  """A textured figure in the middle rows 15..45 of a 30 x 60 box (the box is wider than the
+  person, as detector boxes are): red stripes ("a") or blue-yellow checks ("b")."""
+  x0, y0 = int(box[0]), int(box[1])
+  patch = img[y0 + 15:y0 + 45, x0 + 3:x0 + 27]
+  if kind == "a":
+    patch[:] = (30, 30, 220)
+    patch[::6] = (250, 250, 250)
+  else:
+    patch[:] = (220, 60, 20)
+    patch[(np.add.outer(np.arange(30) // 5, np.arange(24) // 5) % 2) == 1] = (20, 200, 240)
+
+
+def _scene(reappear: bool = True, gap=range(11, 31), n_frames=40):
+  """Person a (red) walks right for 10 frames, is hidden for 20, and comes back where its
+  motion predicts, 21 px lower; at the same time a new person b (blue) appears 15 px above the
+  prediction, closer to it. Both detections pass the IoU gate of a's prediction (IoU 0.48 and
+  0.6), so motion alone hands a's identity to b; a's template says otherwise."""
+  rng = np.random.default_rng(0)
+  frames = []
+  for k in range(1, n_frames + 1):
+    img = np.full((240, 320, 3), 120, np.uint8)
+    img += rng.integers(0, 8, img.shape, dtype=np.uint8)
+    x = 60 + 2 * k
+    if k < gap.start or not reappear:
+      dets = [("a", [x, 100, 30, 60])]
+    elif k in gap:
+      dets = []
+    else:
+      dets = [("a", [x, 121, 30, 60]), ("b", [x, 85, 30, 60])]
+    for kind, box in dets:
+      _paint(img, box, kind)
+    boxes = np.array([b for _, b in dets], np.float64).reshape(-1, 4)
+    frames.append((boxes, np.full(len(dets), 0.9), None, img.copy()))
+  return frames
+
+
+def _ids(tracker, frames):
+  rows = tracker.run(frames, (320, 240)).rows()
+  before = rows[rows[:, 0] == 10]
+  after = rows[rows[:, 0] == 40]
+  red_after = after[np.argmax(after[:, 3]), 1] if len(after) else None  # the lower box
+  return before[0, 1], red_after
+
+
+def test_reidentification_after_a_20_frame_occlusion():
+  """Motion alone gives a's identity to the newcomer; the appearance cost keeps it on a."""
+  frames = _scene()
+  red_before, red_after = _ids(build_tracker(load_config("kalman")), frames)
+  assert red_before != red_after  # the IoU tracker: a is a new track after the gap
+  red_before, red_after = _ids(build_tracker(load_config("kalman_appearance")), frames)
+  assert red_before == red_after
+
+
+def test_no_recompilation_as_detection_counts_vary_within_a_bucket():
+  cfg = siamese.SiameseConfig()
+  params = siamese.init_params(cfg, jax.random.key(0))
+  tr = Tracker(make_kalman_motion_model(), TrackerConfig(min_det_bucket=8),
+               extras=parts.template_extras(params, cfg), cost=parts.appearance_cost(cfg))
+  rng = np.random.default_rng(1)
+  img = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+  traces = []
+
+  def frames(counts):
+    for n in counts:
+      xy = rng.uniform(0, 250, (n, 2))
+      yield np.column_stack([xy, np.full((n, 2), 30.0)]), np.full(n, 0.9), None, img
+
+  tr.run(frames([5, 6, 7, 8, 5]), (320, 240))
+  traces.append((tr.compile_count, tr._embed._cache_size()))
+  tr.run(frames([8, 7, 6, 5, 6, 7]), (320, 240))
+  traces.append((tr.compile_count, tr._embed._cache_size()))
+  assert traces[0] == traces[1] == (1, 1)
+
+
+def test_template_update_modes_in_the_loop():
+  """Eq. 6 through the tracker: 'replace' makes the template the last detection's."""
+  cfg = dataclasses.replace(siamese.SiameseConfig(), update_mode="replace")
+  params = siamese.init_params(cfg, jax.random.key(0))
+  ex = parts.template_extras(params, cfg)
+  tr = Tracker(make_kalman_motion_model(), TrackerConfig(n_init=1), extras=ex,
+               cost=parts.appearance_cost(cfg))
+  frames = _scene(reappear=False, n_frames=3)
+  state = tr.init(image_size=(320, 240))
+  for b, s, _, img in frames:
+    state, _ = tr.step(state, b, s, image=img)
+  # The update of frame 3 is applied at the next step: run one empty frame.
+  state, _ = tr.step(state, np.zeros((0, 4)), np.zeros(0), image=frames[-1][3])
+  crops = ex.prepare(frames[-1][3], frames[-1][0])
+  want = np.asarray(siamese.embed(params, cfg, crops))
+  templates = np.asarray(state.slots.extras)[np.flatnonzero(state.table.alive)]
+  np.testing.assert_allclose(templates, want, atol=1e-5)
