@@ -133,13 +133,19 @@ def test_penalty_matches_direct_sum_and_budget():
     cfg = bev.BEVLossConfig(num_classes=3, pair_budget=budget)
     return jax.jit(lambda x: bev.overlap_penalty(cfg, x, boxes, cls, mask))(x)
 
-  for budget in (0, 6):  # all pairs; a budget of exactly the candidate count
+  # Pairs whose BEV bounding circles overlap: the candidates of the budgeted path.
+  radius = 0.5 * np.hypot(boxes[..., 4], boxes[..., 5])
+  n_cand = sum(bool(mask[f, i] and mask[f, j] and np.hypot(*(boxes[f, i, [0, 2]] - boxes[
+      f, j, [0, 2]])) < radius[f, i] + radius[f, j]) for f in range(2) for i in range(5)
+               for j in range(i + 1, 5))
+  assert n_overlap <= n_cand < 16
+  for budget in (0, n_cand):  # all pairs; a budget of exactly the candidate count
     got, stats = run(budget, xi)
     np.testing.assert_allclose(got, want, rtol=1e-5)
     assert int(stats["overlapping_pairs"]) == n_overlap
     assert int(stats["pairs"]) == 10 + 6 and int(stats["pairs_dropped"]) == 0
   # xi enters as (1 + xi^2): its sign does not matter, and only its upper triangle does.
-  got, _ = run(6, -np.triu(xi) + np.tril(xi, -1) * 7)
+  got, _ = run(n_cand, -np.triu(xi) + np.tril(xi, -1) * 7)
   np.testing.assert_allclose(got, want, rtol=1e-5)
   got, stats = run(2, xi)
   assert int(stats["pairs_dropped"]) > 0 and 0 < float(got) < want

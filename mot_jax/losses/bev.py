@@ -47,14 +47,17 @@ while overlaps persist the multiplier grows, geometrically since dI/dxi is propo
 xi). ``penalty`` selects "dual" (that), "fixed" (xi constant: the ablation), "minimise" (xi
 descends with the model: eq. 10 taken literally) or "none" (no eq. 9 term).
 
-Pair budget. A frame of K objects has K (K - 1) / 2 pairs; the clipping runs only on the
-``pair_budget`` pairs per frame whose bounding circles overlap most (other pairs cannot
-intersect). Candidates beyond the budget are counted in the stats ("pairs_dropped").
+Pair budget. A frame of K objects has K (K - 1) / 2 pairs, and most of them are far apart
+(KITTI train windows: 0.55 pairs per frame whose BEV bounding circles overlap, at most 6). The
+clipping runs only on the ``pair_budget`` pairs of a call (in training: of one scene window,
+all its frames) whose bounding circles overlap most; other pairs cannot intersect. Candidates
+beyond the budget are counted in the stats ("pairs_dropped").
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -83,8 +86,10 @@ class BEVLossConfig:
   penalty_weight: float = 1.0  # eq. 10 adds I with weight 1
   xi_init: float = 1.0  # xi = 0 is a stationary point of the ascent: start away from it
   xi_max: float = 10.0  # projection of the dual ascent: multiplier <= 1 + xi_max^2
-  xi_lr: float = 0.05  # step size of the ascent ("dual") or descent ("minimise") on xi
-  pair_budget: int = 32  # pairs per frame whose overlap is computed; 0 = all pairs
+  # Step size of the ascent ("dual") or descent ("minimise") on xi. dI/dxi = 2 xi I, so with
+  # KITTI's ~1e-3 m^2 of predicted overlap per object a step of 1 multiplies xi by ~1.003.
+  xi_lr: float = 1.0
+  pair_budget: int = 32  # pairs per call (scene window) whose overlap is computed; 0 = all
 
   def __post_init__(self):
     if self.num_classes < 1:
@@ -206,7 +211,7 @@ def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask):
   """Eq. 9 summed over frames: sum_{i<j} (1 + xi^2_{c_i c_j}) area(BEV_i ∩ BEV_j).
 
   Args:
-    cfg: loss settings (pair_budget).
+    cfg: loss settings (``pair_budget``: the pairs of this call whose overlap is computed).
     xi: [C, C] class-pair parameters.
     boxes: [F, K, 7] predicted boxes (x, y, z, h, w, l, ry), metres, K objects per frame.
     cls: [F, K] int classes.
@@ -217,40 +222,46 @@ def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask):
     areas, m^2), "overlapping_pairs" (pairs with area > 0), "pairs" (valid pairs),
     "pairs_dropped" (candidate pairs beyond the budget)).
   """
-  k = boxes.shape[-2]
+  f, k = boxes.shape[:2]
   ii, jj = np.triu_indices(k, 1)
+  q = len(ii)
   pair_ok = mask[:, ii] & mask[:, jj]  # [F, Q]
   budget = cfg.pair_budget
-  if budget and budget < len(ii):
-    sel, ok, dropped = _candidate_pairs(boxes, ii, jj, pair_ok, budget)
-    ii_sel = jnp.asarray(ii)[sel]
-    jj_sel = jnp.asarray(jj)[sel]
+  flat_boxes = jnp.asarray(boxes).reshape(f * k, 7)
+  flat_cls = jnp.asarray(cls).reshape(f * k)
+  if budget and budget < f * q:
+    cand = _candidates(boxes, ii, jj, pair_ok).reshape(-1)  # [F * Q]
+    score = jnp.where(cand, _circle_overlap(boxes, ii, jj).reshape(-1), -jnp.inf)
+    _, sel = jax.lax.top_k(score, budget)  # the pairs whose bounding circles overlap most
+    ok = cand[sel]
+    dropped = jnp.sum(cand) - jnp.sum(ok)
+    frame, pair = sel // q, sel % q
+    ia = frame * k + jnp.asarray(ii)[pair]
+    ib = frame * k + jnp.asarray(jj)[pair]
   else:
-    ii_sel = jnp.broadcast_to(jnp.asarray(ii), pair_ok.shape)
-    jj_sel = jnp.broadcast_to(jnp.asarray(jj), pair_ok.shape)
-    ok, dropped = pair_ok, jnp.zeros((), jnp.int32)
-  take = jax.vmap(lambda x, idx: x[idx])
-  a, b = take(boxes, ii_sel), take(boxes, jj_sel)  # [F, P, 7]
-  area = jnp.where(ok, boxes3d.bev_intersection(a, b), 0.0)
+    offset = (np.arange(f) * k)[:, None]
+    ia, ib = (offset + ii[None]).reshape(-1), (offset + jj[None]).reshape(-1)
+    ok, dropped = pair_ok.reshape(-1), jnp.zeros((), jnp.int32)
+  area = jnp.where(ok, boxes3d.bev_intersection(flat_boxes[ia], flat_boxes[ib]), 0.0)
   xs = symmetric_xi(xi)
-  mult = 1.0 + jnp.square(xs[take(cls, ii_sel), take(cls, jj_sel)])
+  mult = 1.0 + jnp.square(xs[flat_cls[ia], flat_cls[ib]])
   stats = {"overlap_area": jnp.sum(area), "overlapping_pairs": jnp.sum(area > 0),
            "pairs": jnp.sum(pair_ok), "pairs_dropped": dropped}
   return jnp.sum(mult * area), stats
 
 
-def _candidate_pairs(boxes, ii, jj, pair_ok, budget):
-  """The ``budget`` pairs per frame whose BEV bounding circles overlap most (no gradient)."""
+def _circle_overlap(boxes, ii, jj):
+  """(r_i + r_j)^2 - d_ij^2 of the BEV bounding circles, [F, Q] (> 0: they overlap)."""
   bx = jax.lax.stop_gradient(boxes)
   radius = 0.5 * jnp.sqrt(jnp.square(bx[..., 4]) + jnp.square(bx[..., 5]))  # [F, K]
   centre = bx[..., jnp.array([0, 2])]
-  d2 = jnp.sum(jnp.square(centre[:, ii] - centre[:, jj]), axis=-1)  # [F, Q]
-  reach = jnp.square(radius[:, ii] + radius[:, jj])
-  cand = pair_ok & (d2 < reach)  # only these can intersect
-  score = jnp.where(cand, reach - d2, -jnp.inf)
-  _, sel = jax.lax.top_k(score, budget)  # [F, P]
-  ok = jnp.take_along_axis(cand, sel, axis=1)
-  return sel, ok, jnp.sum(cand) - jnp.sum(ok)
+  d2 = jnp.sum(jnp.square(centre[:, ii] - centre[:, jj]), axis=-1)
+  return jnp.square(radius[:, ii] + radius[:, jj]) - d2
+
+
+def _candidates(boxes, ii, jj, pair_ok):
+  """Valid pairs whose bounding circles overlap (only these can intersect), [F, Q]."""
+  return pair_ok & (_circle_overlap(boxes, ii, jj) > 0)
 
 
 def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_pred,
@@ -259,18 +270,24 @@ def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_
 
   Args:
     cfg, params: see :func:`prediction_loss` (``params["xi"]`` feeds eq. 9).
-    q_pred, q_gt: [F, K, 7] regression outputs and targets (see :func:`prediction_loss`).
-    cls, mask: [F, K] classes and the objects that count, per frame.
-    boxes_pred: [F, K, 7] the predicted boxes in metres, for eq. 9.
+    q_pred, q_gt: [..., F, K, 7] regression outputs and targets (see :func:`prediction_loss`).
+    cls, mask: [..., F, K] classes and the objects that count, per frame.
+    boxes_pred: [..., F, K, 7] the predicted boxes in metres, for eq. 9. Leading dimensions
+      are groups (scene windows) with a pair budget each.
     scale: optional [6] residual divisor (see :func:`prediction_loss`).
 
   Returns:
     (total [], aux: :func:`prediction_loss`'s, plus "loss_pred", "penalty" (I / N) and the
-    eq. 9 stats; with penalty "none" the penalty is still measured but not added).
+    eq. 9 stats summed over groups; with penalty "none" the penalty is measured, not added).
   """
   pred, aux = prediction_loss(cfg, params, q_pred, q_gt, cls, mask, scale)
   n = jnp.maximum(jnp.sum(mask), 1).astype(pred.dtype)
-  pen, stats = overlap_penalty(cfg, params["xi"], boxes_pred, cls, mask)
+  f, k = boxes_pred.shape[-3:-1]
+  pen_fn = functools.partial(overlap_penalty, cfg, params["xi"])
+  pen, stats = jax.vmap(pen_fn)(boxes_pred.reshape((-1, f, k, 7)), cls.reshape((-1, f, k)),
+                                mask.reshape((-1, f, k)))
+  pen = jnp.sum(pen)
+  stats = {key: jnp.sum(v) for key, v in stats.items()}
   if cfg.penalty == "none":
     pen = jax.lax.stop_gradient(pen)
     total = pred

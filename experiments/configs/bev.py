@@ -1,0 +1,72 @@
+"""Default config of the BEV LSTM (paper Sec. III-E/F, eq. 7-11).
+
+Command (from the project root; ``make train-bev ARGS="..."`` forwards here)::
+
+    python experiments/train_bev.py --workdir runs/bev_lstm --export mot_jax/weights/bev_lstm
+
+Rerunning the same command resumes from the last checkpoint. Variants (the ablation of
+``experiments/eval_motion_bev.py``): ``--config experiments/configs/bev.py:VARIANT`` with
+VARIANT one of
+
+* ``default``: eq. 10 with the eq. 9 penalty, xi by dual ascent (eq. 11 as a min-max),
+  alpha / beta / delta learnt by maximum likelihood (see mot_jax/losses/bev.py);
+* ``no_penalty``: eq. 7 alone (the penalty is measured, not trained on);
+* ``fixed_xi``: the penalty with xi frozen at its initial value 1 (multiplier 2);
+* ``minimise_xi``: eq. 10 minimised over xi too (the literal reading; xi -> 0);
+* ``fixed_weights``: alpha = beta = 1, delta = 1 (eq. 7 without learnt weights).
+
+Override any field with ``--set loss.xi_lr=0.1 --set num_steps=500``.
+
+Data: KITTI tracking gt 3D boxes (every class) of AB3DMOT's train.seqmap, as scene windows of
+11 frames (every object of each frame, eq. 9 needs them together); held out: val.seqmap.
+
+Expected run time on 2 CPU cores: data ~2 s, resolving scales and anchors ~10 s, compilation
+~30-60 s, 1500 steps of 32 windows at ~8-10 steps/s (~3 min), held-out evaluation ~30 s.
+The measured result of the committed weights is in README.md (prediction table).
+"""
+
+import dataclasses
+
+from mot_jax.data.tracklets3d import CLASSES, Data3DConfig
+from mot_jax.losses.bev import BEVLossConfig
+from mot_jax.motion.bev_lstm import BEVLSTMConfig
+from mot_jax.training.train_bev import BEVTrainConfig
+from mot_jax.training.train_motion import OptimConfig
+
+VARIANTS = ("default", "no_penalty", "fixed_xi", "minimise_xi", "fixed_weights")
+
+
+def get_config(variant: str = "default") -> BEVTrainConfig:
+  """The default run or one of the ablation variants (see the module docstring)."""
+  if variant not in VARIANTS:
+    raise ValueError(f"unknown variant {variant!r} ({', '.join(VARIANTS)})")
+  loss = BEVLossConfig(num_classes=len(CLASSES), learn_weights=True, penalty="dual",
+                       penalty_weight=1.0, xi_init=1.0, xi_max=10.0, xi_lr=1.0,
+                       pair_budget=32)
+  if variant == "no_penalty":
+    loss = dataclasses.replace(loss, penalty="none")
+  elif variant == "fixed_xi":
+    loss = dataclasses.replace(loss, penalty="fixed")
+  elif variant == "minimise_xi":
+    loss = dataclasses.replace(loss, penalty="minimise")
+  elif variant == "fixed_weights":
+    loss = dataclasses.replace(loss, learn_weights=False)
+  return BEVTrainConfig(
+      # hidden 32 / heads 16: ~11k parameters (a ~45 KB weights file).
+      model=BEVLSTMConfig(hidden_size=32, head_hidden=16, anchor_mode="kmeans", num_anchors=7,
+                          features=("delta", "missed", "size", "position"),
+                          point_estimate="mean"),
+      loss=loss,
+      data=Data3DConfig(window_len=10, window_stride=5),
+      optim=OptimConfig(learning_rate=3e-3, warmup_steps=100, weight_decay=1e-4,
+                        grad_clip=1.0),
+      lambda_c=1.0,
+      reg_mask="true",
+      weights_lr=1e-2,
+      seed=0,
+      batch_size=32,
+      num_steps=1500,
+      log_every=50,
+      eval_every=250,
+      checkpoint_every=500,
+  )
