@@ -236,11 +236,11 @@ def penalty_table(counts=(8, 64, 256), calls: int = 50):
   import jax.numpy as jnp
   try:
     from mot_jax.losses import bev as bev_loss
-    from mot_jax import boxes3d
   except ImportError as e:
     print(f"eq. 9 penalty: not available ({e})\n")
     return
-  print(f"Eq. 9 BEV-overlap penalty over all pairs of one frame, median of {calls} calls (ms)\n")
+  print(f"Eq. 9 BEV-overlap penalty (losses.bev.overlap_penalty, all n(n-1)/2 pairs of one "
+        f"frame), median of {calls} calls (ms)\n")
   print("| boxes | value ms | value + grad ms |")
   print("|---:|---:|---:|")
   rng = np.random.default_rng(0)
@@ -248,11 +248,14 @@ def penalty_table(counts=(8, 64, 256), calls: int = 50):
     box = np.column_stack([rng.uniform(-20, 20, n), np.full(n, 1.6), rng.uniform(5, 60, n),
                            np.full(n, 1.5), rng.uniform(1.5, 2, n), rng.uniform(3.5, 4.5, n),
                            rng.uniform(-np.pi, np.pi, n)]).astype(np.float32)
-    box = jnp.asarray(box)
+    box = jnp.asarray(box)[None]  # one frame of n boxes
+    cfg = bev_loss.BEVLossConfig(num_classes=3, pair_budget=0)  # every pair of the frame
+    cls = jnp.asarray(rng.integers(0, 3, (1, n)))
+    mask = jnp.ones((1, n), bool)
+    xi = jnp.ones((3, 3))
 
     def pen(b):
-      inter = boxes3d.bev_intersection_matrix(b, b)
-      return jnp.sum(jnp.triu(inter, 1))
+      return bev_loss.overlap_penalty(cfg, xi, b, cls, mask)[0]
 
     val, grad = jax.jit(pen), jax.jit(jax.grad(pen))
     res = []
@@ -273,7 +276,7 @@ def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
   one device_get) per live-track count: every slot matched every frame, ``dets`` detections."""
   import jax
   from mot_jax.tracking.state import empty_slots
-  from mot_jax.tracking.types import Association, Detections
+  from mot_jax.tracking.types import Detections
   print(f"Per-frame latency of the jitted step, {dets} detections, median of {calls} calls "
         f"(microseconds)\n")
   print("| live tracks | " + " | ".join(config_names) + " |")

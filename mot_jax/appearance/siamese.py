@@ -36,13 +36,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-import flax
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax import config_utils
+from mot_jax import config_utils, weights_io
 
 UPDATE_MODES = ("occlusion", "replace", "fixed")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "siamese.msgpack"
@@ -297,28 +296,20 @@ def save_weights(path: str | os.PathLike, params, config: SiameseConfig,
 
   The JSON holds {"config": SiameseConfig, "provenance": what it was trained on}.
   """
-  path = Path(path).with_suffix("")
-  path.parent.mkdir(parents=True, exist_ok=True)
-  path.with_suffix(".msgpack").write_bytes(flax.serialization.to_bytes(jax.device_get(params)))
-  doc = {"config": config_utils.to_dict(config), "provenance": provenance or {}}
-  path.with_suffix(".json").write_text(json.dumps(doc, indent=2) + "\n")
+  weights_io.save(path, params, {"config": config_utils.to_dict(config),
+                                 "provenance": provenance or {}})
+
+
+def _parse_doc(path, doc: dict) -> SiameseConfig:
+  if not isinstance(doc, dict) or "config" not in doc:
+    raise ValueError(f"{Path(path).with_suffix('.json')}: expected a JSON object with a "
+                     f"'config' key")
+  return config_utils.from_dict(SiameseConfig, doc["config"])
 
 
 def load_weights(path: str | os.PathLike) -> tuple[Any, SiameseConfig]:
   """Reads weights written by :func:`save_weights`; checks the shapes against the config."""
-  path = Path(path).with_suffix("")
-  doc = json.loads(path.with_suffix(".json").read_text())
-  if "config" not in doc:
-    raise ValueError(f"{path.with_suffix('.json')}: expected a JSON object with a 'config' key")
-  config = config_utils.from_dict(SiameseConfig, doc["config"])
-  template = jax.eval_shape(functools.partial(init_params, config), jax.random.key(0))
-  template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
-  params = flax.serialization.from_bytes(template, path.with_suffix(".msgpack").read_bytes())
-  for (kp, a), b in zip(jax.tree_util.tree_leaves_with_path(params), jax.tree.leaves(template)):
-    if a.shape != b.shape:
-      raise ValueError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "
-                       f"the config expects {b.shape}")
-  return jax.tree.map(jnp.asarray, params), config
+  return weights_io.load(path, functools.partial(_parse_doc, path), init_params)
 
 
 def load_default(path: str | os.PathLike | None = None) -> tuple[Any, SiameseConfig]:

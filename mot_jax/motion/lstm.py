@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax import config_utils
+from mot_jax import config_utils, weights_io
 from mot_jax.motion.base import MotionModel
 
 PARAM_NAMES = ("cx", "cy", "w", "h")
@@ -502,25 +502,12 @@ def config_from_json(text: str) -> LSTMConfig:
 
 def save_weights(path: str | os.PathLike, params, config: LSTMConfig) -> None:
   """Writes ``<path>.msgpack`` (flax.serialization) and ``<path>.json`` (the LSTMConfig)."""
-  path = Path(path).with_suffix("")
-  path.parent.mkdir(parents=True, exist_ok=True)
-  params = jax.device_get(params)
-  path.with_suffix(".msgpack").write_bytes(flax.serialization.to_bytes(params))
-  path.with_suffix(".json").write_text(config_to_json(config) + "\n")
+  weights_io.save(path, params, config_utils.to_dict(config))
 
 
 def load_weights(path: str | os.PathLike) -> tuple[Any, LSTMConfig]:
   """Reads weights written by :func:`save_weights`; checks them against the config's shapes."""
-  path = Path(path).with_suffix("")
-  config = config_from_json(path.with_suffix(".json").read_text())
-  template = jax.eval_shape(functools.partial(init_params, config), jax.random.key(0))
-  template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
-  params = flax.serialization.from_bytes(template, path.with_suffix(".msgpack").read_bytes())
-  for (kp, a), b in zip(jax.tree_util.tree_leaves_with_path(params), jax.tree.leaves(template)):
-    if a.shape != b.shape:
-      raise ValueError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "
-                       f"the config expects {b.shape}")
-  return jax.tree.map(jnp.asarray, params), config
+  return weights_io.load(path, lambda d: config_utils.from_dict(LSTMConfig, d), init_params)
 
 
 def load_default_lstm(path: str | os.PathLike | None = None) -> MotionModel:
