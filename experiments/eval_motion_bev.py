@@ -32,7 +32,8 @@ def main(argv=None):
   parser.add_argument("--root", default="runs/bev_ablation", help="one workdir per variant")
   parser.add_argument("--default-workdir", default="runs/bev_lstm",
                       help="workdir of the 'default' variant (the one make train-bev writes)")
-  parser.add_argument("--variants", default="default,no_penalty,fixed_xi,minimise_xi",
+  parser.add_argument("--variants",
+                      default="default,no_penalty,fixed_xi,minimise_xi,gt_reference",
                       help="comma-separated variants of experiments/configs/bev.py")
   parser.add_argument("--weights", action="append", default=[], metavar="NAME=PATH",
                       help="also evaluate exported weights PATH(.msgpack/.json) as NAME")
@@ -62,7 +63,8 @@ def run(args) -> None:
     models[variant] = bev_lstm.load_default(workdir / train_bev.WEIGHTS_NAME)
     weights = json.loads((workdir / "loss_weights.json").read_text())
     extra[variant] = {"xi_car_car": weights["xi_car_car"], "xi_abs_max": weights["xi_abs_max"],
-                      "penalty": config.loss.penalty}
+                      "penalty": config.loss.penalty,
+                      "reference": config.loss.penalty_reference}
   for item in args.weights:
     name, sep, path = item.partition("=")
     if not sep or not name or not path:
@@ -92,6 +94,8 @@ def ablation_table(results: dict) -> str:
     v = results.get("variants", {}).get(name, {})
     mode = {"dual": "dual ascent", "fixed": "fixed xi = 1", "minimise": "minimised",
             "none": "no penalty"}.get(v.get("penalty"), "-")
+    if v.get("reference") == "gt":
+      mode += ", excess over gt"
     xi = f"{v['xi_car_car']:.3f}" if "xi_car_car" in v else "-"
     lines.append(f"| {name} | {mode} | {xi} | {c['mae_centre_bev']:.3f} | "
                  f"{n['mae_centre_bev']:.3f} | {c['iou3d']:.2f} | {n['iou3d']:.2f} | "

@@ -149,6 +149,15 @@ def test_penalty_matches_direct_sum_and_budget():
   np.testing.assert_allclose(got, want, rtol=1e-5)
   got, stats = run(2, xi)
   assert int(stats["pairs_dropped"]) > 0 and 0 < float(got) < want
+  # Against reference (true) boxes: only the overlap beyond theirs is charged.
+  cfg = bev.BEVLossConfig(num_classes=3, pair_budget=0)
+  same, st = bev.overlap_penalty(cfg, xi, boxes, cls, mask, ref_boxes=boxes)
+  assert float(same) == 0 and float(st["overlap_area"]) > 0
+  far = boxes.copy()
+  far[..., 0] += np.arange(5) * 100.0  # disjoint true boxes: everything is excess
+  got, st = bev.overlap_penalty(cfg, xi, boxes, cls, mask, ref_boxes=far)
+  np.testing.assert_allclose(got, want, rtol=1e-5)
+  np.testing.assert_allclose(st["penalised_area"], st["overlap_area"], rtol=1e-6)
 
 
 def test_check_grads_eq9_and_eq10():

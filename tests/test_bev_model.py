@@ -308,11 +308,14 @@ def test_default_weights_load_and_predict():
   boxes = _track(5)
   ctx = jnp.zeros(2)
   ms = model.init(model.params, boxes[0], 1.0, ctx)
+  errors = []
   for b in boxes[1:]:
     ms, pred, spread = model.predict(model.params, ms, ctx)
     assert np.all(np.isfinite(pred)) and np.all(spread > 0)
-    assert np.linalg.norm(np.asarray(pred)[[0, 2]] - b[[0, 2]]) < 1.5  # a sane next box
+    errors.append(np.linalg.norm(np.asarray(pred)[[0, 2]] - b[[0, 2]]))
     ms = model.update(model.params, ms, b, 1.0, True, ctx)
+  # Once it has seen the motion (1.04 m a frame), it predicts it: better than no motion.
+  assert max(errors[2:]) < 0.5, errors
   size = bev_lstm.DEFAULT_WEIGHTS.stat().st_size
   assert size < 100_000, size
 
@@ -408,7 +411,8 @@ def test_training_smoke_resume_and_evaluate(tmp_path):
   rows = train_motion.read_metrics(tmp_path / "a")
   assert [r["step"] for r in rows] == [1, 2, 3]
   assert all(np.isfinite(v) for r in rows for v in r.values())
-  assert {"loss", "ce", "loss_pred", "penalty", "val_loss", "alpha_x", "xi_abs_max"} <= set(rows[-1])
+  want = {"loss", "ce", "loss_pred", "penalty", "val_loss", "alpha_x", "xi_abs_max"}
+  assert want <= set(rows[-1])
   assert (tmp_path / "a" / "training_curves.png").exists()
   # A changed config does not silently resume.
   with pytest.raises(ValueError, match="different config"):

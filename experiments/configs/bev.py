@@ -13,6 +13,8 @@ VARIANT one of
 * ``no_penalty``: eq. 7 alone (the penalty is measured, not trained on);
 * ``fixed_xi``: the penalty with xi frozen at its initial value 1 (multiplier 2);
 * ``minimise_xi``: eq. 10 minimised over xi too (the literal reading; xi -> 0);
+* ``gt_reference``: dual ascent, charging only predicted overlap beyond the true boxes' own
+  (some KITTI gt boxes overlap: 1.5 % of the same-frame pairs of val.seqmap);
 * ``fixed_weights``: alpha = beta = 1, delta = 1 (eq. 7 without learnt weights).
 
 Override any field with ``--set loss.xi_lr=0.1 --set num_steps=500``.
@@ -33,7 +35,8 @@ from mot_jax.motion.bev_lstm import BEVLSTMConfig
 from mot_jax.training.train_bev import BEVTrainConfig
 from mot_jax.training.train_motion import OptimConfig
 
-VARIANTS = ("default", "no_penalty", "fixed_xi", "minimise_xi", "fixed_weights")
+VARIANTS = ("default", "no_penalty", "fixed_xi", "minimise_xi", "gt_reference",
+            "fixed_weights")
 
 
 def get_config(variant: str = "default") -> BEVTrainConfig:
@@ -49,6 +52,8 @@ def get_config(variant: str = "default") -> BEVTrainConfig:
     loss = dataclasses.replace(loss, penalty="fixed")
   elif variant == "minimise_xi":
     loss = dataclasses.replace(loss, penalty="minimise")
+  elif variant == "gt_reference":
+    loss = dataclasses.replace(loss, penalty_reference="gt")
   elif variant == "fixed_weights":
     loss = dataclasses.replace(loss, learn_weights=False)
   return BEVTrainConfig(

@@ -36,8 +36,17 @@ Eq. 9 over the predicted boxes of each frame (pairs i < j, padded objects masked
     I = sum_{i<j} (1 + xi^2_{c_i, c_j}) * area(BEV_i ∩ BEV_j)
 
 with the differentiable polygon intersection of :mod:`mot_jax.boxes3d`; xi is a symmetric
-[C, C] matrix (its upper triangle is used). Eq. 10: L = LOSS_pred + penalty_weight * I, both
-divided by the number of predicted objects (the paper's sums, made independent of the batch).
+[C, C] matrix (its upper triangle is used). The constraint "no BEV overlap" does not hold
+for every true box: KITTI's gt boxes of the same frame overlap by more than 0.01 m^2 in 9 of
+88,725 pairs of train.seqmap and in 941 of 64,300 (1.5 %) of val.seqmap (738 of them
+Pedestrian-Pedestrian), and eq. 9 as written pushes those correct predictions apart too (with
+a multiplier that a dual ascent keeps raising while they persist). ``penalty_reference="gt"``
+charges only the overlap beyond the true boxes' own, max(0, area(pred_i ∩ pred_j) -
+area(gt_i ∩ gt_j)), which the true boxes satisfy (an ablation; the default is the paper's
+"zero").
+
+Eq. 10: L = LOSS_pred + penalty_weight * I, both divided by the number of predicted objects
+(the paper's sums, made independent of the batch).
 
 Eq. 11 reads (1 + xi^2) as a Lagrange multiplier, which it is only if xi is MAXIMISED while
 the model is minimised: plain minimisation sends xi to 0 (dI/dxi = 2 xi area >= 0). The min-max
@@ -90,6 +99,9 @@ class BEVLossConfig:
   # KITTI's ~1e-3 m^2 of predicted overlap per object a step of 1 multiplies xi by ~1.003.
   xi_lr: float = 1.0
   pair_budget: int = 32  # pairs per call (scene window) whose overlap is computed; 0 = all
+  # "zero": eq. 9 as written (any predicted overlap costs); "gt": only the overlap beyond the
+  # true boxes' own (some KITTI gt boxes overlap, see the module docstring).
+  penalty_reference: str = "zero"
 
   def __post_init__(self):
     if self.num_classes < 1:
@@ -109,6 +121,9 @@ class BEVLossConfig:
     if not self.xi_max > 0 or self.xi_lr < 0:
       raise ValueError(f"loss.xi_max must be > 0 and loss.xi_lr >= 0, got {self.xi_max}, "
                        f"{self.xi_lr}")
+    if self.penalty_reference not in ("zero", "gt"):
+      raise ValueError(f"loss.penalty_reference must be 'zero' or 'gt', got "
+                       f"{self.penalty_reference!r}")
     if self.pair_budget < 0:
       raise ValueError(f"loss.pair_budget must be >= 0 (0 = all pairs), got "
                        f"{self.pair_budget}")
@@ -207,7 +222,7 @@ def symmetric_xi(xi):
   return jnp.triu(xi) + jnp.triu(xi, 1).T
 
 
-def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask):
+def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask, ref_boxes=None):
   """Eq. 9 summed over frames: sum_{i<j} (1 + xi^2_{c_i c_j}) area(BEV_i ∩ BEV_j).
 
   Args:
@@ -216,11 +231,14 @@ def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask):
     boxes: [F, K, 7] predicted boxes (x, y, z, h, w, l, ry), metres, K objects per frame.
     cls: [F, K] int classes.
     mask: [F, K] bool, the objects present in each frame.
+    ref_boxes: optional [F, K, 7] true boxes: each pair then pays only for the overlap beyond
+      that of its true boxes, max(0, area_pred - area_true) (``penalty_reference="gt"``).
 
   Returns:
     (I [] summed over frames, stats dict of [] arrays: "overlap_area" (sum of intersection
-    areas, m^2), "overlapping_pairs" (pairs with area > 0), "pairs" (valid pairs),
-    "pairs_dropped" (candidate pairs beyond the budget)).
+    areas of the predicted boxes, m^2), "overlapping_pairs" (pairs with area > 0), "pairs"
+    (valid pairs), "pairs_dropped" (candidate pairs beyond the budget), "penalised_area" (the
+    area that eq. 9 charges: the overlap, or its excess over the true boxes')).
   """
   f, k = boxes.shape[:2]
   ii, jj = np.triu_indices(k, 1)
@@ -243,11 +261,16 @@ def overlap_penalty(cfg: BEVLossConfig, xi, boxes, cls, mask):
     ia, ib = (offset + ii[None]).reshape(-1), (offset + jj[None]).reshape(-1)
     ok, dropped = pair_ok.reshape(-1), jnp.zeros((), jnp.int32)
   area = jnp.where(ok, boxes3d.bev_intersection(flat_boxes[ia], flat_boxes[ib]), 0.0)
+  charged = area
+  if ref_boxes is not None:
+    ref = jax.lax.stop_gradient(jnp.asarray(ref_boxes).reshape(f * k, 7))
+    charged = jnp.maximum(area - boxes3d.bev_intersection(ref[ia], ref[ib]), 0.0)
   xs = symmetric_xi(xi)
   mult = 1.0 + jnp.square(xs[flat_cls[ia], flat_cls[ib]])
   stats = {"overlap_area": jnp.sum(area), "overlapping_pairs": jnp.sum(area > 0),
-           "pairs": jnp.sum(pair_ok), "pairs_dropped": dropped}
-  return jnp.sum(mult * area), stats
+           "pairs": jnp.sum(pair_ok), "pairs_dropped": dropped,
+           "penalised_area": jnp.sum(charged)}
+  return jnp.sum(mult * charged), stats
 
 
 def _circle_overlap(boxes, ii, jj):
@@ -265,7 +288,7 @@ def _candidates(boxes, ii, jj, pair_ok):
 
 
 def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_pred,
-               scale=None):
+               scale=None, boxes_true=None):
   """Eq. 10: the eq. 7 loss plus penalty_weight x the eq. 9 penalty, per predicted object.
 
   Args:
@@ -275,6 +298,8 @@ def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_
     boxes_pred: [..., F, K, 7] the predicted boxes in metres, for eq. 9. Leading dimensions
       are groups (scene windows) with a pair budget each.
     scale: optional [6] residual divisor (see :func:`prediction_loss`).
+    boxes_true: [..., F, K, 7] the true boxes; used (and required) when
+      ``penalty_reference == "gt"``.
 
   Returns:
     (total [], aux: :func:`prediction_loss`'s, plus "loss_pred", "penalty" (I / N) and the
@@ -284,8 +309,12 @@ def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_
   n = jnp.maximum(jnp.sum(mask), 1).astype(pred.dtype)
   f, k = boxes_pred.shape[-3:-1]
   pen_fn = functools.partial(overlap_penalty, cfg, params["xi"])
-  pen, stats = jax.vmap(pen_fn)(boxes_pred.reshape((-1, f, k, 7)), cls.reshape((-1, f, k)),
-                                mask.reshape((-1, f, k)))
+  args = [boxes_pred.reshape((-1, f, k, 7)), cls.reshape((-1, f, k)), mask.reshape((-1, f, k))]
+  if cfg.penalty_reference == "gt":
+    if boxes_true is None:
+      raise ValueError("loss.penalty_reference='gt' needs the true boxes (boxes_true)")
+    args.append(jnp.asarray(boxes_true).reshape((-1, f, k, 7)))
+  pen, stats = jax.vmap(pen_fn)(*args)
   pen = jnp.sum(pen)
   stats = {key: jnp.sum(v) for key, v in stats.items()}
   if cfg.penalty == "none":

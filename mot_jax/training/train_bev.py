@@ -134,8 +134,9 @@ def window_loss(config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, param
   boxes_pred = bev_lstm.apply_delta(model_cfg, last, point)  # eq. 9's predicted boxes
   cls = jnp.broadcast_to(batch["cls"][:, :, None], mask.shape)
   # [B, L, K, ...]: one pair budget per scene window (its frames never mix with others').
-  total, aux = bev_loss.total_loss(config.loss, params["loss"], *(
-      jnp.swapaxes(x, 1, 2) for x in (q_pred, true_next, cls, mask, boxes_pred)), scale[:6])
+  by_frame = [jnp.swapaxes(x, 1, 2) for x in (q_pred, true_next, cls, mask, boxes_pred)]
+  total, aux = bev_loss.total_loss(config.loss, params["loss"], *by_frame, scale[:6],
+                                   boxes_true=by_frame[1])
   weight = mask.astype(ce.dtype)
   n = jnp.maximum(jnp.sum(weight), 1.0)
   ce_mean = jnp.sum(ce * weight) / n
@@ -260,9 +261,14 @@ def plot_metrics(workdir: str | os.PathLike) -> Path | None:
     log.warning("matplotlib is not installed: skipping training_curves.png")
     return None
   rows = train_motion.read_metrics(workdir)
-  panels = [("loss", ["loss", "val_loss"], True), ("eq. 7 (+ normaliser)",
-                                                   ["loss_pred", "val_loss_pred"], False),
-            ("eq. 9 penalty / object", ["penalty", "val_penalty"], True),
+  for r in rows:  # the raw overlap, without the (1 + xi^2) multiplier
+    for p in ("", "val_"):
+      if f"{p}overlap_area" in r and r.get(f"{p}objects"):
+        r[f"{p}overlap_per_object"] = r[f"{p}overlap_area"] / r[f"{p}objects"]
+  panels = [("loss (eq. 1 + eq. 10)", ["loss", "val_loss"], False),
+            ("eq. 7 (+ normaliser)", ["loss_pred", "val_loss_pred"], False),
+            ("eq. 9 per object", ["penalty", "val_penalty", "overlap_per_object",
+                                  "val_overlap_per_object"], True),
             ("MAE x, z (m)", ["mae_x", "mae_z", "val_mae_x", "val_mae_z"], False),
             ("alpha", [f"alpha_{n}" for n in bev_loss.PARAM_NAMES] + ["alpha_ry"], True),
             ("xi", ["xi_abs_mean", "xi_abs_max", "xi_car_car"], False)]
