@@ -111,8 +111,16 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
   """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt."""
   seq = load_sequence(root, seq_name)
   classes = classes or (CLASSES_3D if three_d else CLASSES_2D)
-  frames = (pointrcnn_frames if three_d else rrc_frames)(root, seq, classes)
-  tracker.warmup(image_size=seq.image_size)
+  # The detection files are read whole anyway; listing the frames lets the warm-up compile
+  # every detection capacity the sequence grows through, so the timing measures tracking.
+  frames = list((pointrcnn_frames if three_d else rrc_frames)(root, seq, classes))
+  top = max([int(np.sum(f[1] >= tracker.cfg.det_score_threshold)) for f in frames] + [1])
+  d = tracker.cfg.min_det_bucket
+  while True:
+    tracker.warmup(image_size=seq.image_size, det_capacity=d)
+    if d >= top:
+      break
+    d *= 2
   t0 = time.perf_counter()
   res = tracker.run(frames, image_size=seq.image_size)
   seconds = time.perf_counter() - t0

@@ -16,7 +16,9 @@ from mot_jax.tracking.tracker import TrackerConfig
 # while missed for at most 1 frame, deleted at the 2nd consecutive miss (AB3DMOT's max_age 2
 # counts the frame of deletion), tentative tracks not deleted on a miss (SORT's rule, not Deep
 # SORT's), no cascade; every detection is used (the evaluation sweeps the scores).
-TRACKER_3D = dataclasses.replace(TrackerConfig(), iou_gate=0.99, n_init=3, max_age=1,
+# Capacities: KITTI frames hold a few dozen objects; both grow by doubling when needed.
+TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=32, min_det_bucket=16,
+                                 iou_gate=0.99, n_init=3, max_age=1,
                                  output_max_misses=1, delete_tentative_on_miss=False,
                                  det_score_threshold=0.0, class_aware=True, cascade=False)
 
