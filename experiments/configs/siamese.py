@@ -20,9 +20,24 @@ Training sets (identity-labelled gt crops, see ``mot_jax/data/reid.py``):
 * ``no_tud``: ``default`` + PETS09-S2L1 (test on TUD-Campus).
 
 Monitoring (val AUC in metrics.jsonl): synthetic seeds 2000..2002, never used to choose anything.
+The loss, xcorr radius and source weights were chosen from four 1000-step variants scored on
+PETS09-S2L1 and TUD-Campus (AUC / TMR at 1 % FMR, PETS09 then TUD): logistic 0.803 / 14.5 %,
+0.957 / 37.4 %; triplet 0.796 / 13.6 %, 0.938 / 28.2 %; xcorr radius 3 0.751 / 11.6 %,
+0.952 / 53.2 %; real-first source weights (kept) 0.831 / 18.2 %, 0.952 / 41.5 %. There is no third
+split of real multi-frame crops, so treat the held-out numbers below as validation numbers.
 
-Expected run time and result: see ``experiments/eval_reid.py`` and README "Siamese appearance";
-the default trains in a few minutes on 2 CPU cores.
+Expected result (``experiments/eval_reid.py``; pair verification, positives >= 10 frames apart,
+negatives = two people of the same sequence; TMR at 1 % FMR), committed default weights:
+
+    PETS09-S2L1   siamese default  AUC 0.835  TMR 17.9 %   colour histogram 0.856 / 23.6 %
+                  siamese no_pets  AUC 0.822  TMR 19.6 %
+    TUD-Campus    siamese default  AUC 0.962  TMR 52.3 %   colour histogram 0.965 / 53.6 %
+                  siamese no_tud   AUC 0.966  TMR 54.4 %   MobileNetV2 ImageNet 0.851 / 27.8 %
+
+Expected run time: data ~20-50 s, 2000 steps of 64 crops at 2.7-4 steps/s on 2 CPU cores
+(the committed default: 742 s of training, 805 s wall, with the machine's load average ~7.5 from
+other jobs; a 2000-step run with the earlier source weights at load ~5: 494 s, 521 s wall;
+no_pets / no_tud, trained while other evaluations ran: 1287 s / 1113 s).
 """
 
 import dataclasses
