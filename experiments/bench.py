@@ -230,7 +230,7 @@ def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
   print()
 
 
-def penalty_table(counts=(8, 64, 256), calls: int = 50):
+def penalty_table(counts=(8, 64, 256), calls: int = 10):
   """Time of the batched eq. 9 BEV-overlap penalty (value and gradient) per frame."""
   import jax
   import jax.numpy as jnp
