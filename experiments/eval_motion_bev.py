@@ -33,7 +33,8 @@ def main(argv=None):
   parser.add_argument("--default-workdir", default="runs/bev_lstm",
                       help="workdir of the 'default' variant (the one make train-bev writes)")
   parser.add_argument("--variants",
-                      default="default,no_penalty,fixed_xi,minimise_xi,gt_reference",
+                      default="default,no_penalty,fixed_xi,minimise_xi,gt_reference,"
+                              "strong_penalty",
                       help="comma-separated variants of experiments/configs/bev.py")
   parser.add_argument("--weights", action="append", default=[], metavar="NAME=PATH",
                       help="also evaluate exported weights PATH(.msgpack/.json) as NAME")
@@ -64,7 +65,8 @@ def run(args) -> None:
     weights = json.loads((workdir / "loss_weights.json").read_text())
     extra[variant] = {"xi_car_car": weights["xi_car_car"], "xi_abs_max": weights["xi_abs_max"],
                       "penalty": config.loss.penalty,
-                      "reference": config.loss.penalty_reference}
+                      "reference": config.loss.penalty_reference,
+                      "penalty_weight": config.loss.penalty_weight}
   for item in args.weights:
     name, sep, path = item.partition("=")
     if not sep or not name or not path:
@@ -96,6 +98,8 @@ def ablation_table(results: dict) -> str:
             "none": "no penalty"}.get(v.get("penalty"), "-")
     if v.get("reference") == "gt":
       mode += ", excess over gt"
+    if v.get("penalty_weight", 1.0) != 1.0:
+      mode += f", weight {v['penalty_weight']:g}"
     xi = f"{v['xi_car_car']:.3f}" if "xi_car_car" in v else "-"
     lines.append(f"| {name} | {mode} | {xi} | {c['mae_centre_bev']:.3f} | "
                  f"{n['mae_centre_bev']:.3f} | {c['iou3d']:.2f} | {n['iou3d']:.2f} | "

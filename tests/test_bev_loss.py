@@ -64,7 +64,7 @@ def _random_objects(rng, f, k, c):
   return pred, gt, cls, mask
 
 
-@pytest.mark.parametrize("learn", [True, False])
+@pytest.mark.parametrize("learn", [True, pytest.param(False, marks=pytest.mark.slow)])
 def test_check_grads_eq7(learn):
   cfg = bev.BEVLossConfig(num_classes=3, learn_weights=learn)
   rng = np.random.default_rng(0)
@@ -160,6 +160,7 @@ def test_penalty_matches_direct_sum_and_budget():
   np.testing.assert_allclose(st["penalised_area"], st["overlap_area"], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_check_grads_eq9_and_eq10():
   boxes, cls = _overlapping_frame()
   boxes, cls = boxes[None], cls[None]
@@ -311,6 +312,7 @@ def test_dual_ascent_raises_xi_where_boxes_overlap():
   assert np.all(moves["dual"][~used] == 0)  # no overlap, no gradient (lower triangle unused)
 
 
+@pytest.mark.slow
 def test_min_max_keeps_the_multiplier_growing_until_overlap_goes():
   """Two boxes whose targets overlap: dual ascent ends with less overlap than minimising xi."""
   gt = np.array([[_box(0.0, 10.0, 2.0, 4.0, 0.0), _box(1.6, 10.0, 2.0, 4.0, 0.0)]])

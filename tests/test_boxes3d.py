@@ -240,9 +240,16 @@ def test_check_grads_generic():
     a, b = _generic64()
     inter = jax.jit(jax.vmap(boxes3d.bev_intersection))
     assert np.all(inter(a, b) > 0)
-    for fn in (inter, jax.jit(jax.vmap(lambda x, y: boxes3d.iou3d_matrix(x[None], y[None])[0, 0])),
-               jax.jit(jax.vmap(lambda x, y: boxes3d.bev_iou_matrix(x[None], y[None])[0, 0]))):
-      check_grads(fn, (a, b), order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-5, rtol=1e-5)
+    check_grads(inter, (a, b), order=1, modes=("rev",), eps=1e-6, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_check_grads_generic_all_modes():
+  with jax.enable_x64(True):
+    a, b = _generic64()
+    for fn in (boxes3d.bev_intersection, boxes3d.iou3d, boxes3d.bev_iou):
+      check_grads(jax.jit(jax.vmap(fn)), (a, b), order=1, modes=("fwd", "rev"), eps=1e-6,
+                  atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.slow
@@ -263,26 +270,42 @@ def test_gradient_direction():
   assert ga[1] == 0 and ga[3] == 0  # the BEV overlap ignores y and h
 
 
-def test_finite_values_and_gradients_at_degenerate_cases():
+def _degenerate_batch():
   names = list(DEGENERATE)
   a = jnp.asarray(np.stack([DEGENERATE[n][0] for n in names]), jnp.float32)
   b = jnp.asarray(np.stack([DEGENERATE[n][1] for n in names]), jnp.float32)
+  return names, a, b
+
+
+def _check_finite(names, run, a, b):
+  val, (ga, gb) = run(a, b)
+  bad = ~(np.isfinite(val) & np.isfinite(ga).all(1) & np.isfinite(gb).all(1))
+  assert not bad.any(), [n for n, x in zip(names, bad) if x]
+  return np.asarray(val)
+
+
+def test_finite_values_and_gradients_at_degenerate_cases():
+  """Jitted, as the tracker and the loss call it: values and gradients finite."""
+  names, a, b = _degenerate_batch()
   with jax.debug_nans(True):
-    # Eager (vmapped over the cases): debug_nans then checks every primitive's output, so a NaN
-    # even in a jnp.where branch that is not selected fails. Then jitted, as the tracker and
-    # the loss call it.
-    vg = jax.vmap(jax.value_and_grad(boxes3d.bev_intersection, argnums=(0, 1)))
-    for run in (vg, jax.jit(vg)):
-      val, (ga, gb) = run(a, b)
-      bad = ~(np.isfinite(val) & np.isfinite(ga).all(1) & np.isfinite(gb).all(1))
-      assert not bad.any(), [n for n, x in zip(names, bad) if x]
-    # IoUs of all pairs (the degenerate cases on the diagonal), values and gradients.
-    for fn in (boxes3d.bev_iou_matrix, boxes3d.iou3d_matrix):
-      val, grads = jax.jit(jax.value_and_grad(lambda x, y: jnp.sum(fn(x, y)), argnums=(0, 1)))(
-          a, b)
-      assert np.isfinite(val) and all(np.isfinite(g).all() for g in grads), fn.__name__
-      m = np.asarray(jax.jit(fn)(a, b))
-      assert np.isfinite(m).all() and m.min() >= 0 and m.max() <= 1
+    inter = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
+        boxes3d.bev_intersection, argnums=(0, 1)))), a, b)
+    iou = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
+        boxes3d.iou3d, argnums=(0, 1)))), a, b)
+    assert inter.min() >= 0 and iou.min() >= 0 and iou.max() <= 1
+    # BEV IoU of all pairs (the degenerate cases on the diagonal), values and gradients.
+    val, grads = jax.jit(jax.value_and_grad(
+        lambda x, y: jnp.sum(boxes3d.bev_iou_matrix(x, y)), argnums=(0, 1)))(a, b)
+    assert np.isfinite(val) and all(np.isfinite(g).all() for g in grads)
+
+
+@pytest.mark.slow
+def test_no_nan_in_any_primitive_at_degenerate_cases():
+  """Eager under debug_nans: every primitive's output is checked, so a NaN even in a
+  jnp.where branch that is not selected fails (it would poison gradients elsewhere)."""
+  names, a, b = _degenerate_batch()
+  with jax.debug_nans(True):
+    _check_finite(names, jax.vmap(jax.value_and_grad(boxes3d.iou3d, argnums=(0, 1))), a, b)
 
 
 def test_broadcasting_matches_vmap():

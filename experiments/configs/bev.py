@@ -15,6 +15,7 @@ VARIANT one of
 * ``minimise_xi``: eq. 10 minimised over xi too (the literal reading; xi -> 0);
 * ``gt_reference``: dual ascent, charging only predicted overlap beyond the true boxes' own
   (some KITTI gt boxes overlap: 1.5 % of the same-frame pairs of val.seqmap);
+* ``strong_penalty``: the default with eq. 9 weighted 100 in eq. 10;
 * ``fixed_weights``: alpha = beta = 1, delta = 1 (eq. 7 without learnt weights).
 
 Override any field with ``--set loss.xi_lr=0.1 --set num_steps=500``.
@@ -22,9 +23,24 @@ Override any field with ``--set loss.xi_lr=0.1 --set num_steps=500``.
 Data: KITTI tracking gt 3D boxes (every class) of AB3DMOT's train.seqmap, as scene windows of
 11 frames (every object of each frame, eq. 9 needs them together); held out: val.seqmap.
 
-Expected run time on 2 CPU cores: data ~2 s, resolving scales and anchors ~10 s, compilation
-~30-60 s, 1500 steps of 32 windows at ~8-10 steps/s (~3 min), held-out evaluation ~30 s.
-The measured result of the committed weights is in README.md (prediction table).
+Expected result (held-out val.seqmap gt tracklets, one-step prediction from exact boxes, see
+``mot_jax/training/train_bev.py::evaluate``; measured for the committed
+``mot_jax/weights/bev_lstm``)::
+
+    predictor   BEV centre err (m)  err x / z (m)  3D IoU %  BEV IoU %
+    BEV LSTM         0.097          0.039 / 0.077    85.97     88.29
+    3D Kalman        0.135          0.067 / 0.097    81.84     84.29
+    last box         0.588          0.098 / 0.543    56.25     57.40
+
+With jittered inputs the LSTM and the Kalman filter tie (0.255 vs 0.236 m, 3D IoU 63.17 vs
+63.22). The eq. 9 variants change these numbers by <= 0.06 IoU points and the overlap rate by
+<= 0.002 percentage points, except ``strong_penalty`` (overlaps with jittered inputs 0.445 % ->
+0.159 % of pairs, at 3D IoU 85.97 -> 73.13 %); see experiments/eval_motion_bev.py.
+
+Measured run time (2 shared CPU cores, ``time``): 273 s wall in all: data ~15 s, scales and
+anchors ~10 s, compilation ~40 s, 1500 steps of 32 windows at ~7.4 steps/s, held-out
+evaluation ~25 s. A run is a deterministic function of the config on one machine (two runs of
+this config gave the same loss at every logged step and the same table).
 """
 
 import dataclasses
@@ -36,7 +52,7 @@ from mot_jax.training.train_bev import BEVTrainConfig
 from mot_jax.training.train_motion import OptimConfig
 
 VARIANTS = ("default", "no_penalty", "fixed_xi", "minimise_xi", "gt_reference",
-            "fixed_weights")
+            "strong_penalty", "fixed_weights")
 
 
 def get_config(variant: str = "default") -> BEVTrainConfig:
@@ -54,6 +70,8 @@ def get_config(variant: str = "default") -> BEVTrainConfig:
     loss = dataclasses.replace(loss, penalty="minimise")
   elif variant == "gt_reference":
     loss = dataclasses.replace(loss, penalty_reference="gt")
+  elif variant == "strong_penalty":
+    loss = dataclasses.replace(loss, penalty_weight=100.0)
   elif variant == "fixed_weights":
     loss = dataclasses.replace(loss, learn_weights=False)
   return BEVTrainConfig(
