@@ -71,10 +71,10 @@ kitti3d: $(STAMP)
 	    --json runs/kitti3d_$$c.json || exit 1; done
 
 train-bev: $(STAMP)
-	$(BIN)/python experiments/train_bev.py $(ARGS)
+	$(BIN)/python experiments/train_bev.py --workdir runs/bev_lstm --export mot_jax/weights/bev_lstm $(ARGS)
 
 eval-motion-bev: $(STAMP)
-	$(BIN)/python experiments/eval_motion_bev.py $(ARGS)
+	$(BIN)/python experiments/eval_motion_bev.py --root runs/bev_ablation $(ARGS)
 
 train-siamese: $(STAMP)
 	$(BIN)/python experiments/train_siamese.py $(ARGS)
