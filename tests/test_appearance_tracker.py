@@ -93,9 +93,9 @@ def test_no_recompilation_as_detection_counts_vary_within_a_bucket():
       yield np.column_stack([xy, np.full((n, 2), 30.0)]), np.full(n, 0.9), None, img
 
   tr.run(frames([5, 6, 7, 8, 5]), (320, 240))
-  traces.append((tr.compile_count, tr._embed._cache_size()))
+  traces.append((tr.compile_count, tr.embed_compile_count))
   tr.run(frames([8, 7, 6, 5, 6, 7]), (320, 240))
-  traces.append((tr.compile_count, tr._embed._cache_size()))
+  traces.append((tr.compile_count, tr.embed_compile_count))
   assert traces[0] == traces[1] == (1, 1)
 
 

@@ -205,6 +205,7 @@ class Tracker:
         _device_step, geometry=self.geometry, model=model, extras=extras, cost=cost, cfg=cfg,
         layout_flags=self._layout_flags, trace_counter=self._traces), donate_argnums=(1,))
     self._embed = None
+    self._embed_traces = [0]
     if extras is not None and extras.embed is not None:
       self._embed = jax.jit(self._embed_fn, static_argnums=(2,))
 
@@ -223,6 +224,7 @@ class Tracker:
     return StepLayout(self.geometry.box_dim, det_capacity, *self._layout_flags)
 
   def _embed_fn(self, params, aux, det_capacity: int):
+    self._embed_traces[0] += 1  # once per trace (= compile) of the feature stage
     feats = self.extras.embed(params, aux)
     pad = det_capacity - jax.tree.leaves(feats)[0].shape[0]
     return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
@@ -231,6 +233,11 @@ class Tracker:
   def compile_count(self) -> int:
     """How many times the step has been traced (= compiled) so far: one per (T, D) seen."""
     return self._traces[0]
+
+  @property
+  def embed_compile_count(self) -> int:
+    """Traces of the feature stage (appearance): one per (crop bucket, D) seen."""
+    return self._embed_traces[0]
 
   # ------------------------------------------------------------------ state
   def init(self, image_size=None, ctx=None) -> TrackerState:
