@@ -207,16 +207,8 @@ def identity_view(gt: mc.GroundTruth, hyp: mc.TrackRows, num_frames: int,
   hyp_count = np.bincount(h_lab, minlength=T).astype(float)
   main = np.full(G, -1, np.int64)
   idtp = np.zeros(G)
-  if G and T:  # identity.py's assignment (as metrics._identity)
-    n = G + T
-    fn_mat, fp_mat = np.zeros((n, n)), np.zeros((n, n))
-    fp_mat[G:, :T] = 1e10
-    fn_mat[:G, T:] = 1e10
-    fn_mat[:G, :T] = gt_count[:, None] - potential
-    fn_mat[np.arange(G), T + np.arange(G)] = gt_count
-    fp_mat[:G, :T] = hyp_count[None, :] - potential
-    fp_mat[G + np.arange(T), np.arange(T)] = hyp_count
-    rows, cols = linear_sum_assignment(fn_mat + fp_mat)
+  if G and T:  # the evaluator's own identity assignment
+    rows, cols, _, _ = metrics.identity_assignment(gt_count, hyp_count, potential)
     for r, c in zip(rows, cols):
       if r < G and c < T:
         main[r] = h_uniq[c]

@@ -231,6 +231,23 @@ def _identity(frames, num_gt_ids: int, num_hyp_ids: int, gt_count, hyp_count) ->
     r, c = np.nonzero(sim >= IOU_THRESHOLD)
     keys.append(g[r] * T + h[c])
   potential = np.bincount(np.concatenate(keys), minlength=G * T).reshape(G, T).astype(float)
+  rows, cols, fn_mat, fp_mat = identity_assignment(gt_count, hyp_count, potential)
+  idfn = int(fn_mat[rows, cols].sum())
+  idfp = int(fp_mat[rows, cols].sum())
+  return dict(IDTP=n_gt - idfn, IDFP=idfp, IDFN=idfn)
+
+
+def identity_assignment(gt_count, hyp_count, potential):
+  """TrackEval identity.py's optimal one-to-one gt-id / hyp-id assignment.
+
+  Args:
+    gt_count: [G] detections per gt id; hyp_count: [T] per hyp id; potential: [G, T] frames
+      in which each pair overlaps at IoU >= 0.5.
+  Returns:
+    (rows, cols, fn_mat, fp_mat): the assignment over the [G + T, G + T] cost matrices (a row
+    r < G matched to a column c < T pairs gt id r with hyp id c).
+  """
+  G, T = len(gt_count), len(hyp_count)
   n = G + T
   fn_mat, fp_mat = np.zeros((n, n)), np.zeros((n, n))
   fp_mat[G:, :T] = 1e10
@@ -240,9 +257,7 @@ def _identity(frames, num_gt_ids: int, num_hyp_ids: int, gt_count, hyp_count) ->
   fp_mat[:G, :T] = hyp_count[None, :] - potential
   fp_mat[G + np.arange(T), np.arange(T)] = hyp_count
   rows, cols = linear_sum_assignment(fn_mat + fp_mat)
-  idfn = int(fn_mat[rows, cols].sum())
-  idfp = int(fp_mat[rows, cols].sum())
-  return dict(IDTP=n_gt - idfn, IDFP=idfp, IDFN=idfn)
+  return rows, cols, fn_mat, fp_mat
 
 
 def _hota(frames, num_gt_ids: int, num_hyp_ids: int, gt_count, hyp_count) -> dict:

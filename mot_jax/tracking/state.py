@@ -21,7 +21,6 @@ from typing import Any
 import flax.struct
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from mot_jax.motion.base import MotionModel
 from mot_jax.tracking.lifecycle import TrackTable
@@ -123,11 +122,3 @@ def grow_dets(slots: SlotState, extras: SlotExtras | None, det_capacity: int,
   cat = lambda a, b: jnp.concatenate([a, b], axis=0)
   grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}
   return _own_buffers(slots.replace(**grown))
-
-
-def host_empty(capacity: int) -> tuple[TrackTable, Association]:
-  return TrackTable.empty(capacity), Association.none(capacity)
-
-
-def _np(x):
-  return np.asarray(x)
