@@ -121,6 +121,9 @@ def _track(args) -> None:
   if args.kitti_root:
     if args.seqs:
       raise ValueError("give either SEQ_DIRs or --kitti-root, not both")
+    if args.workers != 1:
+      raise ValueError("--workers applies to SEQ_DIRs; KITTI sequences are tracked in one "
+                       "process")
     from mot_jax import kitti_runner
     kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out, args.config,
                                args.set, three_d=False, pin=not args.no_pin)
