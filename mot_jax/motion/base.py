@@ -14,10 +14,18 @@ Boxes are in the tracker geometry's internal layout (:mod:`mot_jax.tracking.geom
 gate. ``mstate`` is a fixed-shape pytree, so a tracker state of T slots holds it with a leading
 [T] axis. Unmatched tracks are updated with ``matched`` False (they coast on the prediction).
 
-Optionally ``output(params, mstate) -> box[B]`` gives the filtered box to report after an
-update (the Kalman posterior); without it the tracker reports the matched detection box. It
-must be cheap: the tracker evaluates ``output(update(...))`` for every (slot, detection) pair
-of a frame, so that a frame's tracks are known right after its association.
+Optionally ``output(params, mstate) -> box[B]`` gives the filtered box after an update (the
+Kalman posterior). The tracker reports it for matched tracks through the posterior *split at
+its gain*, a pair that must give the same box as ``output(update(mstate, box, matched=True))``:
+
+* ``report(params, mstate, ctx) -> r[P]``: device, per slot, on the predicted state (for the
+  Kalman filters: the predicted observation and the gain of each coordinate);
+* ``output_host(r [M, P], box [M, B]) -> [M, B]``: host, NumPy, the posterior box of M
+  (slot, detection) pairs from their slots' ``r`` and the detections.
+
+So a frame's tracks are known right after its association on the host, and the device computes
+P numbers per slot rather than a posterior for every (slot, detection) pair. A model without
+the pair reports the matched detection box.
 
 Optionally ``update_or_init(params, mstate, box, score, matched, birth, ctx) -> mstate``
 does both in one pass (``birth`` selects a fresh track on ``box``). The tracker needs both every
@@ -45,6 +53,8 @@ class MotionModel:
   update: Callable
   output: Callable | None = None
   update_or_init: Callable | None = None
+  report: Callable | None = None  # the posterior split at its gain (module docstring)
+  output_host: Callable | None = None
 
 
 def update_or_init(model: MotionModel) -> Callable:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax.numpy as jnp
+import numpy as np
 
 from mot_jax.motion.base import MotionModel
 
@@ -128,6 +129,27 @@ def output(params, mstate):
   return _cxcywh(mstate[0])
 
 
+def report(params, mstate, ctx):
+  """[8]: the predicted observation z (cx, cy, a, h) and the gain k of each coordinate. The
+  gain depends on the state only (the noise scales with the predicted height), so the
+  posterior of any detection is z + k * (xyah(box) - z): :func:`output_host`."""
+  del ctx
+  mstate = _unpack(mstate)
+  z, s = _projected(params, mstate)
+  return jnp.concatenate([z, mstate["p_pp"] / s])
+
+
+def output_host(rep, box):
+  """NumPy: the posterior boxes (cx, cy, w, h) [M, 4] of M (slot, detection) pairs from their
+  slots' :func:`report` rows [M, 8] and the detections [M, 4]: ``output(update(...))``."""
+  z, k = rep[:, :4], rep[:, 4:]
+  obs = np.array(box, np.float32)  # -> (cx, cy, a, h) in place: fewer NumPy calls than _xyah
+  obs[:, 2] /= obs[:, 3]
+  post = z + k * (obs - z)
+  post[:, 2] *= post[:, 3]  # -> (cx, cy, w, h)
+  return post
+
+
 def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:
   return MotionModel(name="kalman", params=_params(config), init=init, predict=predict,
-                     update=update, output=output)
+                     update=update, output=output, report=report, output_host=output_host)

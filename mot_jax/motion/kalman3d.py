@@ -26,6 +26,7 @@ import dataclasses
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 from mot_jax.motion.base import MotionModel
 
@@ -55,24 +56,24 @@ def _params(cfg: Kalman3DConfig):
   return {k: jnp.float32(v) for k, v in dataclasses.asdict(cfg).items()}
 
 
-def wrap_angle(theta):
-  """theta mapped to [-pi, pi)."""
-  return jnp.mod(theta + math.pi, 2 * math.pi) - math.pi
+def wrap_angle(theta, xp=jnp):
+  """theta mapped to [-pi, pi) (xp=np on the host)."""
+  return xp.mod(theta + math.pi, 2 * math.pi) - math.pi
 
 
-def orientation_correction(theta_pred, theta_obs):
+def orientation_correction(theta_pred, theta_obs, xp=jnp):
   """AB3DMOT's heading fix: the predicted heading brought within 90 degrees of the detection.
 
   Returns:
     (corrected predicted heading, wrapped observed heading).
   """
-  theta_pred, theta_obs = wrap_angle(theta_pred), wrap_angle(theta_obs)
-  diff = jnp.abs(theta_obs - theta_pred)
+  theta_pred, theta_obs = wrap_angle(theta_pred, xp), wrap_angle(theta_obs, xp)
+  diff = xp.abs(theta_obs - theta_pred)
   flip = (diff > math.pi / 2) & (diff < 1.5 * math.pi)
-  theta_pred = jnp.where(flip, wrap_angle(theta_pred + math.pi), theta_pred)
-  turn = jnp.abs(theta_obs - theta_pred) >= 1.5 * math.pi
-  theta_pred = theta_pred + jnp.where(turn, jnp.where(theta_obs > 0, 2 * math.pi, -2 * math.pi),
-                                      0.0)
+  theta_pred = xp.where(flip, wrap_angle(theta_pred + math.pi, xp), theta_pred)
+  turn = xp.abs(theta_obs - theta_pred) >= 1.5 * math.pi
+  theta_pred = theta_pred + xp.where(turn, xp.where(theta_obs > 0, 2 * math.pi, -2 * math.pi),
+                                     0.0)
   return theta_pred, theta_obs
 
 
@@ -126,7 +127,27 @@ def output(params, mstate):
   return mstate[0]
 
 
+def report(params, mstate, ctx):
+  """[14]: the predicted box and the gain of each component (state-only: R is constant), from
+  which :func:`output_host` gives the posterior of any detection."""
+  del ctx
+  p_pp = mstate[2]
+  return jnp.concatenate([mstate[0], p_pp / (p_pp + params["measurement_var"])])
+
+
+def output_host(rep, box):
+  """NumPy: posterior boxes [M, 7] of M (slot, detection) pairs from their slots'
+  :func:`report` rows [M, 14] and the detections [M, 7]: ``output(update(...))``, with the
+  same orientation correction and wrap."""
+  pos, k = rep[:, :7].copy(), rep[:, 7:]
+  obs = np.array(box, np.float32)
+  pos[:, RY], obs[:, RY] = orientation_correction(pos[:, RY], obs[:, RY], np)
+  post = pos + k * (obs - pos)
+  post[:, RY] = wrap_angle(post[:, RY], np)
+  return post
+
+
 def make_kalman3d_motion_model(config: Kalman3DConfig = Kalman3DConfig()) -> MotionModel:
   """The AB3DMOT filter as a :class:`MotionModel` on B = 7 boxes."""
   return MotionModel(name="kalman3d", params=_params(config), init=init, predict=predict,
-                     update=update, output=output)
+                     update=update, output=output, report=report, output_host=output_host)

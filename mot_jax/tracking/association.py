@@ -26,6 +26,20 @@ _CLAMP_EPS = 1e-5  # Deep SORT's: inadmissible cells cost max_distance + 1e-5
 _NO_MATCHES = np.zeros((0, 2), np.int64)
 
 
+def _pairs(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+  """[M, 2] int64 (row, col) pairs (``np.stack`` costs several times more per call, and the
+  host runs a few of these per frame)."""
+  out = np.empty((len(rows), 2), np.int64)
+  out[:, 0] = rows
+  out[:, 1] = cols
+  return out
+
+
+def _sub(cost: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+  """cost[rows][:, cols] (``take`` is ~5x faster than ``np.ix_`` indexing on these sizes)."""
+  return cost.take(rows, axis=0).take(cols, axis=1)
+
+
 def gate_cost_matrix(cost: np.ndarray, distance: np.ndarray, gate: float,
                      gating_constant: float = INFTY_COST,
                      admissible: np.ndarray | None = None) -> np.ndarray:
@@ -51,7 +65,7 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
   """
   if len(track_idx) == 0 or len(det_idx) == 0:
     return _NO_MATCHES, track_idx, det_idx
-  sub = cost[np.ix_(track_idx, det_idx)]
+  sub = _sub(cost, track_idx, det_idx)
   admissible = sub <= max_cost
   per_row = admissible.sum(axis=1)
   if not per_row.any():
@@ -63,13 +77,13 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
     rows, cols = np.nonzero(admissible)
   else:
     r_idx, c_idx = np.flatnonzero(per_row), np.flatnonzero(per_col)
-    sub = sub[np.ix_(r_idx, c_idx)]
+    sub = _sub(sub, r_idx, c_idx)
     if rule == "deepsort":
       sub = np.where(sub > max_cost, max_cost + _CLAMP_EPS, sub)
     rows, cols = linear_sum_assignment(sub)
     ok = sub[rows, cols] <= max_cost
     rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
-  matches = np.stack([track_idx[rows], det_idx[cols]], axis=1)
+  matches = _pairs(track_idx[rows], det_idx[cols])
   t_left = np.ones(len(track_idx), bool)
   t_left[rows] = False
   d_left = np.ones(len(det_idx), bool)
@@ -91,7 +105,7 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
   matches = []
   unmatched_dets = det_idx
   # Levels whose tracks have no admissible detection at all cannot match: skip them.
-  candidates = track_idx[(cost[track_idx][:, det_idx] <= max_cost).any(axis=1)]
+  candidates = track_idx[(_sub(cost, track_idx, det_idx) <= max_cost).any(axis=1)]
   tsu = time_since_update[candidates]
   for level in np.unique(tsu):
     if level > cascade_depth or len(unmatched_dets) == 0:
@@ -137,8 +151,8 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     raise ValueError(f"tracker.matching must be one of {MATCHING_RULES}, got {rule!r}")
   # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
   slots = np.flatnonzero(alive)
-  dist = 1.0 - iou[slots, :num_dets]
-  gate_dist = dist if gate_iou is None else 1.0 - gate_iou[slots, :num_dets]
+  dist = 1.0 - iou.take(slots, axis=0)[:, :num_dets]
+  gate_dist = dist if gate_iou is None else 1.0 - gate_iou.take(slots, axis=0)[:, :num_dets]
   same_class = None
   if track_classes is not None:
     same_class = track_classes[slots][:, None] == det_classes[None, :num_dets]
@@ -165,7 +179,7 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
       r, c = np.nonzero(admissible)
       matched = np.zeros(num_dets, bool)
       matched[c] = True
-      return np.stack([slots[r], c], axis=1), np.flatnonzero(~matched)
+      return _pairs(slots[r], c), np.flatnonzero(~matched)
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:

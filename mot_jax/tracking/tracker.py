@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import boxes as bx
-from mot_jax.motion.base import MotionModel, posterior, update_or_init
+from mot_jax.motion.base import MotionModel, update_or_init
 from mot_jax.tracking import association, lifecycle
 from mot_jax.tracking.geometry import Geometry, box2d
 from mot_jax.tracking.parts import CostTerm, Observation, SlotExtras
@@ -77,7 +77,7 @@ class TrackerConfig:
     need(self.capacity >= 1, "capacity", ">= 1")
     need(self.min_det_bucket >= 1, "min_det_bucket", ">= 1")
     need(0.0 <= self.det_score_threshold <= 1.0, "det_score_threshold", "in [0, 1]")
-    need(0.0 < self.iou_gate <= 1.0, "iou_gate", "in (0, 1] (an IoU distance)")
+    need(0.0 < self.iou_gate <= 2.0, "iou_gate", "in (0, 2] (1 - overlap: IoU <= 1, GIoU <= 2)")
     need(self.gating_constant > 1.0, "gating_constant", "> 1 (above every acceptance threshold)")
     need(self.n_init >= 1, "n_init", ">= 1")
     need(self.max_age >= 0, "max_age", ">= 0")
@@ -141,19 +141,11 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
   cost_matrix = None
   if layout.cost:
     cost_matrix = cost.fn(params["cost"], new, d, det_features, ctx)
-  cand = None
-  if layout.candidates:
-    if cfg.output_box == "fused":
-      # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
-      # detection (sigma = det_noise * height): a posterior for models without a filter.
-      w_pred = 1.0 / (jnp.square(spread) + 1e-6)[:, None, :]
-      w_det = 1.0 / jnp.square(cfg.det_noise * d.boxes[None, :, 3:4])
-      cand = (w_pred * pred[:, None, :] + w_det * d.boxes[None]) / (w_pred + w_det)
-    else:
-      post = jax.vmap(jax.vmap(posterior(model), in_axes=(None, None, 0, 0, None)),
-                      in_axes=(None, 0, None, None, None))
-      cand = post(params["motion"], motion, d.boxes, d.scores, ctx)
-  return new, layout.pack(pred, overlap, gate, cost_matrix, cand)
+  report = None
+  if layout.report:  # what the host needs for the box a matched slot reports (Tracker._report)
+    report = spread if cfg.output_box == "fused" else jax.vmap(
+        model.report, in_axes=(None, 0, None))(params["motion"], motion, ctx)
+  return new, layout.pack(pred, overlap, gate, cost_matrix, report)
 
 
 def _fetch(x: jax.Array) -> np.ndarray:
@@ -195,9 +187,17 @@ class Tracker:
     self.extras = extras
     self.params = {"motion": model.params, "extras": extras and extras.params,
                    "cost": cost and cost.params}
-    wants_cand = cfg.output_box == "fused" or (cfg.output_box == "filtered"
-                                                and model.output is not None)
-    self._layout_flags = (cfg.gate_spread_scale > 0, cost is not None, wants_cand)
+    # The box a matched slot reports: its fused box or the model's posterior, from a [P] report
+    # row per slot (StepLayout); else the detection (P = 0).
+    self._fused = cfg.output_box == "fused"
+    report = 0
+    if self._fused:
+      report = self.geometry.box_dim
+    elif cfg.output_box == "filtered" and model.output_host is not None:
+      mstate = jax.eval_shape(model.init, model.params, jnp.zeros(self.geometry.box_dim),
+                              jnp.float32(0), None)
+      report = jax.eval_shape(model.report, model.params, mstate, None).shape[0]
+    self._layout_flags = (cfg.gate_spread_scale > 0, cost is not None, report)
     self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
     self._traces = [0]
     # Built once; jax.jit caches one executable per (T, D).
@@ -350,12 +350,23 @@ class Tracker:
     if coast.any():  # confirmed tracks reported while missed (output_max_misses)
       box[coast] = out.pred[slots[coast]]
       score[coast] = 0.0
-    if out.candidates is not None:
+    if out.report is not None:
       m = matched[slots]
-      if m.any():  # matched slots report their posterior; slots grown this frame are births
-        box[m] = out.candidate(slots[m], j[m])
+      if m.any():  # matched slots report their posterior / fused box; the others are births
+        box[m] = self._matched_box(out, slots[m], box[m])
     return Tracks(ids=table.track_id[slots], boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls[slots].astype(np.int64))
+
+  def _matched_box(self, out, slots, det_boxes):
+    """[M, B] the box matched slots report for their detections ``det_boxes`` [M, B]."""
+    rep = out.report[slots]
+    if not self._fused:
+      return self.model.output_host(rep, det_boxes)  # the model's posterior (its split)
+    # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
+    # detection (sigma = det_noise * height): a posterior for models without a filter.
+    w_pred = 1.0 / (np.square(rep) + 1e-6)
+    w_det = 1.0 / np.square(self.cfg.det_noise * det_boxes[:, 3:4])
+    return (w_pred * out.pred[slots] + w_det * det_boxes) / (w_pred + w_det)
 
   def _features(self, dets, image, d):
     """Stage 1 of the appearance pipeline: per-detection features for this frame, [D, ...]."""

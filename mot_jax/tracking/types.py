@@ -120,29 +120,29 @@ class StepLayout(NamedTuple):
 
   Per slot: the predicted box for this frame, then one [D] row per pairwise matrix: the
   geometry's overlap with each detection, the gating overlap (when it differs), the matching
-  cost (when a cost term replaces the IoU distance), and the box each slot would report if
-  matched to each detection ([D * B], when the reported box is not the detection itself).
+  cost (when a cost term replaces the IoU distance), then the slot's ``report`` row [P] from
+  which the host computes the box a matched slot reports (when it is not the detection itself:
+  the motion model's ``report`` for its posterior, or the spread for a fused box).
   """
   box_dim: int
   num_dets: int  # D
   gate: bool
   cost: bool
-  candidates: bool
+  report: int  # P (0: no report block)
 
   @property
   def width(self) -> int:
-    d = self.num_dets
-    return self.box_dim + d * (1 + self.gate + self.cost) + d * self.box_dim * self.candidates
+    return self.box_dim + self.num_dets * (1 + self.gate + self.cost) + self.report
 
-  def pack(self, pred, overlap, gate=None, cost=None, candidates=None) -> jax.Array:
-    """Device: concatenates the blocks (``candidates`` [T, D, B])."""
+  def pack(self, pred, overlap, gate=None, cost=None, report=None) -> jax.Array:
+    """Device: concatenates the blocks."""
     blocks = [pred, overlap]
     if self.gate:
       blocks.append(gate)
     if self.cost:
       blocks.append(cost)
-    if self.candidates:
-      blocks.append(candidates.reshape(candidates.shape[0], -1))
+    if self.report:
+      blocks.append(report)
     return jnp.concatenate([b.astype(jnp.float32) for b in blocks], axis=1)
 
   def unpack(self, out: np.ndarray) -> StepOutput:
@@ -150,14 +150,14 @@ class StepLayout(NamedTuple):
     b, d = self.box_dim, self.num_dets
     pos = b + d
     overlap = out[:, b:pos]
-    gate = cost = cand = None
+    gate = cost = report = None
     if self.gate:
       gate, pos = out[:, pos:pos + d], pos + d
     if self.cost:
       cost, pos = out[:, pos:pos + d], pos + d
-    if self.candidates:
-      cand = out[:, pos:pos + d * b]  # a view; StepOutput.candidate picks rows without a copy
-    return StepOutput(pred=out[:, :b], overlap=overlap, gate=gate, cost=cost, candidates=cand)
+    if self.report:
+      report = out[:, pos:pos + self.report]
+    return StepOutput(pred=out[:, :b], overlap=overlap, gate=gate, cost=cost, report=report)
 
 
 class StepOutput(NamedTuple):
@@ -166,13 +166,7 @@ class StepOutput(NamedTuple):
   overlap: np.ndarray  # [T, D] geometry overlap (IoU) of prediction and detection
   gate: np.ndarray | None  # [T, D] overlap used for gating, where it differs from ``overlap``
   cost: np.ndarray | None  # [T, D] matching cost of the cost term, where there is one
-  candidates: np.ndarray | None  # [T, D * B] box to report if slot i takes detection j
-
-  def candidate(self, slots: np.ndarray, dets: np.ndarray) -> np.ndarray:
-    """[n, B] the boxes slots[k] would report if matched to dets[k]."""
-    b = self.pred.shape[1]
-    cols = dets[:, None] * b + np.arange(b)
-    return self.candidates[slots[:, None], cols]
+  report: np.ndarray | None  # [T, P] per-slot data of the reported box (StepLayout)
 
 
 class Frame(NamedTuple):
