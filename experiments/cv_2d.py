@@ -33,7 +33,10 @@ rerun skips what is done and any change of settings trains and tracks anew.
 
 Design choices of the LSTM tracker are compared on these pooled numbers: ``--train-set``
 overrides the training config (``--train-set model.point_estimate=argmax``), ``--lstm-set`` the
-LSTM tracker (``--lstm-set tracker.output_box=detection``), ``--kalman-set`` the Kalman one.
+LSTM tracker (``--lstm-set tracker.output_box=detection``), ``--kalman-set`` the Kalman one,
+``--lstm-model-set`` the fold models' own config at tracking time (``--lstm-model-set
+coast_mode=velocity``: a tracking-time key of ``LSTMConfig``; the trained weights are reused,
+copied with the changed config under ``workdir/variants``).
 
 Run time, measured with ``--steps 300`` on 2 CPU cores shared with other jobs: 21.6 min wall
 (11 min CPU) for the 13 folds, ~65-130 s per fold (training at ~4 steps/s under that load);
@@ -66,6 +69,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = str(ROOT / "experiments" / "configs" / "lstm_2d.py")
 BENCHMARKS = (("MOT17", "mot17"), ("MOT15", "mot15"))  # (folder, DataConfig source name)
 METRICS = ("HOTA", "IDF1", "IDsw")
+# Training-config keys added after the cache existed: left out of a fold's cache key while they
+# hold their default, so models trained before the key existed are reused (their training is
+# the same computation).
+KEYS_ADDED_LATER = {"model": {"coast_mode": "model", "coast_after": 1}}
 
 log = logging.getLogger("cv_2d")
 
@@ -161,7 +168,32 @@ def fold_train_config(base, fold: Fold, seqs: Sequence[MotSequence], kitti_train
   # The key names the KITTI sequences themselves, not the seqmap file's path.
   keyed = config_utils.to_dict(config)
   keyed["data"]["kitti_train_seqmap"] = kitti_seqs
+  for group, defaults in KEYS_ADDED_LATER.items():
+    for k, v in defaults.items():
+      if keyed[group].get(k) == v:
+        del keyed[group][k]
   return config, hash_of(keyed)
+
+
+def model_variant(weights: Path, key: str, overrides: Sequence[str],
+                  workdir: Path) -> tuple[Path, str]:
+  """A fold model's weights with ``LSTMConfig`` overrides applied (tracking-time keys).
+
+  Returns:
+    (weights path without suffix, cache key). No overrides: the weights and key themselves.
+    Otherwise a copy under ``workdir/variants/<key>-<hash of the overrides>`` whose JSON holds
+    the changed config (the msgpack is the same bytes).
+  """
+  if not overrides:
+    return weights, key
+  from mot_jax.motion import lstm
+  params, cfg = lstm.load_weights(weights)
+  new = config_utils.apply_overrides(cfg, list(overrides))
+  vkey = f"{key}-{hash_of(config_utils.to_dict(new))}"
+  out = workdir / "variants" / vkey / "lstm_2d"
+  if not out.with_suffix(".json").is_file():
+    lstm.save_weights(out, params, new)
+  return out, vkey
 
 
 def train_fold(config, key: str, workdir: Path, data_root: Path) -> Path:
@@ -239,8 +271,9 @@ def paired_bootstrap(lstm: Sequence[dict], kalman: Sequence[dict], keys=METRICS,
 
 def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
            train_overrides: Sequence[str] = (), lstm_overrides: Sequence[str] = (),
-           kalman_overrides: Sequence[str] = (), num_folds: int = 0, only: Sequence[str] = (),
-           bootstrap: int = 2000, seed: int = 0) -> dict:
+           kalman_overrides: Sequence[str] = (), lstm_model_overrides: Sequence[str] = (),
+           num_folds: int = 0, only: Sequence[str] = (), bootstrap: int = 2000,
+           seed: int = 0) -> dict:
   """Runs (or resumes) the cross-validation; returns per-fold and pooled results.
 
   Args:
@@ -250,6 +283,8 @@ def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
     config_spec: the training config (``path.py[:variant]``).
     train_overrides, lstm_overrides, kalman_overrides: ``key=value`` overrides of the training
       config, the ``lstm`` and the ``kalman`` tracker configs.
+    lstm_model_overrides: ``key=value`` overrides of each fold model's ``LSTMConfig`` at
+      tracking time (see :func:`model_variant`).
     num_folds: 0 = leave one sequence out, else K folds by sequence.
     only: run only the folds holding out these sequences (all when empty).
     bootstrap, seed: resamples and seed of the paired bootstrap.
@@ -284,10 +319,11 @@ def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
     t0 = time.perf_counter()
     config, key = fold_train_config(base, fold, seqs, kitti_train, workdir)
     weights = train_fold(config, key, workdir, root)
+    weights, model_key = model_variant(weights, key, lstm_model_overrides, workdir)
     lstm_res, kalman_res = [], []
     for s in fold.held_out:
       lstm_res.append(track_and_score(s, "lstm", [f"lstm_weights={weights}",
-                                                  *lstm_overrides], workdir, key))
+                                                  *lstm_overrides], workdir, model_key))
       kalman_res.append(track_and_score(s, "kalman", list(kalman_overrides), workdir, None))
     done = json.loads((workdir / "train" / key / "done.json").read_text())
     next_frame = {src: {p: ev[p]["avg_iou"] for p in ("lstm", "kalman")}
@@ -319,7 +355,8 @@ def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
                                                  for r in group)}
   settings = {"steps": steps, "config": config_spec, "train_overrides": list(train_overrides),
               "lstm_overrides": list(lstm_overrides),
-              "kalman_overrides": list(kalman_overrides), "num_folds": num_folds,
+              "kalman_overrides": list(kalman_overrides),
+              "lstm_model_overrides": list(lstm_model_overrides), "num_folds": num_folds,
               "bootstrap": bootstrap, "seed": seed, "kitti_train": kitti_train}
   return {"folds": rows, "pooled": pooled_rows, "settings": settings}
 
@@ -330,8 +367,10 @@ def format_report(res: dict) -> str:
   s = res["settings"]
   extra = "".join(f" `{flag} {o}`" for flag, key in (("--train-set", "train_overrides"),
                                                       ("--lstm-set", "lstm_overrides"),
-                                                      ("--kalman-set", "kalman_overrides"))
-                  for o in s[key])
+                                                      ("--kalman-set", "kalman_overrides"),
+                                                      ("--lstm-model-set",
+                                                       "lstm_model_overrides"))
+                  for o in s.get(key, ()))
   protocol = (f"{s['num_folds']} folds by sequence" if s["num_folds"]
               else "leave one sequence out")
   lines = [f"Cross-validation ({protocol}), {s['steps']} training steps per fold{extra}. "
@@ -376,6 +415,9 @@ def main(argv=None) -> int:
                       help="LSTM tracker config override, e.g. tracker.output_box=detection")
   parser.add_argument("--kalman-set", action="append", default=[], metavar="KEY=VALUE",
                       help="Kalman tracker config override")
+  parser.add_argument("--lstm-model-set", action="append", default=[], metavar="KEY=VALUE",
+                      help="fold models' LSTMConfig override at tracking time, e.g. "
+                           "coast_mode=velocity")
   parser.add_argument("--folds", type=int, default=0,
                       help="0: leave one sequence out (default); K: K folds by sequence")
   parser.add_argument("--only", default="", help="comma-separated held-out sequences to run")
@@ -392,7 +434,8 @@ def main(argv=None) -> int:
     out = check_output_file(args.out)
     res = run_cv(args.data_root, args.workdir, steps=args.steps, config_spec=args.config,
                  train_overrides=args.train_set, lstm_overrides=args.lstm_set,
-                 kalman_overrides=args.kalman_set, num_folds=args.folds,
+                 kalman_overrides=args.kalman_set,
+                 lstm_model_overrides=args.lstm_model_set, num_folds=args.folds,
                  only=[s for s in args.only.split(",") if s], bootstrap=args.bootstrap,
                  seed=args.seed)
     table = format_report(res)

@@ -93,6 +93,46 @@ def _fake_result(idtp, idfp, idfn, idsw, htp=10.0):
   return metrics.combine([r])
 
 
+def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
+  from mot_jax import config_utils
+  seqs = _seqs("MOT17-02-FRCNN", "TUD-Campus")
+  base = config_utils.apply_overrides(config_utils.load_config_file(cv_2d.DEFAULT_CONFIG),
+                                      ["num_steps=10"])
+  fold = cv_2d.make_folds(seqs)[0]
+  cfg, key = cv_2d.fold_train_config(base, fold, seqs, ["0000"], tmp_path)
+  # The key is the hash of the config without the later keys (as computed before they existed).
+  keyed = config_utils.to_dict(cfg)
+  keyed["data"]["kitti_train_seqmap"] = ["0000"]
+  for k in cv_2d.KEYS_ADDED_LATER["model"]:
+    del keyed["model"][k]
+  assert key == cv_2d.hash_of(keyed)
+  moved = config_utils.apply_overrides(base, ["model.coast_mode='velocity'"])
+  assert cv_2d.fold_train_config(moved, fold, seqs, ["0000"], tmp_path)[1] != key
+
+
+def test_model_variant_copies_the_weights_with_a_changed_config(tmp_path):
+  import jax
+  from mot_jax.motion import lstm
+  cfg = lstm.LSTMConfig(hidden_size=8, head_hidden=4)
+  params = lstm.init_params(cfg, jax.random.key(0))
+  lstm.save_weights(tmp_path / "fold" / "lstm_2d", params, cfg)
+  same = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", [], tmp_path)
+  assert same == (tmp_path / "fold" / "lstm_2d", "abc")
+  path, key = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc",
+                                  ["coast_mode='velocity'", "coast_after=3"], tmp_path)
+  assert key.startswith("abc-") and path.parent.parent == tmp_path / "variants"
+  got_params, got = lstm.load_weights(path)
+  assert got == dataclasses.replace(cfg, coast_mode="velocity", coast_after=3)
+  assert path.with_suffix(".msgpack").read_bytes() == \
+      (tmp_path / "fold" / "lstm_2d.msgpack").read_bytes()
+  other = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='freeze'"],
+                              tmp_path)[1]
+  assert other != key
+  with pytest.raises(Exception, match="coast_mode"):
+    cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='kalman'"],
+                        tmp_path)
+
+
 def test_paired_bootstrap_interval():
   kalman = [_fake_result(50 + i, 10, 10, 5) for i in range(6)]
   same = cv_2d.paired_bootstrap(kalman, kalman, num=200, seed=0)

@@ -27,6 +27,10 @@ Loss (eq. 1-3): lambda_C * CE(C, true bin) + lambda_R * sum_p mask_p * Huber(R_p
 the true bin = the anchor closest to the target y and the mask the one-hot of argmax(C_pred)
 (``reg_mask="pred"``, eq. 2 as written) or of the true bin (``"true"``).
 
+Coasting fallback (``coast_mode``, off by default; issue 10): after ``coast_after`` missed frames
+in a row a track continues at its last LSTM-predicted box delta ("velocity") or stays put
+("freeze") instead of following the LSTM's own rollout.
+
 Tracker contract (:mod:`mot_jax.motion.base`): :func:`init`, :func:`predict` and
 :func:`update` work on ONE track and are jit/vmap-able; training (:func:`rollout`) scans the very
 same :func:`update`, which calls the one cell function :func:`cell_step`.
@@ -53,6 +57,7 @@ from mot_jax.motion.base import MotionModel
 
 PARAM_NAMES = ("cx", "cy", "w", "h")
 FEATURES = ("delta", "conf", "missed", "size", "position")
+COAST_MODES = ("model", "velocity", "freeze")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
 
 
@@ -73,6 +78,13 @@ class LSTMConfig:
   point_estimate: str = "argmax"  # "argmax" (the paper) or "mean" (mixture mean)
   spread_floor: float = 1e-4  # added to the variance, scaled units squared
   input_clip: float = 25.0  # |scaled delta input| clip: a bad match must not blow up the carry
+  # Coasting fallback (off by default). "model": every missed frame's box is the LSTM's
+  # prediction (the paper; training sees the same). "velocity": frames 1..coast_after of a run
+  # of missed frames are the LSTM's, later ones repeat the box delta of frame coast_after
+  # (constant velocity); "freeze": later ones keep frame coast_after's box. The cell still
+  # steps on every missed frame (missed flag set), so the carry is the one training produces.
+  coast_mode: str = "model"
+  coast_after: int = 1
 
   def __post_init__(self):
     bad = set(self.features) - set(FEATURES)
@@ -87,6 +99,12 @@ class LSTMConfig:
                        f"{self.point_estimate!r}")
     if self.anchor_table and any(len(r) != 4 for r in self.anchor_table):
       raise ValueError("anchor_table must be [P][4]")
+    if self.coast_mode not in COAST_MODES:
+      raise ValueError(f"model.coast_mode must be one of {COAST_MODES}, got "
+                       f"{self.coast_mode!r}")
+    if self.coast_after < 1:
+      raise ValueError(f"model.coast_after must be >= 1 (missed frames predicted by the LSTM "
+                       f"before the fallback), got {self.coast_after!r}")
 
   @property
   def num_bins(self) -> int:
@@ -208,6 +226,9 @@ class MotionState:
   last_box: jax.Array  # [4] cx, cy, w, h pixels: last observation, or prediction when coasting
   logits: jax.Array  # [P, 4] pending anchor logits for the next frame
   reg: jax.Array  # [P, 4] pending regression offsets for the next frame
+  # Only with LSTMConfig.coast_mode != "model" (else None: no leaves, the default pytree):
+  misses: jax.Array | None = None  # [] int32 consecutive missed frames so far
+  hold: jax.Array | None = None  # [4] pixels: the box delta of the last LSTM-predicted missed frame
 
 
 def init_params(config: LSTMConfig, key: jax.Array) -> Any:
@@ -350,7 +371,14 @@ def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
   image_size = jnp.asarray(image_size, jnp.float32)
   x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size)
   carry, logits, reg = packed_cell_step(config, weights, zero_carry(config), x)
-  return MotionState(carry=carry, last_box=box, logits=logits, reg=reg)
+  return MotionState(carry=carry, last_box=box, logits=logits, reg=reg, **_fresh_coast(config))
+
+
+def _fresh_coast(config: LSTMConfig) -> dict[str, Any]:
+  """The coasting-fallback fields of a track that was just matched (none in "model" mode)."""
+  if config.coast_mode == "model":
+    return {}
+  return {"misses": jnp.zeros((), jnp.int32), "hold": jnp.zeros((4,), jnp.float32)}
 
 
 def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
@@ -358,12 +386,19 @@ def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
 
   Returns:
     (mstate unchanged, pred_box [4] cx, cy, w, h, spread [4] std in pixels).
+
+  With ``coast_mode`` "velocity" / "freeze", a track that has missed ``coast_after`` or more
+  frames in a row predicts ``last_box + hold`` / ``last_box`` instead of the LSTM's box.
   """
   del weights  # the pending prediction was computed by the last init/update
   image_size = jnp.asarray(image_size, jnp.float32)
   out = decode(config, mstate.logits, mstate.reg)
   px = jnp.tile(image_size, 2) / config.target_scale
-  box = mstate.last_box + out["point"] * px
+  delta = out["point"] * px
+  if config.coast_mode != "model":
+    fallback = mstate.hold if config.coast_mode == "velocity" else jnp.zeros_like(delta)
+    delta = jnp.where(mstate.misses >= config.coast_after, fallback, delta)
+  box = mstate.last_box + delta
   box = box.at[2:].set(jnp.maximum(box[2:], 1.0))
   return mstate, box, out["std"] * px
 
@@ -375,6 +410,8 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   Matched: the observed box is the input (delta vs the last box, its confidence, missed 0).
   Unmatched: the model coasts on its own prediction (predicted delta, confidence 0, missed 1);
   the coasted box carries no gradient (training treats it as given, like scheduled sampling).
+  With ``coast_mode`` other than "model" the coasted box follows :func:`predict`'s fallback
+  and the state counts the missed frames (``misses``) and keeps the delta to repeat (``hold``).
 
   Args:
     config: model config.
@@ -392,7 +429,14 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
   x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size)
   carry, logits, reg = packed_cell_step(config, weights, mstate.carry, x)
-  return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg)
+  coast = {}
+  if config.coast_mode != "model":
+    misses = jnp.where(matched, 0, mstate.misses + 1)
+    # Remember the delta of the missed frames the LSTM still predicts (1..coast_after).
+    held = (~matched) & (mstate.misses < config.coast_after)
+    hold = jnp.where(matched, 0.0, jnp.where(held, obs - mstate.last_box, mstate.hold))
+    coast = {"misses": misses.astype(jnp.int32), "hold": hold.astype(jnp.float32)}
+  return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg, **coast)
 
 
 def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score, matched, birth,
@@ -405,7 +449,7 @@ def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score,
   """
   birth = jnp.asarray(birth, bool)
   box = jnp.asarray(box, jnp.float32)
-  fresh = mstate.replace(carry=zero_carry(config), last_box=box)
+  fresh = mstate.replace(carry=zero_carry(config), last_box=box, **_fresh_coast(config))
   start = jax.tree.map(lambda f, s: jnp.where(birth, f, s), fresh, mstate)
   return update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
                 image_size)

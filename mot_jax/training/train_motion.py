@@ -272,7 +272,9 @@ def check_resumable(workdir: str | os.PathLike, config: TrainConfig) -> None:
   Raises:
     DataFormatError: ``config.json`` is missing or not JSON.
     ValueError: a field other than :data:`RESUMABLE_FIELDS` differs (each named, with the
-      workdir's value and the new one).
+      workdir's value and the new one). A field the workdir's config.json lacks (it was
+      written before the field existed) counts as the field's default: a run resumes under
+      a config that leaves such a field at its default.
   """
   from mot_jax.errors import DataFormatError
   path = Path(workdir) / "config.json"
@@ -284,6 +286,10 @@ def check_resumable(workdir: str | os.PathLike, config: TrainConfig) -> None:
   except json.JSONDecodeError as e:
     raise DataFormatError(path, e.lineno, f"expected JSON ({e.msg})") from None
   new = _flat(json.loads(json.dumps(config_utils.to_dict(config))))
+  defaults = _flat(json.loads(json.dumps(config_utils.to_dict(type(config)()))))
+  for k in set(new) - set(old):
+    if k in defaults and new[k] == defaults[k]:
+      old[k] = new[k]
   diff = sorted(k for k in set(old) | set(new)
                 if k.split(".")[0] not in RESUMABLE_FIELDS and old.get(k) != new.get(k))
   if diff:

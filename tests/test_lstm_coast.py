@@ -1,0 +1,161 @@
+"""The LSTM's coasting fallback (LSTMConfig.coast_mode / coast_after, issue 10): off by default
+(same state pytree, same numbers), constant velocity or a frozen box after coast_after missed
+frames, reset on a match; and resuming a workdir written before the keys existed."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mot_jax import config_utils
+from mot_jax.motion import lstm
+from mot_jax.training import train_motion
+
+CFG = lstm.LSTMConfig(hidden_size=16, head_hidden=8, anchors=(-1.0, 0.0, 1.0),
+                      target_scale=100.0, features=("delta", "conf", "missed", "size",
+                                                    "position"))
+IMAGE = jnp.asarray([640.0, 480.0], jnp.float32)
+BOX = jnp.asarray([320.0, 240.0, 40.0, 100.0], jnp.float32)
+
+
+@pytest.fixture(scope="module")
+def params():
+  return lstm.init_params(CFG, jax.random.key(3))
+
+
+def _run(config, params, n_obs=6, n_miss=7, v=(4.0, -2.0, 0.3, 0.6)):
+  """Observes n_obs boxes moving at v, then coasts n_miss frames; the coasted boxes [n_miss, 4]
+  and the final state (the last observed box is BOX + (n_obs - 1) v)."""
+  w = lstm.pack_params(config, params)
+  ms = lstm.init(config, w, BOX, jnp.float32(0.9), IMAGE)
+  for t in range(1, n_obs):
+    ms = lstm.update(config, w, ms, BOX + t * jnp.asarray(v), jnp.float32(0.9), True, IMAGE)
+  boxes = []
+  for _ in range(n_miss):
+    ms = lstm.update(config, w, ms, jnp.zeros(4), jnp.float32(0.0), False, IMAGE)
+    boxes.append(np.asarray(ms.last_box))
+  return np.stack(boxes), ms
+
+
+def test_default_keeps_the_state_pytree_and_the_numbers(params):
+  assert CFG.coast_mode == "model" and lstm.LSTMConfig().coast_mode == "model"
+  w = lstm.pack_params(CFG, params)
+  ms = lstm.init(CFG, w, BOX, jnp.float32(0.9), IMAGE)
+  assert ms.misses is None and ms.hold is None
+  assert len(jax.tree.leaves(ms)) == 5  # carry (c, h), last_box, logits, reg
+  # The default coasts on the LSTM's own prediction every frame: last box + decoded point.
+  boxes, _ = _run(CFG, params)
+  w_ms = lstm.init(CFG, w, BOX, jnp.float32(0.9), IMAGE)
+  v = jnp.asarray((4.0, -2.0, 0.3, 0.6))
+  for t in range(1, 6):
+    w_ms = lstm.update(CFG, w, w_ms, BOX + t * v, jnp.float32(0.9), True, IMAGE)
+  for k in range(len(boxes)):
+    point = lstm.decode(CFG, w_ms.logits, w_ms.reg)["point"]
+    want = w_ms.last_box + point * jnp.tile(IMAGE, 2) / CFG.target_scale
+    want = want.at[2:].set(jnp.maximum(want[2:], 1.0))
+    np.testing.assert_array_equal(boxes[k], np.asarray(want))
+    w_ms = lstm.update(CFG, w, w_ms, jnp.zeros(4), jnp.float32(0.0), False, IMAGE)
+
+
+@pytest.mark.parametrize("after", [1, 3])
+def test_velocity_repeats_the_last_lstm_delta_after_coast_after_frames(params, after):
+  base, _ = _run(CFG, params)
+  cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=after)
+  boxes, ms = _run(cfg, params)
+  # Missed frames 1..after are the LSTM's own coasted boxes, exactly as without the fallback.
+  np.testing.assert_array_equal(boxes[:after], base[:after])
+  assert not np.allclose(boxes[after:], base[after:], atol=1e-3)  # the fallback acts
+  # Later frames continue at the delta of frame `after` (constant velocity).
+  last_obs = np.asarray(BOX) + 5 * np.asarray((4.0, -2.0, 0.3, 0.6), np.float32)
+  prev = np.concatenate([last_obs[None], boxes])
+  deltas = np.diff(prev, axis=0)
+  for k in range(after, len(boxes)):
+    np.testing.assert_allclose(deltas[k], deltas[after - 1], atol=1e-4)
+  assert int(ms.misses) == len(boxes)
+  np.testing.assert_allclose(np.asarray(ms.hold), deltas[after - 1], atol=1e-4)
+
+
+def test_freeze_keeps_the_box_of_frame_coast_after(params):
+  base, _ = _run(CFG, params)
+  cfg = dataclasses.replace(CFG, coast_mode="freeze", coast_after=2)
+  boxes, _ = _run(cfg, params)
+  np.testing.assert_array_equal(boxes[:2], base[:2])
+  for k in range(2, len(boxes)):
+    np.testing.assert_array_equal(boxes[k], boxes[1])
+
+
+def test_a_match_resets_the_fallback_and_birth_starts_fresh(params):
+  cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=2)
+  w = lstm.pack_params(cfg, params)
+  _, ms = _run(cfg, params, n_miss=5)
+  assert int(ms.misses) == 5
+  box = jnp.asarray([350.0, 230.0, 41.0, 101.0])
+  ms = lstm.update(cfg, w, ms, box, jnp.float32(0.8), True, IMAGE)
+  assert int(ms.misses) == 0 and np.all(np.asarray(ms.hold) == 0)
+  # Matched again: the prediction is the LSTM's (last box + decoded point).
+  _, pred, _ = lstm.predict(cfg, w, ms, IMAGE)
+  point = lstm.decode(cfg, ms.logits, ms.reg)["point"]
+  np.testing.assert_allclose(np.asarray(pred), np.asarray(
+      box + point * jnp.tile(IMAGE, 2) / cfg.target_scale), rtol=1e-6)
+  # Birth over a coasting slot: the state of init on that box.
+  _, coasting = _run(cfg, params, n_miss=4)
+  born = lstm.update_or_init(cfg, w, coasting, box, jnp.float32(0.8), False, True, IMAGE)
+  fresh = lstm.init(cfg, w, box, jnp.float32(0.8), IMAGE)
+  for a, b in zip(jax.tree.leaves(born), jax.tree.leaves(fresh)):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+
+
+def test_fallback_jits_vmaps_and_trains_through_rollout(params):
+  cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=2)
+  model = lstm.make_lstm_motion_model(params, cfg)
+  n = 5
+  boxes = jnp.tile(BOX, (n, 1)) + jnp.arange(n, dtype=jnp.float32)[:, None]
+  ms = jax.jit(jax.vmap(model.init, in_axes=(None, 0, 0, None)))(
+      model.params, boxes, jnp.full((n,), 0.9), IMAGE)
+  assert ms.misses.shape == (n,) and ms.hold.shape == (n, 4)
+  step = jax.jit(jax.vmap(model.update_or_init, in_axes=(None, 0, 0, 0, 0, 0, None)))
+  matched = jnp.asarray([True, False, False, True, False])
+  ms = step(model.params, ms, boxes, jnp.full((n,), 0.9), matched, jnp.zeros(n, bool), IMAGE)
+  np.testing.assert_array_equal(np.asarray(ms.misses), [0, 1, 1, 0, 1])
+  # Training scans the same update: a rollout through a gap longer than coast_after.
+  t = 12
+  obs = BOX + jnp.arange(t, dtype=jnp.float32)[:, None] * jnp.asarray([3.0, 1.0, 0.0, 0.0])
+  missed = jnp.zeros(t, bool).at[3:9].set(True)
+
+  def loss(p):
+    out = lstm.rollout(cfg, p, obs, jnp.ones(t), missed, IMAGE)
+    return jnp.sum(out["logits"] ** 2) + jnp.sum(out["reg"] ** 2)
+
+  g = jax.grad(loss)(params)
+  assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g))
+
+
+def test_config_rejects_bad_coast_values():
+  with pytest.raises(ValueError, match="model.coast_mode"):
+    lstm.LSTMConfig(coast_mode="kalman")
+  with pytest.raises(ValueError, match="model.coast_after"):
+    lstm.LSTMConfig(coast_after=0)
+  # Weights written before the keys existed load with the defaults.
+  d = config_utils.to_dict(CFG)
+  del d["coast_mode"], d["coast_after"]
+  assert lstm.config_from_json(json.dumps(d)) == CFG
+
+
+def test_workdir_written_before_the_keys_existed_resumes_only_at_their_defaults(tmp_path):
+  config = train_motion.TrainConfig()
+  d = config_utils.to_dict(config)
+  del d["model"]["coast_mode"], d["model"]["coast_after"]
+  (tmp_path / "config.json").write_text(json.dumps(d))
+  train_motion.check_resumable(tmp_path, config)  # missing keys count as their defaults
+  changed = dataclasses.replace(config, model=dataclasses.replace(config.model,
+                                                                  coast_mode="velocity"))
+  with pytest.raises(ValueError, match="model.coast_mode"):
+    train_motion.check_resumable(tmp_path, changed)
+  other = dataclasses.replace(config, seed=1)
+  with pytest.raises(ValueError, match="seed"):
+    train_motion.check_resumable(tmp_path, other)
