@@ -28,9 +28,14 @@ not vmap; vmap works too). Numerics:
   ``jnp.where`` branches that are not selected (``jax.debug_nans`` checks those too).
 * Negative sizes count as zero; a box with zero BEV area intersects nothing.
 
+The generalised IoU (:func:`giou3d`, AB3DMOT's ``giou_3d`` gate) adds the enclosing area C:
+the convex hull of the 8 BEV corners by gift wrapping with a fixed budget (:func:`_hull`: at
+most 8 vertices, padded and counted like the clipper's output), then the same shoelace.
+
 Functions keep the input's floating dtype (float32 by default; float64 under ``jax.enable_x64``
-for gradient checks). :func:`bev_iou_matrix_np` and :func:`iou3d_matrix_np` are thin NumPy
-wrappers of the same jitted code for host-side evaluation.
+for gradient checks). :func:`bev_iou_matrix_np`, :func:`iou3d_matrix_np` and
+:func:`giou3d_matrix_np` are thin NumPy wrappers of the same jitted code for host-side
+evaluation.
 """
 
 from __future__ import annotations
@@ -211,6 +216,123 @@ def iou3d(box_a7, box_b7) -> jax.Array:
   return jnp.minimum(_safe_ratio(inter, vol_a + vol_b - inter), 1.0)
 
 
+def _hull(px, pz):
+  """Convex hull of the points ``(px, pz)`` [m, ...] by gift wrapping with a fixed budget.
+
+  Jarvis march: from the lowest-x point (ties: lowest z), always a hull vertex, each step goes
+  to the point that has every other point on its left (counter-clockwise), the farthest of
+  them when several are collinear, so a hull of at most m vertices closes within m - 1 steps.
+  A step scores every candidate r at once (no sequential fold, which XLA:CPU runs very slowly
+  at this depth): s_r = min over k of sin(angle from c -> r to c -> k), 0 for the successor and
+  negative for every other direction; the candidates within 1e-6 of the best score are taken as
+  one direction, so rounding at collinear corners cannot leave a step without a successor.
+  Points within ``eps`` of the current vertex (duplicates, near-duplicates from rounding) are
+  never taken, and the walk closes on reaching a point within ``eps`` of the start, so
+  coincident corners (identical or zero-size boxes) neither stall nor double the walk. ``eps``
+  is 1e-6 of the points' extent; it moves the hull area by at most that times its perimeter.
+
+  Args:
+    px, pz: [m, ...] points, any order (vertex slots lead, batch trails).
+
+  Returns:
+    (hx, hz [m, ...] counter-clockwise hull vertices, zero-padded, n [...] int32 counts).
+  """
+  m = px.shape[0]
+  extent = jnp.maximum(jnp.max(jnp.abs(px), axis=0), jnp.max(jnp.abs(pz), axis=0))
+  eps = 1e-6 * extent + jnp.finfo(px.dtype).tiny
+  xmin = jnp.min(px, axis=0, keepdims=True)
+  start = jnp.argmin(jnp.where(px == xmin, pz, jnp.inf), axis=0)[None]
+  sx = jnp.take_along_axis(px, start, axis=0)[0]
+  sz = jnp.take_along_axis(pz, start, axis=0)[0]
+
+  def next_vertex(cx, cz):
+    ux, uz = px - cx, pz - cz  # [m, ...] candidate directions from c
+    dist = jnp.sqrt(ux * ux + uz * uz)
+    far = dist > eps
+    nx, nz = ux / jnp.maximum(dist, eps), uz / jnp.maximum(dist, eps)  # unit directions
+    sine = nx[:, None] * nz[None] - nz[:, None] * nx[None]  # [r, k, ...]: > 0, k left of r
+    score = jnp.min(jnp.where(far[None], sine, 1.0), axis=1)  # [r, ...]
+    score = jnp.where(far, score, -jnp.inf)
+    best = jnp.max(score, axis=0, keepdims=True)
+    pick = far & (score >= best - 1e-6)
+    r = jnp.argmax(jnp.where(pick, dist, -1.0), axis=0)[None]
+    # No candidate beyond eps (every point at c): stay, which closes the walk.
+    stay = ~jnp.any(far, axis=0)
+    qx = jnp.where(stay, cx, jnp.take_along_axis(px, r, axis=0)[0])
+    qz = jnp.where(stay, cz, jnp.take_along_axis(pz, r, axis=0)[0])
+    return qx, qz
+
+  hx, hz = [sx], [sz]
+  n = jnp.ones(sx.shape, jnp.int32)
+  done = jnp.zeros(sx.shape, bool)
+  cx, cz = sx, sz
+  for _ in range(m - 1):
+    cx, cz = next_vertex(cx, cz)
+    done = done | (jnp.sqrt(jnp.square(cx - sx) + jnp.square(cz - sz)) <= eps)
+    hx.append(jnp.where(done, 0.0, cx))
+    hz.append(jnp.where(done, 0.0, cz))
+    n = n + (~done).astype(jnp.int32)
+  return jnp.stack(hx), jnp.stack(hz), n
+
+
+def _hull_area(a, b):
+  """BEV area of the convex hull of the 8 corners of boxes a, b [7, ...] -> [...]."""
+  ox = jax.lax.stop_gradient(0.5 * (a[0] + b[0]))  # as in _intersection: float32 precision
+  oz = jax.lax.stop_gradient(0.5 * (a[2] + b[2]))
+  ca = bev_corners(jnp.moveaxis(a, 0, -1))  # [..., 4, 2]
+  cb = bev_corners(jnp.moveaxis(b, 0, -1))
+  shape = jnp.broadcast_shapes(a.shape[1:], b.shape[1:])
+  px = jnp.concatenate([jnp.broadcast_to(jnp.moveaxis(c[..., 0], -1, 0), (4,) + shape)
+                        for c in (ca, cb)]) - ox
+  pz = jnp.concatenate([jnp.broadcast_to(jnp.moveaxis(c[..., 1], -1, 0), (4,) + shape)
+                        for c in (ca, cb)]) - oz
+  return jnp.maximum(_shoelace(*_hull(px, pz)), 0.0)
+
+
+def bev_hull_area(box_a7, box_b7) -> jax.Array:
+  """Area of the convex hull of two boxes' BEV rectangles (GIoU's enclosing area C).
+
+  Gift wrapping of the 8 corners (:func:`_hull`) and the shoelace area of
+  :func:`bev_intersection`; broadcasts like it.
+
+  Args:
+    box_a7, box_b7: [..., 7] (x, y, z, h, w, l, ry).
+
+  Returns:
+    [...] areas in square metres (>= the union of the two rectangles).
+  """
+  a, b = _float(box_a7), _float(box_b7)
+  return _hull_area(jnp.moveaxis(a, -1, 0), jnp.moveaxis(b, -1, 0))
+
+
+def vertical_span(box_a7, box_b7) -> jax.Array:
+  """Height of the smallest vertical extent holding both boxes' [y - h, y] (metres); broadcasts."""
+  box_a7, box_b7 = _float(box_a7), _float(box_b7)
+  top = jnp.minimum(box_a7[..., 1] - jnp.maximum(box_a7[..., 3], 0.0),
+                    box_b7[..., 1] - jnp.maximum(box_b7[..., 3], 0.0))
+  bottom = jnp.maximum(box_a7[..., 1], box_b7[..., 1])
+  return jnp.maximum(bottom - top, 0.0)
+
+
+def giou3d(box_a7, box_b7) -> jax.Array:
+  """3D generalised IoU as AB3DMOT's ``dist_metrics.iou(..., 'giou_3d')``, in [-1, 1].
+
+  GIoU = I / U - (C - U) / C with I = BEV intersection x vertical overlap, U the union volume,
+  and C the enclosing volume: the convex hull of the two BEV rectangles times the vertical span
+  of both boxes (:func:`bev_hull_area`, :func:`vertical_span`). Disjoint boxes score below 0,
+  the more so the farther apart, so a GIoU gate admits near misses that IoU cannot tell apart.
+  C = 0 (both boxes degenerate) gives I / U = 0 and no penalty, so 0.
+  """
+  a, b = _float(box_a7), _float(box_b7)
+  inter = bev_intersection(a, b) * vertical_overlap(a, b)
+  vol_a = bev_area(a) * jnp.maximum(a[..., 3], 0.0)
+  vol_b = bev_area(b) * jnp.maximum(b[..., 3], 0.0)
+  union = vol_a + vol_b - inter
+  hull = bev_hull_area(a, b) * vertical_span(a, b)
+  iou = jnp.minimum(_safe_ratio(inter, union), 1.0)
+  return jnp.clip(iou - _safe_ratio(jnp.maximum(hull - union, 0.0), hull), -1.0, 1.0)
+
+
 def _pairs(a, b):
   a, b = _float(a), _float(b)
   return a[:, None, :], b[None, :, :]
@@ -231,8 +353,14 @@ def iou3d_matrix(a, b) -> jax.Array:
   return iou3d(*_pairs(a, b))
 
 
+def giou3d_matrix(a, b) -> jax.Array:
+  """3D GIoU of all pairs (:func:`giou3d`): a [N, 7], b [M, 7] -> [N, M] in [-1, 1]."""
+  return giou3d(*_pairs(a, b))
+
+
 _bev_iou_jit = jax.jit(bev_iou_matrix)
 _iou3d_jit = jax.jit(iou3d_matrix)
+_giou3d_jit = jax.jit(giou3d_matrix)
 
 
 def _np_wrapper(fn, a, b) -> np.ndarray:
@@ -255,6 +383,11 @@ def bev_iou_matrix_np(a, b) -> np.ndarray:
 def iou3d_matrix_np(a, b) -> np.ndarray:
   """:func:`iou3d_matrix` for host-side NumPy callers: a [N, 7], b [M, 7] -> [N, M] float64."""
   return _np_wrapper(_iou3d_jit, a, b)
+
+
+def giou3d_matrix_np(a, b) -> np.ndarray:
+  """:func:`giou3d_matrix` for host-side NumPy callers: a [N, 7], b [M, 7] -> [N, M] float64."""
+  return _np_wrapper(_giou3d_jit, a, b)
 
 
 def corners_3d(box7, xp=np):

@@ -17,7 +17,7 @@ from jax.test_util import check_grads
 from mot_jax import boxes3d
 
 shapely = pytest.importorskip("shapely")
-from shapely.geometry import Polygon  # noqa: E402
+from shapely.geometry import MultiPoint, Polygon  # noqa: E402
 
 REL_TOL = 1e-4
 
@@ -350,3 +350,106 @@ def test_project_to_image_matches_kitti_labels(data):
   iou = inter / union
   assert len(iou) > 50
   assert np.median(iou) > 0.8, np.median(iou)
+
+
+# ------------------------------------------------------------------ GIoU (AB3DMOT's giou_3d)
+def _oracle_hull(a, b):
+  return MultiPoint(np.vstack([_oracle_corners(a), _oracle_corners(b)])).convex_hull.area
+
+
+def _oracle_giou3d(a, b):
+  """AB3DMOT's dist_metrics.iou(..., 'giou_3d'): I/U - (C - U)/C, C = BEV hull x height span."""
+  inter = _oracle_inter(a, b) * _vertical_overlap_oracle(a, b)
+  union = a[3] * a[4] * a[5] + b[3] * b[4] * b[5] - inter
+  span = max(a[1], b[1]) - min(a[1] - a[3], b[1] - b[3])
+  hull = _oracle_hull(a, b) * span
+  return inter / union - (hull - union) / hull
+
+
+_pair_hull = jax.jit(jax.vmap(boxes3d.bev_hull_area))
+
+
+def _check_hull_against_oracle(a, b):
+  a, b = _f32(a), _f32(b)
+  ours = np.asarray(_pair_hull(a.astype(np.float32), b.astype(np.float32)), np.float64)
+  ref = np.array([_oracle_hull(x, y) for x, y in zip(a, b)])
+  err = np.abs(ours - ref)
+  bad = err > REL_TOL * np.maximum(ref, a[:, 4] * a[:, 5])
+  assert not bad.any(), (f"{bad.sum()} pairs off, worst {err.max()} at {a[np.argmax(err)]}, "
+                         f"{b[np.argmax(err)]}: {ours[np.argmax(err)]} vs {ref[np.argmax(err)]}")
+  return ours
+
+
+def test_hull_area_random_pairs_match_shapely():
+  rng = np.random.default_rng(11)
+  near_a, near_b = _random_boxes(rng, 1500), _random_boxes(rng, 1500)
+  far_a = _random_boxes(rng, 1500, far=True)
+  far_b = _random_boxes(rng, 1500, far=True)  # tens of metres apart: long thin hulls
+  ours = _check_hull_against_oracle(np.concatenate([near_a, far_a]),
+                                    np.concatenate([near_b, far_b]))
+  union = np.array([Polygon(_oracle_corners(x)).union(Polygon(_oracle_corners(y))).area
+                    for x, y in zip(_f32(near_a), _f32(near_b))])
+  assert np.all(ours[:1500] >= union * (1 - 1e-5))  # the hull holds both boxes
+
+
+def test_hull_area_degenerate_cases_match_shapely():
+  names = list(DEGENERATE)
+  a = np.stack([DEGENERATE[n][0] for n in names])
+  b = np.stack([DEGENERATE[n][1] for n in names])
+  got = dict(zip(names, _check_hull_against_oracle(a, b)))
+  assert abs(got["identical rotated"] - 8.0) < 8e-4  # identical corners: the box itself
+  assert abs(got["touching edge (length)"] - 16.0) < 2e-3  # a 2 x 8 rectangle
+  assert abs(got["octagon"] - 8 * (np.sqrt(2) - 1)) > 1.0  # the hull, not the intersection
+  assert got["both zero size, same point"] == 0.0
+  assert got["zero size, identical segment"] == 0.0
+
+
+def test_giou3d_hand_values():
+  # Unit cubes with a 1 m gap along x: I = 0, U = 2, C = 3 x 1 x 1, GIoU = -(3 - 2) / 3.
+  a = _box(0.0, 0.0, 1.0, 1.0, 0.0, y=0.0, h=1.0)
+  b = _box(2.0, 0.0, 1.0, 1.0, 0.0, y=0.0, h=1.0)
+  assert float(boxes3d.giou3d(a.astype(np.float32), b.astype(np.float32))) == pytest.approx(
+      -1 / 3, abs=1e-6)
+  # Same BEV box, one on top of the other: I = 0, U = 2, C = 1 x 1 x 2: GIoU = 0.
+  c = _box(0.0, 0.0, 1.0, 1.0, 0.0, y=-1.0, h=1.0)
+  assert float(boxes3d.giou3d(a.astype(np.float32), c.astype(np.float32))) == pytest.approx(
+      0.0, abs=1e-6)
+  # Far apart: close to -1. Identical: 1.
+  d = _box(60.0, 0.0, 1.0, 1.0, 0.0, y=0.0, h=1.0)
+  assert float(boxes3d.giou3d(a.astype(np.float32), d.astype(np.float32))) < -0.9
+  assert float(boxes3d.giou3d(a.astype(np.float32), a.astype(np.float32))) == pytest.approx(
+      1.0, abs=1e-6)
+
+
+def test_giou3d_matrix_matches_oracle():
+  rng = np.random.default_rng(12)
+  a = _f32(_random_boxes(rng, 17, spread=4.0))
+  b = _f32(_random_boxes(rng, 23, spread=4.0))
+  b[:5] = a[:5]  # identical pairs: GIoU 1
+  ref = np.array([[_oracle_giou3d(x, y) for y in b] for x in a])
+  got = np.asarray(jax.jit(boxes3d.giou3d_matrix)(a.astype(np.float32), b.astype(np.float32)))
+  assert got.shape == (17, 23) and got.dtype == np.float32
+  np.testing.assert_allclose(got, ref, atol=1e-4)
+  np.testing.assert_allclose(np.diag(got)[:5], 1.0, atol=1e-5)
+  assert np.sum(ref < 0) > 50 and np.sum(ref > 0) > 5  # disjoint and overlapping pairs
+  iou = np.asarray(boxes3d.iou3d_matrix(a.astype(np.float32), b.astype(np.float32)))
+  assert np.all(got <= iou + 1e-6) and np.all(got >= -1.0)  # GIoU <= IoU, in [-1, 1]
+  np.testing.assert_allclose(boxes3d.giou3d_matrix_np(a, b), got, atol=1e-7)
+  assert boxes3d.giou3d_matrix_np(a[:0], b).shape == (0, 23)
+
+
+def test_giou3d_degenerate_cases_finite_and_match_oracle():
+  names, a, b = _degenerate_batch()
+  with jax.debug_nans(True):
+    val = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
+        boxes3d.giou3d, argnums=(0, 1)))), a, b)
+  got = dict(zip(names, val))
+  an, bn = np.asarray(a, np.float64), np.asarray(b, np.float64)
+  for i, n in enumerate(names):
+    x, y = an[i], bn[i]
+    if x[4] * x[5] > 0 and y[4] * y[5] > 0:  # the oracle divides by the union
+      assert abs(got[n] - _oracle_giou3d(x, y)) < 1e-4, n
+  assert got["identical rotated"] == pytest.approx(1.0, abs=1e-5)
+  assert got["touching edge (length)"] == pytest.approx(0.0, abs=1e-5)  # hull = union
+  assert got["disjoint far"] < -0.5
+  assert got["both zero size, same point"] == 0.0  # no volume at all: 0, not NaN

@@ -32,7 +32,8 @@ class Geometry:
     dummy_box: a valid internal box that keeps empty slots finite.
     to_internal: host, NumPy: user boxes [n, B] -> internal [n, B].
     to_user: host, NumPy: internal boxes [n, B] -> user layout [n, B].
-    overlap: device, jnp: (a [T, B], b [D, B]) -> [T, D] in [0, 1] (IoU-like); the gate.
+    overlap: device, jnp: (a [T, B], b [D, B]) -> [T, D] in [0, 1] (IoU-like; box3d's GIoU
+      in [-1, 1]); the gate.
     occlusion: device, jnp: (boxes [D, B], present [D] bool) -> [D] occluded fraction of each box
       by the others (eq. 6's gamma), or None where the geometry has no such notion.
     class_aware: detections match only tracks of their own class (KITTI), or any track (MOT).
@@ -52,29 +53,49 @@ class Geometry:
     return len(self.box_fields)
 
 
+def _xywh_to_cxcywh_host(b) -> np.ndarray:
+  """[n, 4] float32 copy; :func:`mot_jax.boxes.xywh_to_cxcywh` in two in-place NumPy calls
+  (the frame loop runs it every frame)."""
+  out = np.array(b, np.float32)
+  out[:, :2] += out[:, 2:] * 0.5
+  return out
+
+
+def _cxcywh_to_xywh_host(b) -> np.ndarray:
+  """[n, 4] float64 copy; :func:`mot_jax.boxes.cxcywh_to_xywh` in place."""
+  out = np.array(b, np.float64)
+  out[:, :2] -= out[:, 2:] * 0.5
+  return out
+
+
 def box2d(class_aware: bool = False) -> Geometry:
   """Axis-aligned image boxes: users speak MOTChallenge's (x, y, w, h) top-left, the tracker
   (cx, cy, w, h); IoU gating; IOA occlusion (eq. 6)."""
   return Geometry(name="box2d", box_fields=("cx", "cy", "w", "h"),
                   user_fields=("x", "y", "w", "h"), dummy_box=(16.0, 16.0, 8.0, 16.0),
-                  to_internal=lambda b: bx.xywh_to_cxcywh(np.asarray(b, np.float32)),
-                  to_user=lambda b: bx.cxcywh_to_xywh(np.asarray(b, np.float64)),
+                  to_internal=_xywh_to_cxcywh_host, to_user=_cxcywh_to_xywh_host,
                   overlap=bx.iou_matrix, occlusion=bx.occluded_fraction,
                   class_aware=class_aware)
 
 
-OVERLAPS_3D = ("iou3d", "bev_iou")
+OVERLAPS_3D = ("iou3d", "bev_iou", "giou3d")
+# The largest association distance (1 - overlap) of each 3D overlap: IoU distances lie in
+# [0, 1], GIoU distances in [0, 2]. A gate (tracker.iou_gate) above 1 admits disjoint pairs,
+# which only GIoU can rank (config.check_config enforces this).
+OVERLAP3D_MAX_DISTANCE = {"iou3d": 1.0, "bev_iou": 1.0, "giou3d": 2.0}
 
 
 def box3d(overlap: str = "iou3d", class_aware: bool = True) -> Geometry:
   """KITTI 3D boxes (x, y, z, h, w, l, ry) in camera coordinates (users and tracker alike);
-  gating by 3D IoU or BEV IoU, both from the one rotated-rectangle intersection of
-  :mod:`mot_jax.boxes3d` (Sutherland-Hodgman, the paper's eq. 9 overlap)."""
+  gating by 3D IoU, BEV IoU or 3D GIoU (AB3DMOT's ``giou_3d``; overlap in [-1, 1], so the
+  distance 1 - GIoU lies in [0, 2]), all from the one rotated-rectangle machinery of
+  :mod:`mot_jax.boxes3d` (Sutherland-Hodgman, the paper's eq. 9 overlap; gift wrapping and the
+  same shoelace for GIoU's enclosing hull)."""
   from mot_jax import boxes3d
   if overlap not in OVERLAPS_3D:
-    raise ValueError(f"tracker.overlap must be one of {OVERLAPS_3D} for 3D boxes, got "
-                     f"{overlap!r}")
-  fn = boxes3d.iou3d_matrix if overlap == "iou3d" else boxes3d.bev_iou_matrix
+    raise ValueError(f"overlap3d must be one of {OVERLAPS_3D} for 3D boxes, got {overlap!r}")
+  fn = {"iou3d": boxes3d.iou3d_matrix, "bev_iou": boxes3d.bev_iou_matrix,
+        "giou3d": boxes3d.giou3d_matrix}[overlap]
   return Geometry(name="box3d", box_fields=("x", "y", "z", "h", "w", "l", "ry"),
                   user_fields=("x", "y", "z", "h", "w", "l", "ry"),
                   # far behind the camera: an empty slot overlaps nothing
