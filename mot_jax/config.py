@@ -38,6 +38,37 @@ class AppearanceConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ClassSettings:
+  """One class's overrides of the 3D tracker settings; None = the shared value.
+
+  ``mot-jax track3d`` runs one tracker per class (as AB3DMOT does), each built from
+  :func:`class_config`: ``tracker.*`` and ``overlap3d`` with these fields replaced. Set them with
+  ``--set per_class.pedestrian.max_age=3``.
+  """
+  overlap3d: str | None = None  # "iou3d", "bev_iou" or "giou3d"
+  iou_gate: float | None = None  # tracker.iou_gate: admit pairs with 1 - overlap below this
+  n_init: int | None = None  # tracker.n_init
+  max_age: int | None = None  # tracker.max_age
+  output_max_misses: int | None = None  # tracker.output_max_misses
+
+  def __post_init__(self):
+    kinds = {"overlap3d": (str, "a string"), "iou_gate": ((int, float), "a number")}
+    for f in dataclasses.fields(self):
+      value = getattr(self, f.name)
+      kind, text = kinds.get(f.name, (int, "an int"))
+      if value is not None and (isinstance(value, bool) or not isinstance(value, kind)):
+        raise ValueError(f"{f.name} must be None or {text}, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PerClass:
+  """Per-class overrides of the 3D tracker (KITTI's PointRCNN classes)."""
+  car: ClassSettings = ClassSettings()
+  pedestrian: ClassSettings = ClassSettings()
+  cyclist: ClassSettings = ClassSettings()
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
   """Everything `mot-jax track` / `track3d` needs to build a tracker."""
   name: str = "kalman"
@@ -48,6 +79,7 @@ class Config:
   tracker: TrackerConfig = TrackerConfig()
   appearance: AppearanceConfig = AppearanceConfig()
   lstm_weights: str = ""  # "" = the default weights committed in mot_jax/weights/
+  per_class: PerClass = PerClass()  # 3D only: one tracker per class with these overrides
 
   def __post_init__(self):
     if self.geometry not in ("box2d", "box3d"):
@@ -126,6 +158,26 @@ def check_config(cfg: Config) -> None:
     if not (value > 0 if positive else value >= 0):
       raise ValueError(f"kalman.{f.name} must be {'> 0' if positive else '>= 0'} (a noise "
                        f"standard deviation), got {value!r}")
+  if cfg.geometry == "box3d":
+    from mot_jax.tracking.geometry import OVERLAP3D_MAX_DISTANCE, OVERLAPS_3D
+    for f in dataclasses.fields(cfg.per_class):
+      one = class_config(cfg, f.name)
+      where = (f"{f.name}, per_class.{f.name}" if getattr(cfg.per_class, f.name)
+               != ClassSettings() else f"{f.name}, the shared settings")
+      if one.overlap3d not in OVERLAPS_3D:
+        raise ValueError(f"overlap3d ({where}) must be one of {OVERLAPS_3D}, got "
+                         f"{one.overlap3d!r}")
+      top = OVERLAP3D_MAX_DISTANCE[one.overlap3d]
+      if one.tracker.iou_gate > top:
+        raise ValueError(f"tracker.iou_gate ({where}) must be in (0, {top}] for overlap3d "
+                         f"{one.overlap3d!r} (its distance 1 - overlap reaches {top}), got "
+                         f"{one.tracker.iou_gate!r}")
+  elif cfg.tracker.iou_gate > 1.0:
+    raise ValueError(f"tracker.iou_gate must be in (0, 1] for 2D boxes (an IoU distance), got "
+                     f"{cfg.tracker.iou_gate!r}")
+  elif cfg.per_class != PerClass():
+    raise ValueError("per_class is set but geometry is 'box2d': per-class trackers are a 3D "
+                     "setting (mot-jax track3d); it would be ignored")
   if cfg.lstm_weights:
     if cfg.motion not in ("lstm", "bev_lstm"):
       raise ValueError(f"lstm_weights is set ({cfg.lstm_weights!r}) but motion is "
@@ -136,6 +188,21 @@ def check_config(cfg: Config) -> None:
     if missing:
       raise ValueError(f"lstm_weights={cfg.lstm_weights!r}: expected the weights files "
                        f"PATH.msgpack and PATH.json, missing {', '.join(missing)}")
+
+
+def class_config(cfg: Config, cls: str) -> Config:
+  """The single-class config of class ``cls`` ("Car", ...): ``cfg`` with that class's
+  :class:`ClassSettings` applied to ``tracker`` and ``overlap3d``, and no per-class part."""
+  over = getattr(cfg.per_class, cls.lower())
+  fields = {f.name: getattr(over, f.name) for f in dataclasses.fields(over)
+            if f.name != "overlap3d" and getattr(over, f.name) is not None}
+  key = f"per_class.{cls.lower()}"
+  try:
+    tracker = dataclasses.replace(cfg.tracker, **fields)
+  except ValueError as e:  # the range check names tracker.<field>; name the override
+    raise ValueError(f"{key}: {e}") from None
+  return dataclasses.replace(cfg, tracker=tracker, overlap3d=over.overlap3d or cfg.overlap3d,
+                             per_class=PerClass())
 
 
 def describe(cfg: Config) -> str:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -106,14 +107,12 @@ def _clip_to_image(box2d, size):
   return out
 
 
-def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
-                   classes=None) -> TrackStats:
-  """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt."""
-  seq = load_sequence(root, seq_name)
-  classes = classes or (CLASSES_3D if three_d else CLASSES_2D)
-  # The detection files are read whole anyway; listing the frames lets the warm-up compile
-  # every detection capacity the sequence grows through, so the timing measures tracking.
-  frames = list((pointrcnn_frames if three_d else rrc_frames)(root, seq, classes))
+def _run_classes(tracker, frames, seq: KittiSequence):
+  """Warms the tracker up for every detection capacity the frames need, then tracks them.
+
+  The detection files are read whole anyway; listing the frames lets the warm-up compile every
+  detection capacity the sequence grows through, so the timing measures tracking.
+  """
   top = max([int(np.sum(f[1] >= tracker.cfg.det_score_threshold)) for f in frames] + [1])
   d = tracker.cfg.min_det_bucket
   while True:
@@ -123,18 +122,59 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
     d *= 2
   t0 = time.perf_counter()
   res = tracker.run(frames, image_size=seq.image_size)
-  seconds = time.perf_counter() - t0
-  types = np.array(classes)[res.classes] if len(res.classes) else np.zeros(0, str)
+  return res, time.perf_counter() - t0
+
+
+def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
+                   classes=None) -> TrackStats:
+  """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt.
+
+  Args:
+    tracker: one class-aware :class:`~mot_jax.tracking.tracker.Tracker` for all classes, or a
+      mapping class name -> tracker (one tracker per class on that class's detections, as
+      AB3DMOT runs; :func:`build_class_trackers`). Track ids stay unique across classes.
+    classes: the class names to track (default: the detector's classes); with a mapping, each
+      must be one of its keys.
+  """
+  seq = load_sequence(root, seq_name)
+  classes = tuple(classes or (CLASSES_3D if three_d else CLASSES_2D))
+  groups = ([((c,), tracker[c]) for c in classes] if isinstance(tracker, Mapping)
+            else [(classes, tracker)])
+  stream = pointrcnn_frames if three_d else rrc_frames
+  parts, seconds, offset = [], 0.0, 0
+  for names, trk in groups:
+    res, sec = _run_classes(trk, list(stream(root, seq, names)), seq)
+    seconds += sec
+    ids = res.ids + offset
+    offset = int(ids.max()) + 1 if len(ids) else offset
+    types = np.array(names)[res.classes] if len(res.classes) else np.zeros(0, str)
+    parts.append((res, ids, types))
+  order = np.argsort(np.concatenate([p[0].frame for p in parts]), kind="stable")
+
+  def cat(values):
+    return np.concatenate(values)[order]
+
+  frame, ids, types = cat([p[0].frame for p in parts]), cat([p[1] for p in parts]), cat(
+      [p[2] for p in parts])
+  boxes, scores = cat([p[0].boxes for p in parts]), cat([p[0].scores for p in parts])
   if three_d:
     from mot_jax.boxes3d import project_to_image
-    box2d = _clip_to_image(project_to_image(res.boxes, seq.P2), seq.image_size)
-    text = kitti.format_results(res.frame - 1, res.ids, types, box2d, dims=res.boxes[:, 3:6],
-                                loc=res.boxes[:, :3], rot_y=res.boxes[:, 6], scores=res.scores)
+    box2d = _clip_to_image(project_to_image(boxes, seq.P2), seq.image_size)
+    text = kitti.format_results(frame - 1, ids, types, box2d, dims=boxes[:, 3:6],
+                                loc=boxes[:, :3], rot_y=boxes[:, 6], scores=scores)
   else:
-    xyxy = np.column_stack([res.boxes[:, :2], res.boxes[:, :2] + res.boxes[:, 2:]])
-    text = kitti.format_results(res.frame - 1, res.ids, types, xyxy, scores=res.scores)
+    xyxy = np.column_stack([boxes[:, :2], boxes[:, :2] + boxes[:, 2:]])
+    text = kitti.format_results(frame - 1, ids, types, xyxy, scores=scores)
   write_atomic(Path(out_dir) / f"{seq.name}.txt", text)
   return TrackStats(seq.name, seq.num_frames, seconds)
+
+
+def build_class_trackers(cfg, classes=CLASSES_3D) -> dict:
+  """One tracker per class for ``track3d``: class name -> tracker of
+  :func:`mot_jax.config.class_config` (the shared settings with that class's ``per_class``
+  overrides)."""
+  from mot_jax.config import build_tracker, class_config
+  return {c: build_tracker(class_config(cfg, c)) for c in classes}
 
 
 def parse_seqs(root, seqs: str | list[str]) -> list[str]:
@@ -187,7 +227,9 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
       _detection_file(root, "pointrcnn" if three_d else "rrc", c, s)
   out = check_output_folder(out_dir)
   out.mkdir(parents=True, exist_ok=True)
-  tracker = build_tracker(cfg)
+  # 3D: one tracker per class with its per_class settings (AB3DMOT's way); 2D: one
+  # class-aware tracker.
+  tracker = build_class_trackers(cfg, classes) if three_d else build_tracker(cfg)
   with single_core(enable=pin):
     stats = [track_sequence(tracker, root, s, out, three_d) for s in names]
   print(format_speed(stats))
