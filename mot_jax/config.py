@@ -20,21 +20,42 @@ from mot_jax.tracking.geometry import box2d, box3d
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
-                 "bev_lstm")
+                 "bev_lstm", "kalman_mobilenet", "lstm_mobilenet")
 MOTIONS_2D = ("kalman", "lstm")
 MOTIONS_3D = ("kalman3d", "bev_lstm")
+APPEARANCE_MODELS = ("siamese", "mobilenet")
 
 
 @dataclasses.dataclass(frozen=True)
 class AppearanceConfig:
-  """The Siamese appearance part (eq. 4-6). ``None`` = the value stored with the weights."""
+  """The appearance part (eq. 4-6): the Siamese embedding (``model="siamese"``, ``None`` = the
+  value stored with the weights) or MobileNetV2 ImageNet features (``model="mobilenet"``,
+  mot_jax/appearance/parts.py, ``FeatureCostConfig``; ``None`` = its default)."""
   enabled: bool = False
+  model: str = "siamese"  # "siamese" (eq. 4 cross-correlation) or "mobilenet" (cosine)
   weights: str = ""  # "" = the default weights committed in mot_jax/weights/siamese.*
   amplitude: float | None = None  # eq. 4's A
   rate: float | None = None  # eq. 4's k
-  max_cost: float | None = None  # accept a pair when its eq. 4 cost is at most this
+  max_cost: float | None = None  # accept a pair when its (eq. 4 or mixed) cost is at most this
   update_mode: str | None = None  # eq. 6's gamma: "occlusion", "replace" or "fixed"
   fixed_gamma: float | None = None  # gamma of update_mode "fixed"
+  # both models: lambda of the mixed cost lambda (1 - IoU) + (1 - lambda) appearance cost
+  iou_weight: float = 0.0
+  # model="mobilenet" only:
+  mobilenet_weights: str = ""  # "" = mot_jax.appearance.mobilenet.default_weights_path()
+  crop_height: int = 128  # crops cut at crop_height x crop_width (Deep SORT's 128 x 64)
+  crop_width: int = 64
+  num_blocks: int = 19  # MobileNetV2 blocks run (19 = the 1280-d bottleneck)
+  stripes: int = 1  # horizontal bands pooled separately
+  gallery_size: int = 1  # 1: one eq. 6 template; K > 1: the last K features (Deep SORT)
+  max_cosine_distance: float = 0.2  # Deep SORT's: pairs farther apart are rejected
+
+  def __post_init__(self):
+    if self.model not in APPEARANCE_MODELS:
+      raise ValueError(f"appearance.model must be one of {APPEARANCE_MODELS}, got "
+                       f"{self.model!r}")
+    if not 0.0 <= self.iou_weight <= 1.0:
+      raise ValueError(f"appearance.iou_weight must be in [0, 1], got {self.iou_weight!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,6 +179,15 @@ def check_config(cfg: Config) -> None:
     if not (value > 0 if positive else value >= 0):
       raise ValueError(f"kalman.{f.name} must be {'> 0' if positive else '>= 0'} (a noise "
                        f"standard deviation), got {value!r}")
+  if cfg.appearance.enabled and cfg.appearance.model == "mobilenet":
+    from mot_jax.appearance import mobilenet, parts
+    app = cfg.appearance
+    parts.check_mobilenet_config(app)  # ranges of the mobilenet keys, before any work
+    path = Path(app.mobilenet_weights) if app.mobilenet_weights else \
+        mobilenet.default_weights_path()
+    if not path.is_file():
+      raise ValueError(f"appearance.mobilenet_weights: MobileNetV2 weights not found at "
+                       f"{path}; run the set-up step `{mobilenet.SETUP_COMMAND}` first")
   if cfg.geometry == "box3d":
     from mot_jax.tracking.geometry import OVERLAP3D_MAX_DISTANCE, OVERLAPS_3D
     for f in dataclasses.fields(cfg.per_class):
@@ -242,11 +272,13 @@ def build_appearance(cfg: AppearanceConfig):
   if not cfg.enabled:
     return None, None
   from mot_jax.appearance import parts, siamese
+  if cfg.model == "mobilenet":
+    return parts.mobilenet_parts(cfg)
   params, scfg = siamese.load_default(cfg.weights or None)
   over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
                                        "fixed_gamma") if getattr(cfg, k) is not None}
   scfg = dataclasses.replace(scfg, **over)
-  return parts.template_extras(params, scfg), parts.appearance_cost(scfg)
+  return parts.template_extras(params, scfg), parts.appearance_cost(scfg, cfg.iou_weight)
 
 
 def build_geometry(cfg: Config):

@@ -1,6 +1,7 @@
-"""Crop-and-resize of all detection boxes of a frame (host side, OpenCV), the Siamese input.
+"""Crop-and-resize of all detection boxes of a frame (host side, OpenCV), the appearance input.
 
-Each box becomes one ``S x S`` crop: the box's pixel window (rounded to whole pixels; the part
+Each box becomes one ``S x S`` crop (or ``H x W`` with ``size=(H, W)``, e.g. 128 x 64 for the
+MobileNetV2 features): the box's pixel window (rounded to whole pixels; the part
 outside the image padded) resized with ``cv2.INTER_AREA`` (area averaging when shrinking, so a
 200-pixel person does not alias; bilinear-like when enlarging). The aspect ratio is not kept:
 every box fills its square crop, as the network was trained. One OpenCV call per box, never a
@@ -15,14 +16,14 @@ import numpy as np
 PAD_MODES = ("edge", "constant")
 
 
-def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int, *,
+def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple[int, int], *,
                     pad: str = "edge", margin: float = 0.0, fill: int = 0) -> np.ndarray:
   """All boxes of one frame as square crops, in one pass.
 
   Args:
     image: [H, W, 3] uint8 (BGR, as OpenCV reads frames).
     boxes_xywh: [n, 4] top-left x, y, width, height in pixels (floats; n may be 0).
-    size: S, the side of the output crops.
+    size: S, the side of the output crops, or (H, W): their height and width.
     pad: how the part of a box outside the image is filled: "edge" (the nearest image row or
       column repeated) or "constant" (``fill``). A box wholly outside the image is ``fill``
       either way.
@@ -32,7 +33,7 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int, *,
     fill: the constant pad value (0..255).
 
   Returns:
-    [n, S, S, 3] uint8.
+    [n, S, S, 3] (or [n, H, W, 3]) uint8.
   """
   image = np.asarray(image)
   if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -41,13 +42,15 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int, *,
   boxes = np.asarray(boxes_xywh, np.float64).reshape(-1, 4)
   if not np.all(np.isfinite(boxes)):
     raise ValueError("crop_and_resize: boxes must be finite")
-  if not isinstance(size, (int, np.integer)) or size < 1:
-    raise ValueError(f"crop_and_resize: size must be an int >= 1, got {size!r}")
+  hw = (size, size) if isinstance(size, (int, np.integer)) else tuple(size)
+  if len(hw) != 2 or not all(isinstance(v, (int, np.integer)) and v >= 1 for v in hw):
+    raise ValueError(f"crop_and_resize: size must be an int >= 1 or (height, width) ints >= 1, "
+                     f"got {size!r}")
   if pad not in PAD_MODES:
     raise ValueError(f"crop_and_resize: pad must be one of {PAD_MODES}, got {pad!r}")
   if margin < 0:
     raise ValueError(f"crop_and_resize: margin must be >= 0, got {margin}")
-  out = np.full((len(boxes), size, size, 3), fill, np.uint8)
+  out = np.full((len(boxes), int(hw[0]), int(hw[1]), 3), fill, np.uint8)
   if not len(boxes):
     return out
   H, W = image.shape[:2]
@@ -70,5 +73,5 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int, *,
     if top or bottom or left or right:
       window = cv2.copyMakeBorder(window, int(top), int(bottom), int(left), int(right), border,
                                   value=value)
-    out[i] = cv2.resize(window, (size, size), interpolation=cv2.INTER_AREA)
+    out[i] = cv2.resize(window, (int(hw[1]), int(hw[0])), interpolation=cv2.INTER_AREA)
   return out

@@ -9,14 +9,21 @@
   (tracks x detections) matrix in one vmapped call inside the tracker's jitted step (stage 2),
   accepted up to ``SiameseConfig.max_cost``; eq. 5 gates it with the IoU of the motion
   prediction in the association.
+* :func:`feature_gallery_extras` / :func:`feature_cost` (``appearance.model=mobilenet``): the
+  same two stages with MobileNetV2 ImageNet features (:mod:`mot_jax.appearance.mobilenet`): a
+  per-track feature gallery (one eq. 6 template, or Deep SORT's last-K budget) and the cosine
+  distance, optionally mixed with the IoU distance, with Deep SORT's ``max_cosine_distance``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
-from mot_jax.appearance import crops, siamese
+from mot_jax import boxes as bx
+from mot_jax.appearance import crops, mobilenet, siamese
 from mot_jax.tracking.parts import CostTerm, SlotExtras
 
 
@@ -57,12 +64,163 @@ def pairwise_similarity(config: siamese.SiameseConfig, track_templates, det_temp
   return raw / (jnp.maximum(norm_t[:, None] * norm_d[None, :], 1e-12) * n)
 
 
-def appearance_cost(config: siamese.SiameseConfig) -> CostTerm:
-  """Eq. 4, A * exp(-k * sum f), of every (slot template, detection template) pair."""
+def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> CostTerm:
+  """Eq. 4, A * exp(-k * sum f), of every (slot template, detection template) pair.
+
+  With ``iou_weight`` lambda > 0 the matching cost of a pair that eq. 4 accepts (cost <=
+  ``max_cost``) is ``lambda * (1 - IoU(pred, det)) + (1 - lambda) * c`` instead, pairs that
+  eq. 4 rejects stay rejected, and the acceptance threshold becomes ``lambda + (1 - lambda) *
+  max_cost`` (the largest mixed cost of an accepted pair): appearance still vetoes, the IoU of
+  the prediction now also ranks the candidates inside the gate.
+  """
+  lam = float(iou_weight)
+  if not 0.0 <= lam <= 1.0:
+    raise ValueError(f"appearance.iou_weight must be in [0, 1], got {iou_weight!r}")
+  threshold = lam + (1.0 - lam) * config.max_cost if lam > 0 else config.max_cost
 
   def fn(params, slots, dets, det_features, ctx):
-    del params, dets, ctx
+    del params, ctx
     sim = pairwise_similarity(config, slots.extras, det_features)
-    return siamese.cost_from_similarity(config, sim)
+    cost = siamese.cost_from_similarity(config, sim)
+    if lam == 0:
+      return cost
+    mixed = lam * (1.0 - bx.iou_matrix(slots.pred, dets.boxes)) + (1.0 - lam) * cost
+    return jnp.where(cost <= config.max_cost, mixed, threshold + 1.0)
 
-  return CostTerm(name="appearance", params=None, fn=fn, max_cost=config.max_cost)
+  return CostTerm(name="appearance", params=None, fn=fn, max_cost=threshold)
+
+
+# --------------------------------------------------------------------------------------------
+# MobileNetV2 ImageNet features (Deep SORT's embedder network), cosine distance
+
+
+@dataclasses.dataclass(frozen=True)
+class FeatureCostConfig:
+  """How MobileNetV2 features enter eq. 5's matching cost (``appearance.*`` keys).
+
+  The cost of a (track, detection) pair inside the IoU gate is
+  ``iou_weight * (1 - IoU) + (1 - iou_weight) * d_cos`` with ``d_cos`` the smallest cosine
+  distance between the detection's feature and the track's gallery, and the pair is rejected
+  when ``d_cos > max_cosine_distance`` (Deep SORT's threshold) or the cost exceeds ``max_cost``.
+  ``iou_weight = 0`` is Deep SORT's rule (appearance alone decides inside the gate).
+
+  Attributes:
+    gallery_size: K features kept per track. 1: one template updated by eq. 6
+      (``update_mode``: gamma = the detection's occluded fraction, 0 = replace, or fixed);
+      K > 1: the last K matched features (Deep SORT's ``nn_budget``), the nearest one counts.
+    iou_weight: lambda in [0, 1].
+    max_cosine_distance: in (0, 2]; features are unit-norm, so d_cos = 1 - cosine.
+    max_cost: acceptance threshold of the mixed cost, in (0, 2].
+    update_mode, fixed_gamma: eq. 6 for ``gallery_size = 1``.
+  """
+  gallery_size: int = 1
+  iou_weight: float = 0.0
+  max_cosine_distance: float = 0.2
+  max_cost: float = 1.0
+  update_mode: str = "occlusion"
+  fixed_gamma: float = 0.5
+
+  def __post_init__(self):
+    def need(ok, key, valid):
+      if not ok:
+        raise ValueError(f"appearance.{key} must be {valid}, got {getattr(self, key)!r}")
+
+    need(isinstance(self.gallery_size, int) and self.gallery_size >= 1, "gallery_size",
+         "an int >= 1")
+    need(0.0 <= self.iou_weight <= 1.0, "iou_weight", "in [0, 1]")
+    need(0.0 < self.max_cosine_distance <= 2.0, "max_cosine_distance", "in (0, 2]")
+    need(0.0 < self.max_cost <= 2.0, "max_cost", "in (0, 2] for the MobileNetV2 cost")
+    need(self.update_mode in siamese.UPDATE_MODES, "update_mode",
+         f"one of {siamese.UPDATE_MODES}")
+    need(0.0 <= self.fixed_gamma <= 1.0, "fixed_gamma", "in [0, 1]")
+
+
+def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
+                           cfg: FeatureCostConfig) -> SlotExtras:
+  """Per-slot gallery {"gallery" [K, d], "valid" [K] bool, "next" [] int32} of unit-norm
+  MobileNetV2 features; the feature stage crops every detection at ``crop_height x crop_width``
+  (OpenCV, host) and embeds them in one batched jitted call."""
+  k, dim = cfg.gallery_size, net.feature_dim
+
+  def init(p):
+    del p
+    return {"gallery": jnp.zeros((k, dim), jnp.float32), "valid": jnp.zeros((k,), bool),
+            "next": jnp.zeros((), jnp.int32)}
+
+  def update(p, ex, obs, matched, birth):
+    del p
+    f = obs.features
+    if k == 1:
+      # Eq. 6 on the feature vector, renormalised (cosine needs unit norm).
+      new = siamese.update_template(ex["gallery"][0], f, obs.occlusion, cfg.update_mode,
+                                    cfg.fixed_gamma)
+      new = jnp.where(ex["valid"][0], new, f)
+      new = new / jnp.maximum(jnp.linalg.norm(new), 1e-12)
+      upd = {"gallery": new[None], "valid": jnp.ones((1,), bool), "next": ex["next"]}
+    else:
+      slot = ex["next"]
+      upd = {"gallery": ex["gallery"].at[slot].set(f), "valid": ex["valid"].at[slot].set(True),
+             "next": (slot + 1) % k}
+    born = {"gallery": jnp.zeros((k, dim), jnp.float32).at[0].set(f),
+            "valid": jnp.zeros((k,), bool).at[0].set(True),
+            "next": jnp.asarray(1 % k, jnp.int32)}
+    pick = lambda b, u, o: jnp.where(birth, b, jnp.where(matched, u, o))
+    return jax.tree.map(pick, born, upd, ex)
+
+  size = (net.crop_height, net.crop_width)
+  return SlotExtras(
+      name="mobilenet features", params=params, init=init, update=update,
+      empty_features=lambda p: jnp.zeros((dim,), jnp.float32),
+      prepare=lambda image, boxes_xywh: crops.crop_and_resize(image, boxes_xywh, size),
+      embed=lambda p, c: mobilenet.embed(p, net, c),
+      needs_image=True,
+      needs_occluders=(k == 1 and cfg.update_mode == "occlusion"))
+
+
+def cosine_distance(gallery, valid, det_features) -> jax.Array:
+  """Smallest cosine distance of each detection to each slot's gallery: [T, K, d], [T, K],
+  [D, d] -> [T, D] (2 where a slot has no feature)."""
+  sim = jnp.einsum("tkd,nd->tkn", gallery, det_features)
+  sim = jnp.where(valid[:, :, None], sim, -1.0)
+  return 1.0 - jnp.max(sim, axis=1)
+
+
+def feature_cost(cfg: FeatureCostConfig) -> CostTerm:
+  """``iou_weight * (1 - IoU(pred, det)) + (1 - iou_weight) * d_cos`` for all pairs, rejected
+  (``max_cost + 1``) where ``d_cos > max_cosine_distance``; eq. 5 gates it by the IoU."""
+  lam = float(cfg.iou_weight)
+  reject = cfg.max_cost + 1.0
+
+  def fn(params, slots, dets, det_features, ctx):
+    del params, ctx
+    d_cos = cosine_distance(slots.extras["gallery"], slots.extras["valid"], det_features)
+    cost = d_cos
+    if lam > 0:
+      cost = lam * (1.0 - bx.iou_matrix(slots.pred, dets.boxes)) + (1.0 - lam) * d_cos
+    return jnp.where(d_cos <= cfg.max_cosine_distance, cost, reject)
+
+  return CostTerm(name="mobilenet appearance", params=None, fn=fn, max_cost=cfg.max_cost)
+
+
+def _mobilenet_configs(app) -> tuple[mobilenet.MobileNetConfig, FeatureCostConfig]:
+  net = mobilenet.MobileNetConfig(crop_height=app.crop_height, crop_width=app.crop_width,
+                                  num_blocks=app.num_blocks, stripes=app.stripes)
+  over = {k: getattr(app, k) for k in ("max_cost", "update_mode", "fixed_gamma")
+          if getattr(app, k) is not None}
+  cfg = FeatureCostConfig(gallery_size=app.gallery_size, iou_weight=app.iou_weight,
+                          max_cosine_distance=app.max_cosine_distance, **over)
+  return net, cfg
+
+
+def check_mobilenet_config(app) -> None:
+  """Raises ValueError (naming the ``appearance.*`` key and its range) for bad settings."""
+  _mobilenet_configs(app)
+
+
+def mobilenet_parts(app) -> tuple[SlotExtras, CostTerm]:
+  """(SlotExtras, CostTerm) of the MobileNetV2 appearance part from an ``AppearanceConfig``
+  (``appearance.model = "mobilenet"``); ``None`` fields take :class:`FeatureCostConfig`'s
+  defaults."""
+  net, cfg = _mobilenet_configs(app)
+  params = mobilenet.load_params(net, app.mobilenet_weights or None)
+  return feature_gallery_extras(params, net, cfg), feature_cost(cfg)
