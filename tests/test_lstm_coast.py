@@ -159,3 +159,55 @@ def test_workdir_written_before_the_keys_existed_resumes_only_at_their_defaults(
   other = dataclasses.replace(config, seed=1)
   with pytest.raises(ValueError, match="seed"):
     train_motion.check_resumable(tmp_path, other)
+
+
+# ------------------------------------------------------------ delta_norm="box" (issue 10)
+
+def test_box_normalised_deltas_scale_with_the_box_and_default_is_the_image():
+  assert lstm.LSTMConfig().delta_norm == "image"
+  with pytest.raises(ValueError, match="model.delta_norm"):
+    lstm.LSTMConfig(delta_norm="height")
+  cfg = dataclasses.replace(CFG, delta_norm="box")
+  last = jnp.asarray([100.0, 100.0, 20.0, 50.0])
+  nxt = last + jnp.asarray([2.0, -5.0, 1.0, 0.5])
+  # Target: (d cx / w, d cy / h, d w / w, d h / h) * target_scale of the box it starts from.
+  np.testing.assert_allclose(np.asarray(lstm.targets(cfg, last, nxt, IMAGE)),
+                             [10.0, -10.0, 5.0, 1.0], rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(lstm.targets(CFG, last, nxt, IMAGE)),
+                             100 * np.asarray([2 / 640, -5 / 480, 1 / 640, 0.5 / 480]),
+                             rtol=1e-6)
+  x = lstm.features(cfg, nxt - last, 1.0, False, nxt, IMAGE, last_box=last)
+  np.testing.assert_allclose(np.asarray(x[:4]), [10.0, -10.0, 5.0, 1.0], rtol=1e-6)
+  with pytest.raises(ValueError, match="last_box"):
+    lstm.features(cfg, nxt - last, 1.0, False, nxt, IMAGE)
+
+
+def test_box_normalised_model_predicts_in_pixels_of_its_last_box(params):
+  cfg = dataclasses.replace(CFG, delta_norm="box")
+  w = lstm.pack_params(cfg, params)
+  ms = lstm.init(cfg, w, BOX, jnp.float32(0.9), IMAGE)
+  _, pred, spread = lstm.predict(cfg, w, ms, IMAGE)
+  out = lstm.decode(cfg, ms.logits, ms.reg)
+  unit = jnp.concatenate([BOX[2:], BOX[2:]]) / cfg.target_scale
+  np.testing.assert_allclose(np.asarray(pred), np.asarray(BOX + out["point"] * unit), rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(spread), np.asarray(out["std"] * unit), rtol=1e-6)
+  # A rollout trains on the same targets the tracker decodes: prediction + target = truth.
+  t = 8
+  obs = BOX + jnp.arange(t, dtype=jnp.float32)[:, None] * jnp.asarray([3.0, 1.0, 0.5, 1.0])
+  ro = lstm.rollout(cfg, params, obs, jnp.ones(t), jnp.zeros(t, bool), IMAGE)
+  tgt = lstm.targets(cfg, ro["last_box"][:-1], obs[1:], IMAGE)
+  back = ro["last_box"][:-1] + tgt * lstm.delta_unit(cfg, ro["last_box"][:-1], IMAGE) / 100.0
+  np.testing.assert_allclose(np.asarray(back), np.asarray(obs[1:]), rtol=1e-5)
+
+
+def test_true_deltas_box_norm():
+  from mot_jax.data import tracklets
+  boxes = np.asarray([[[10, 10, 4, 8], [12, 6, 4, 8], [12, 6, 8, 8]]], np.float32)
+  win = tracklets.Windows(boxes=boxes, valid=np.ones((1, 3), bool),
+                          image_size=np.asarray([[100, 50]], np.float32),
+                          source=np.zeros(1, np.int32), sources=("mot17",))
+  np.testing.assert_allclose(tracklets.true_deltas(win, "box"),
+                             [[0.5, -0.5, 0, 0], [0, 0, 1.0, 0]])
+  np.testing.assert_allclose(tracklets.true_deltas(win), [[0.02, -0.08, 0, 0], [0, 0, 0.04, 0]])
+  with pytest.raises(ValueError, match="delta_norm"):
+    tracklets.true_deltas(win, "height")

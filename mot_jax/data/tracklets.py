@@ -205,9 +205,19 @@ def make_windows(tracklets: dict[str, list[Tracklet]], window_len: int,
                  sources=sources)
 
 
-def true_deltas(windows: Windows) -> np.ndarray:
-  """Normalised per-frame deltas (d cx / W, d cy / H, d w / W, d h / H) of valid steps -> [M, 4]."""
-  d = np.diff(windows.boxes, axis=1) / np.tile(windows.image_size, 2)[:, None, :]
+def true_deltas(windows: Windows, norm: str = "image") -> np.ndarray:
+  """Normalised per-frame deltas of valid steps -> [M, 4].
+
+  ``norm`` "image": (d cx / W, d cy / H, d w / W, d h / H); "box": divided by (w, h, w, h) of
+  the step's first box instead (``LSTMConfig.delta_norm``).
+  """
+  if norm not in ("image", "box"):
+    raise ValueError(f"model.delta_norm must be 'image' or 'box', got {norm!r}")
+  if norm == "image":
+    d = np.diff(windows.boxes, axis=1) / np.tile(windows.image_size, 2)[:, None, :]
+  else:
+    wh = np.maximum(windows.boxes[:, :-1, 2:], 1.0)
+    d = np.diff(windows.boxes, axis=1) / np.concatenate([wh, wh], axis=-1)
   ok = windows.valid[:, 1:] & windows.valid[:, :-1]
   return d[ok]
 

@@ -58,6 +58,7 @@ from mot_jax.motion.base import MotionModel
 PARAM_NAMES = ("cx", "cy", "w", "h")
 FEATURES = ("delta", "conf", "missed", "size", "position")
 COAST_MODES = ("model", "velocity", "freeze")
+DELTA_NORMS = ("image", "box")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
 
 
@@ -85,6 +86,11 @@ class LSTMConfig:
   # steps on every missed frame (missed flag set), so the carry is the one training produces.
   coast_mode: str = "model"
   coast_after: int = 1
+  # What a delta is normalised by (inputs, targets, anchors): "image": (W, H, W, H), the paper;
+  # "box": (w, h, w, h) of the box the delta starts from (scale-free: a pedestrian's motion in
+  # pixels grows with its apparent size, and small, slow, distant objects in a 1920-px frame
+  # move ~0.05 % of the image per frame, below the image-unit model's precision).
+  delta_norm: str = "image"
 
   def __post_init__(self):
     bad = set(self.features) - set(FEATURES)
@@ -102,6 +108,9 @@ class LSTMConfig:
     if self.coast_mode not in COAST_MODES:
       raise ValueError(f"model.coast_mode must be one of {COAST_MODES}, got "
                        f"{self.coast_mode!r}")
+    if self.delta_norm not in DELTA_NORMS:
+      raise ValueError(f"model.delta_norm must be one of {DELTA_NORMS}, got "
+                       f"{self.delta_norm!r}")
     if self.coast_after < 1:
       raise ValueError(f"model.coast_after must be >= 1 (missed frames predicted by the LSTM "
                        f"before the fallback), got {self.coast_after!r}")
@@ -312,7 +321,19 @@ def packed_cell_step(config: LSTMConfig, packed, carry, x):
 _GATES = ("i", "f", "g", "o")
 
 
-def features(config: LSTMConfig, delta_px, conf, missed, box, image_size):
+def delta_unit(config: LSTMConfig, last_box, image_size):
+  """Pixels per normalised delta unit [..., 4] (before ``target_scale``).
+
+  "image": (W, H, W, H); "box": (w, h, w, h) of ``last_box`` [..., 4] (the box the delta
+  starts from), at least 1 pixel.
+  """
+  if config.delta_norm == "image":
+    return jnp.tile(image_size, 2)
+  wh = jnp.maximum(last_box[..., 2:], 1.0)
+  return jnp.concatenate([wh, wh], axis=-1)
+
+
+def features(config: LSTMConfig, delta_px, conf, missed, box, image_size, last_box=None):
   """The model input [input_size] for one observation.
 
   Args:
@@ -322,8 +343,11 @@ def features(config: LSTMConfig, delta_px, conf, missed, box, image_size):
     missed: [] bool, True when coasting on the model's own prediction.
     box: [4] the observed (or coasted) box, pixels.
     image_size: [2] (W, H).
+    last_box: [4] the box the delta starts from (needed with ``delta_norm="box"``).
   """
-  wh = jnp.tile(image_size, 2)
+  if config.delta_norm != "image" and last_box is None:
+    raise ValueError(f"features: delta_norm={config.delta_norm!r} needs last_box")
+  wh = delta_unit(config, last_box, image_size)
   delta = jnp.clip(delta_px / wh * config.target_scale, -config.input_clip, config.input_clip)
   # Confidences are trained in [0, 1]; clip so an unnormalised detector score cannot push
   # the input out of the training range.
@@ -369,7 +393,7 @@ def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
   """
   box = jnp.asarray(box, jnp.float32)
   image_size = jnp.asarray(image_size, jnp.float32)
-  x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size)
+  x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size, last_box=box)
   carry, logits, reg = packed_cell_step(config, weights, zero_carry(config), x)
   return MotionState(carry=carry, last_box=box, logits=logits, reg=reg, **_fresh_coast(config))
 
@@ -393,7 +417,7 @@ def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
   del weights  # the pending prediction was computed by the last init/update
   image_size = jnp.asarray(image_size, jnp.float32)
   out = decode(config, mstate.logits, mstate.reg)
-  px = jnp.tile(image_size, 2) / config.target_scale
+  px = delta_unit(config, mstate.last_box, image_size) / config.target_scale
   delta = out["point"] * px
   if config.coast_mode != "model":
     fallback = mstate.hold if config.coast_mode == "velocity" else jnp.zeros_like(delta)
@@ -427,7 +451,8 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   matched = jnp.asarray(matched, bool)
   obs = jnp.where(matched, jnp.asarray(box, jnp.float32), jax.lax.stop_gradient(pred_box))
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
-  x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size)
+  x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size,
+               last_box=mstate.last_box)
   carry, logits, reg = packed_cell_step(config, weights, mstate.carry, x)
   coast = {}
   if config.coast_mode != "model":
@@ -484,7 +509,7 @@ def rollout(config: LSTMConfig, params, obs, conf, missed, image_size):
 
 def targets(config: LSTMConfig, last_box, true_next, image_size):
   """Scaled target deltas: (true next box - the box the prediction is relative to)."""
-  return (true_next - last_box) / jnp.tile(image_size, 2) * config.target_scale
+  return (true_next - last_box) / delta_unit(config, last_box, image_size) * config.target_scale
 
 
 def huber(x, delta):

@@ -441,7 +441,7 @@ def build_model_config(config: TrainConfig, train_windows: tracklets.Windows,
                             valid=train_windows.valid[idx],
                             image_size=train_windows.image_size[idx],
                             source=train_windows.source[idx])
-  return lstm.resolve_anchors(config.model, tracklets.true_deltas(sub))
+  return lstm.resolve_anchors(config.model, tracklets.true_deltas(sub, config.model.delta_norm))
 
 
 def train_and_evaluate(config: TrainConfig, workdir: str | os.PathLike,
