@@ -211,3 +211,26 @@ def test_true_deltas_box_norm():
   np.testing.assert_allclose(tracklets.true_deltas(win), [[0.02, -0.08, 0, 0], [0, 0, 0.04, 0]])
   with pytest.raises(ValueError, match="delta_norm"):
     tracklets.true_deltas(win, "height")
+
+
+def test_jitter_floor_adds_noise_at_confidence_one_and_default_is_unchanged():
+  from mot_jax.data import tracklets
+  boxes = jnp.tile(jnp.asarray([100.0, 100.0, 40.0, 80.0]), (512, 21, 1))
+  key = jax.random.key(0)
+  # Every window clean (confidence 1): no jitter by default, jitter_floor * size with a floor.
+  cfg = tracklets.DataConfig(p_clean=1.0)
+  obs, conf, _ = tracklets.augment(key, boxes, cfg)
+  assert np.all(np.asarray(conf) == 1.0)
+  np.testing.assert_array_equal(np.asarray(obs), np.asarray(boxes))
+  obs, _, _ = tracklets.augment(key, boxes, dataclasses.replace(cfg, jitter_floor=0.05))
+  std = np.std(np.asarray(obs - boxes), axis=(0, 1))
+  np.testing.assert_allclose(std, 0.05 * np.asarray([40.0, 80.0, 40.0, 80.0]), rtol=0.05)
+  # The default draws exactly what a zero floor always drew.
+  noisy = tracklets.DataConfig()
+  a = tracklets.augment(key, boxes, noisy)[0]
+  normal = jax.random.normal(jax.random.split(key, 7)[2], boxes.shape)
+  c = tracklets.augment(key, boxes, noisy)[1]
+  size = jnp.concatenate([boxes[..., 2:], boxes[..., 2:]], axis=-1)
+  want = boxes + normal * noisy.jitter * (1.0 - c)[..., None] * size
+  want = want.at[..., 2:].set(jnp.maximum(want[..., 2:], 1.0))
+  np.testing.assert_array_equal(np.asarray(a), np.asarray(want))

@@ -88,7 +88,11 @@ class DataConfig:
   # Augmentation (see `augment`).
   p_clean: float = 0.3  # windows left exact, confidence 1
   conf_min: float = 0.3  # noisy windows draw confidence ~ U(conf_min, 1) per step
-  jitter: float = 0.1  # jitter std = jitter * (1 - conf) * (w, h, w, h)
+  jitter: float = 0.1  # jitter std = (jitter_floor + jitter * (1 - conf)) * (w, h, w, h)
+  # Jitter std at confidence 1 (fraction of the box size); 0 = exact confident boxes. Real
+  # detections are not: matched MOT17 FRCNN boxes with score >= 0.95 are off their gt by
+  # std 4 % (cx / w) to 7 % (h / h), MOT15's by 4-24 % (issue 10).
+  jitter_floor: float = 0.0
   p_drop: float = 0.05  # iid missed-frame probability
   p_gap: float = 0.25  # probability that a window holds one run of missed frames
   max_gap: int = 8  # longest such run
@@ -275,7 +279,11 @@ def augment(key: jax.Array, boxes: jax.Array, cfg: DataConfig):
   conf = jnp.where(clean, 1.0, jax.random.uniform(k_conf, (b, n), minval=cfg.conf_min,
                                                   maxval=1.0))
   size = jnp.concatenate([boxes[..., 2:], boxes[..., 2:]], axis=-1)
-  noise = jax.random.normal(k_noise, boxes.shape) * cfg.jitter * (1.0 - conf)[..., None] * size
+  normal = jax.random.normal(k_noise, boxes.shape)
+  if cfg.jitter_floor:
+    noise = normal * (cfg.jitter_floor + cfg.jitter * (1.0 - conf))[..., None] * size
+  else:  # the expression as it always was (bit for bit)
+    noise = normal * cfg.jitter * (1.0 - conf)[..., None] * size
   obs = boxes + noise
   obs = obs.at[..., 2:].set(jnp.maximum(obs[..., 2:], 1.0))
   t = jnp.arange(n)[None, :]
