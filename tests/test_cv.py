@@ -103,8 +103,9 @@ def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
   # The key is the hash of the config without the later keys (as computed before they existed).
   keyed = config_utils.to_dict(cfg)
   keyed["data"]["kitti_train_seqmap"] = ["0000"]
-  for k in cv_2d.KEYS_ADDED_LATER["model"]:
-    del keyed["model"][k]
+  for group, keys in cv_2d.KEYS_ADDED_LATER.items():
+    for k in keys:
+      del keyed[group][k]
   assert key == cv_2d.hash_of(keyed)
   moved = config_utils.apply_overrides(base, ["model.coast_mode='velocity'"])
   assert cv_2d.fold_train_config(moved, fold, seqs, ["0000"], tmp_path)[1] != key
