@@ -19,13 +19,19 @@ def test_per_class_override_reaches_that_class_tracker():
   assert set(trackers) == {"Car", "Pedestrian", "Cyclist"}
   base = load_config("kalman3d")
   assert trackers["Pedestrian"].cfg.max_age == 7
-  assert trackers["Car"].cfg.max_age == base.tracker.max_age != 7
-  assert trackers["Cyclist"].cfg.max_age == base.tracker.max_age
+  assert trackers["Car"].cfg.max_age == base.tracker.max_age != 7  # the shared value
+  assert trackers["Cyclist"].cfg.max_age == base.per_class.cyclist.max_age != 7
   assert trackers["Cyclist"].cfg.iou_gate == 1.5
   assert trackers["Cyclist"].geometry.overlap is boxes3d.giou3d_matrix
-  assert trackers["Pedestrian"].cfg.iou_gate == base.tracker.iou_gate
-  # Every other field is the shared one.
-  assert trackers["Pedestrian"].cfg.n_init == base.tracker.n_init
+  assert trackers["Car"].geometry.overlap is {"iou3d": boxes3d.iou3d_matrix,
+                                              "giou3d": boxes3d.giou3d_matrix}[base.overlap3d]
+  # Fields not overridden on the command line keep the config's per-class or shared value.
+  assert trackers["Pedestrian"].cfg.iou_gate == (base.per_class.pedestrian.iou_gate
+                                                 or base.tracker.iou_gate)
+  assert trackers["Pedestrian"].cfg.n_init == (base.per_class.pedestrian.n_init
+                                               or base.tracker.n_init)
+  assert trackers["Car"].cfg.n_init == base.tracker.n_init
+  assert trackers["Car"].cfg.cascade == trackers["Pedestrian"].cfg.cascade == base.tracker.cascade
   one = class_config(cfg, "Pedestrian")
   assert one.per_class == type(cfg.per_class)() and one.tracker.max_age == 7
 
@@ -69,19 +75,20 @@ def test_giou_gate_admits_a_near_miss_that_iou_cannot():
 
   def ids(overrides):
     cfg = load_config("kalman3d", overrides)
-    tracker = kr.build_class_trackers(cfg, ("Pedestrian",))["Pedestrian"]
+    tracker = kr.build_class_trackers(cfg, ("Car",))["Car"]
     return tracker.run(frames, image_size=(1242, 375)).ids
 
-  assert len(np.unique(ids(["overlap3d=iou3d", "tracker.iou_gate=0.99"]))) == 2
-  assert len(np.unique(ids(["overlap3d=giou3d", "tracker.iou_gate=1.4"]))) == 1
+  assert len(np.unique(ids(["per_class.car.overlap3d=iou3d", "per_class.car.iou_gate=0.99"]))) == 2
+  assert len(np.unique(ids(["per_class.car.overlap3d=giou3d", "per_class.car.iou_gate=1.4"]))) == 1
 
 
 def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
   root = data / "KITTI"
   out_a, out_b = tmp_path / "a", tmp_path / "b"
   kr.track_command(root, "0012", out_a, "kalman3d", three_d=True, pin=False)
-  kr.track_command(root, "0012", out_b, "kalman3d", ["per_class.car.n_init=1"], three_d=True,
-                   pin=False)
+  n_init = load_config("kalman3d").tracker.n_init  # the Car tracker's
+  kr.track_command(root, "0012", out_b, "kalman3d", [f"per_class.car.n_init={n_init + 2}"],
+                   three_d=True, pin=False)
   from mot_jax.eval.kitti import read_kitti_results
   a, b = read_kitti_results(out_a / "0012.txt"), read_kitti_results(out_b / "0012.txt")
   for res in (a, b):  # ids unique across the per-class trackers
@@ -92,6 +99,6 @@ def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
     m = res.type == cls
     return np.column_stack([res.frame[m], res.loc[m], res.score[m]])
 
-  assert np.sum(b.type == "car") > np.sum(a.type == "car")  # n_init 1 reports births at once
+  assert np.sum(b.type == "car") < np.sum(a.type == "car")  # later confirmation, fewer rows
   for cls in ("pedestrian", "cyclist"):
     np.testing.assert_array_equal(rows(a, cls), rows(b, cls))

@@ -1,5 +1,6 @@
 """The 3D tracker with a constant-velocity 3D Kalman filter (the AB3DMOT-style baseline):
-KITTI camera-coordinate boxes, 3D IoU gating and Hungarian matching per class.
+KITTI camera-coordinate boxes, one tracker per class with per-class gating (3D IoU or GIoU) and
+Hungarian matching.
 
 Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/k3d
 --config kalman3d`` then ``mot-jax eval3d --kitti-root ../shared/data/KITTI --seqs val
@@ -8,21 +9,39 @@ Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/k
 
 import dataclasses
 
-from mot_jax.config import Config
+from mot_jax.config import ClassSettings, Config, PerClass
 from mot_jax.tracking.tracker import TrackerConfig
 
-# AB3DMOT's Car settings in our terms: a pair is admissible at any 3D IoU above 0.01 (its v1
-# gate; v2 gates on GIoU > -0.2, which also admits disjoint boxes), reported from 3 hits on and
-# while missed for at most 1 frame, deleted at the 2nd consecutive miss (AB3DMOT's max_age 2
-# counts the frame of deletion), tentative tracks not deleted on a miss (SORT's rule, not Deep
-# SORT's), no cascade; every detection is used (the evaluation sweeps the scores).
+# The shared settings are the Car tracker's. In AB3DMOT's terms (its model.py, PointRCNN on
+# KITTI: Car hungarian, giou_3d > -0.2, min_hits 3, max_age 2): tracks are reported while
+# missed for at most 1 frame and deleted at the 2nd consecutive miss (AB3DMOT's max_age 2
+# counts the frame of deletion), tentative tracks are not deleted on a miss (SORT's rule, not
+# Deep SORT's), no cascade, every detection is used (the evaluation sweeps the scores).
+# Chosen on KITTI train.seqmap (never val), kalman3d sAMOTA Car: n_init 1 (AB3DMOT's min_hits
+# 3 gives 87.73 here, 2 gives 89.87, 1 gives 90.32); the gate stays 3D IoU > 0.01: AB3DMOT's
+# GIoU > -0.2 measured the same (90.31 at n_init 1, 87.69 at 3) and costs more per frame.
 # Capacities: KITTI frames hold a few dozen objects; both grow by doubling when needed.
 TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=32, min_det_bucket=16,
-                                 iou_gate=0.99, n_init=3, max_age=1,
+                                 iou_gate=0.99, n_init=1, max_age=1,
                                  output_max_misses=1, delete_tentative_on_miss=False,
                                  det_score_threshold=0.0, class_aware=True, cascade=False)
+
+# Per-class differences (``--set per_class.<class>.<key>=...``), chosen on KITTI train.seqmap
+# starting from AB3DMOT's PointRCNN settings (Pedestrian greedy, giou_3d > -0.4, min_hits 1,
+# max_age 4; Cyclist hungarian, dist_3d < 2 m, min_hits 3, max_age 4; our Hungarian stands in
+# for its greedy matching, our GIoU for its centre distance). Train sAMOTA of the chosen
+# setting: Pedestrian 65.03 (shared setting 59.24), Cyclist 64.84 (52.39).
+PER_CLASS_3D = PerClass(
+    # AB3DMOT's metric, its gate -0.4 tightened to GIoU > -0.2 and min_hits 1 raised to 2 and
+    # max_age 4 (3 here) lowered to 2 on train.
+    pedestrian=ClassSettings(overlap3d="giou3d", iou_gate=1.2, n_init=2, max_age=2,
+                             output_max_misses=2),
+    # GIoU > -0.6 in place of AB3DMOT's 2 m centre distance, its min_hits 3, max_age 2 (train).
+    cyclist=ClassSettings(overlap3d="giou3d", iou_gate=1.6, n_init=3, max_age=2,
+                          output_max_misses=2),
+)
 
 
 def get_config() -> Config:
   return Config(name="kalman3d", motion="kalman3d", geometry="box3d", overlap3d="iou3d",
-                tracker=TRACKER_3D)
+                tracker=TRACKER_3D, per_class=PER_CLASS_3D)
