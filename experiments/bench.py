@@ -123,6 +123,54 @@ def run(args) -> None:
         r = np.median(np.array(times[other[0]]) / np.array(times[key]))
         print(f"\n{key} / {other[0]}: {r:.2f}x the Kalman tracker's speed", end="")
   print()
+  if "kalman" in args.configs:
+    with single_core(enable=not args.no_pin):
+      host_device_split(build_tracker(load_config("kalman", args.set)), inputs, args.repeats)
+
+
+def host_device_split(tracker, inputs, repeats: int) -> None:
+  """Where a Kalman frame's time goes: the jitted step (dispatch + compute + copy, timed per
+  call), the host around it (the rest of ``Tracker.run``), and the host alone, replaying the
+  recorded step outputs through ``Tracker.run`` with no device call (the association, the
+  lifecycle and the report of the same frames)."""
+  from mot_jax.tracking import tracker as tracker_mod
+  frames = sum(len(f) for f, _, _ in inputs)
+  step = _Timer(tracker._step)
+  tracker._step = step
+  record = []
+  run_all = lambda: [tracker.run(f, size) for f, size, _ in inputs]
+  split = []
+  for _ in range(repeats):
+    step.seconds = 0.0
+    t0 = time.perf_counter()
+    run_all()
+    split.append((time.perf_counter() - t0, step.seconds))
+  recorder = tracker._step
+
+  def rec(*a):
+    slots, out = recorder(*a)
+    record.append((slots, tracker_mod._fetch(out)))
+    return slots, out
+  tracker._step = rec
+  want = run_all()
+  replay = []
+  fetch = tracker_mod._fetch
+  try:
+    tracker_mod._fetch = lambda out: out
+    for _ in range(repeats):
+      it = iter(record)
+      tracker._step = lambda *a: next(it)
+      t0 = time.perf_counter()
+      got = run_all()
+      replay.append(time.perf_counter() - t0)
+  finally:
+    tracker_mod._fetch = fetch
+  assert all(np.array_equal(a.rows(), b.rows()) for a, b in zip(want, got)), "replay differs"
+  total, dev = np.median([t for t, _ in split]), np.median([d for _, d in split])
+  us = lambda sec: f"{sec / frames * 1e6:.0f}"
+  print(f"\nmot_jax kalman (batch), per frame (median of {repeats}): total {us(total)} us = "
+        f"jitted step {us(dev)} us + host {us(total - dev)} us; host alone (recorded step "
+        f"outputs replayed, no device call) {us(np.median(replay))} us")
 
 
 class _Timer:

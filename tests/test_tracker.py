@@ -418,21 +418,27 @@ def test_gating_constant_must_exceed_the_cost_threshold():
 def test_lifecycle_function():
   from mot_jax.tracking import lifecycle
   t = TrackTable.empty(3)
-  born = np.array([True, True, False])
-  t, emit = lifecycle.advance(lifecycle.tick(t), np.zeros(3, bool), born, np.array([1, 2, 0]),
-                              np.zeros(3, np.int32), n_init=2, max_age=1)
+  none = np.zeros(0, np.int64)
+  t, emit = lifecycle.advance(lifecycle.tick(t), none, np.array([0, 1]), np.array([1, 2]),
+                              np.array([0, 0]), n_init=2, max_age=1)
   assert t.alive.tolist() == [True, True, False] and not emit.any()
+  assert t.track_id.tolist() == [1, 2, -1] and t.hits.tolist() == [1, 1, 0]
   # Frame 2: slot 0 matched (confirmed at 2 hits), slot 1 missed (tentative: deleted).
-  t, emit = lifecycle.advance(lifecycle.tick(t), np.array([True, False, False]),
-                              np.zeros(3, bool), np.zeros(3), np.zeros(3, np.int32), n_init=2,
+  t, emit = lifecycle.advance(lifecycle.tick(t), np.array([0]), none, none, none, n_init=2,
                               max_age=1)
   assert emit.tolist() == [True, False, False] and t.alive.tolist() == [True, False, False]
   assert t.track_id.tolist() == [1, -1, -1]
   # A confirmed track survives max_age misses, then goes.
   for alive in ([True, False, False], [False, False, False]):
-    t, emit = lifecycle.advance(lifecycle.tick(t), np.zeros(3, bool), np.zeros(3, bool),
-                                np.zeros(3), np.zeros(3, np.int32), n_init=2, max_age=1)
+    t, emit = lifecycle.advance(lifecycle.tick(t), none, none, none, none, n_init=2, max_age=1)
     assert t.alive.tolist() == alive and not emit.any()
+  # SORT's rule: a tentative track coasts through a miss instead of being deleted.
+  t, _ = lifecycle.advance(lifecycle.tick(TrackTable.empty(2)), none, np.array([1]),
+                           np.array([7]), np.array([3]), n_init=3, max_age=2)
+  t, emit = lifecycle.advance(lifecycle.tick(t), none, none, none, none, n_init=3, max_age=2,
+                              delete_tentative_on_miss=False)
+  assert t.alive.tolist() == [False, True] and t.cls.tolist() == [0, 3] and not emit.any()
+  assert t.time_since_update[1] == 1 and t.age[1] == 1
 
 
 def test_association_fast_path_equals_the_full_rules():

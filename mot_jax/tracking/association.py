@@ -67,16 +67,16 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
     return _NO_MATCHES, track_idx, det_idx
   sub = _sub(cost, track_idx, det_idx)
   admissible = sub <= max_cost
-  per_row = admissible.sum(axis=1)
-  if not per_row.any():
+  r, c = np.nonzero(admissible)
+  if not len(r):
     return _NO_MATCHES, track_idx, det_idx
-  per_col = admissible.sum(axis=0)
-  if per_row.max() == 1 and per_col.max() == 1:
+  rl, cl = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
+  if len(set(rl)) == len(rl) and len(set(cl)) == len(cl):
     # Every admissible cell is alone in its row and column: under either rule the optimal
     # assignment takes exactly these pairs (the common case with tight gates), no solver needed.
-    rows, cols = np.nonzero(admissible)
+    rows, cols = r, c
   else:
-    r_idx, c_idx = np.flatnonzero(per_row), np.flatnonzero(per_col)
+    r_idx, c_idx = np.unique(r), np.unique(c)
     sub = _sub(sub, r_idx, c_idx)
     if rule == "deepsort":
       sub = np.where(sub > max_cost, max_cost + _CLAMP_EPS, sub)
@@ -84,10 +84,9 @@ def min_cost_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
     ok = sub[rows, cols] <= max_cost
     rows, cols = r_idx[rows[ok]], c_idx[cols[ok]]
   matches = _pairs(track_idx[rows], det_idx[cols])
-  t_left = np.ones(len(track_idx), bool)
-  t_left[rows] = False
-  d_left = np.ones(len(det_idx), bool)
-  d_left[cols] = False
+  t_taken, d_taken = set(rows.tolist()), set(cols.tolist())
+  t_left = [i for i in range(len(track_idx)) if i not in t_taken]
+  d_left = [j for j in range(len(det_idx)) if j not in d_taken]
   return matches, track_idx[t_left], det_idx[d_left]
 
 
@@ -173,13 +172,15 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     # row and column, the cascade and stage 2 take exactly those pairs, whatever the rule or
     # the order (no two candidates compete). Tracks the cascade never reaches (confirmed, missed
     # for more than max_age frames) do not take part.
-    eligible = ~conf | (tsu <= max_age) if cascade else np.ones(len(slots), bool)
-    admissible = (iou_cost <= iou_max) & eligible[:, None]
-    if admissible.sum(axis=0).max(initial=0) <= 1 and admissible.sum(axis=1).max(initial=0) <= 1:
-      r, c = np.nonzero(admissible)
-      matched = np.zeros(num_dets, bool)
-      matched[c] = True
-      return _pairs(slots[r], c), np.flatnonzero(~matched)
+    admissible = iou_cost <= iou_max
+    if cascade:
+      admissible &= (~conf | (tsu <= max_age))[:, None]
+    r, c = np.nonzero(admissible)
+    rows, cols = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
+    taken = set(cols)
+    if len(set(rows)) == len(rows) and len(taken) == len(cols):
+      free = [j for j in range(num_dets) if j not in taken]
+      return _pairs(slots[r], c), np.array(free, np.int64)
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
   if cascade:

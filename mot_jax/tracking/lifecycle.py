@@ -55,8 +55,8 @@ EMPTY = -1  # track_id of a free slot
 def tick(table: TrackTable) -> TrackTable:
   """A new frame: live tracks are one frame older and one frame further from their last match."""
   alive = table.alive.astype(np.int32)
-  return table._replace(time_since_update=table.time_since_update + alive,
-                        age=table.age * alive + alive)
+  return TrackTable(table.alive, table.confirmed, table.hits, table.time_since_update + alive,
+                    table.age * alive + alive, table.track_id, table.cls)
 
 
 def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: np.ndarray,
@@ -67,9 +67,9 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
 
   Args:
     table: after :func:`tick` for this frame.
-    matched: [T] bool, live slots matched to a detection this frame.
-    born: [T] bool, free slots that start a track this frame.
-    born_ids, born_cls: [T] the new tracks' ids and classes (read where ``born``).
+    matched: [M] int, the live slots matched to a detection this frame.
+    born: [N] int, the free slots that start a track this frame.
+    born_ids, born_cls: [N] the new tracks' ids and classes.
     n_init, max_age: Deep SORT's confirmation and deletion settings.
     output_max_misses: confirmed tracks missed for up to this many frames are still reported.
     delete_tentative_on_miss: Deep SORT's rule (True); SORT and AB3DMOT keep a tentative
@@ -77,15 +77,28 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   Returns:
     (table after this frame, emit [T] bool: the slots reported for this frame).
   """
-  alive = table.alive | born
-  hits = np.where(born, 1, table.hits + matched)
-  tsu = np.where(born | matched, 0, table.time_since_update)
-  confirmed = alive & (table.confirmed | (hits >= n_init))
+  # Fresh arrays, updated in place at the given slots: few NumPy calls (the frame loop's host
+  # budget), and the input table is left as it was.
+  hits = table.hits.copy()
+  hits[matched] += 1
+  hits[born] = 1
+  tsu = table.time_since_update.copy()
+  tsu[matched] = 0
+  tsu[born] = 0
+  alive = table.alive.copy()
+  alive[born] = True
+  confirmed = table.confirmed | (hits >= n_init)
+  confirmed &= alive
   emit = confirmed & (tsu <= output_max_misses)
-  missed = alive & ~matched & ~born
-  dead = (missed & ~confirmed & delete_tentative_on_miss) | (tsu > max_age)
+  dead = tsu > max_age
+  if delete_tentative_on_miss:  # live, unmatched this frame (tick made its tsu >= 1), tentative
+    dead |= (tsu > 0) & ~confirmed
   alive &= ~dead
-  track_id = np.where(born, born_ids, table.track_id)
-  new = TrackTable(alive, confirmed & alive, hits, tsu, np.where(born, 0, table.age),
-                   np.where(alive, track_id, EMPTY), np.where(born, born_cls, table.cls))
-  return new, emit
+  confirmed &= alive
+  track_id = table.track_id.copy()
+  track_id[born] = born_ids
+  track_id[~alive] = EMPTY
+  cls = table.cls.copy()
+  cls[born] = born_cls
+  # A born slot was free, so tick left its age at 0: ``age`` needs no update.
+  return TrackTable(alive, confirmed, hits, tsu, table.age, track_id, cls), emit

@@ -35,7 +35,7 @@ class SlotState:
   pred: jax.Array  # [T, B] predicted box for the current frame
   spread: jax.Array  # [T, B] 1-sigma spread of the prediction
   extras: Any  # per-slot extras, every leaf [T, ...], or None
-  last: Detections  # [D, ...] the previous frame's detections
+  last: jax.Array  # [D, B + 4] the previous frame's detections, packed (Detections.pack)
   last_features: Any  # [D, ...] their features (pytree), or None
   last_occlusion: jax.Array  # [D] their occluded fractions (eq. 6's gamma)
 
@@ -80,7 +80,7 @@ def _slot_block(model: MotionModel, extras: SlotExtras | None, capacity: int, du
 
 
 def _det_block(extras: SlotExtras | None, det_capacity: int, dummy_box) -> dict:
-  last = Detections(*map(jnp.asarray, Detections.empty(det_capacity, dummy_box)))
+  last = jnp.asarray(Detections.empty(det_capacity, dummy_box).pack())
   feats = None
   if extras is not None:
     one = extras.empty_features(extras.params)

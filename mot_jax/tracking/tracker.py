@@ -8,9 +8,10 @@ when an extras part has a feature stage, e.g. the Siamese embedding), which
   2. predicts every slot into frame k;
   3. computes, against frame k's detections (padded to the detection capacity D): the
      geometry's overlap (the gate of eq. 5), the matching cost of the cost term (eq. 4, when
-     there is one), and the box each slot would report if matched to each detection;
+     there is one), and per slot what the host needs for the box the slot reports if matched
+     (the motion model's posterior split at its gain, :mod:`mot_jax.motion.base`);
 
-then ONE ``device_get`` brings the packed result to the host, where the association (gating,
+then ONE explicit copy brings the packed result to the host, where the association (gating,
 Hungarian, Deep SORT's cascade, :mod:`~mot_jax.tracking.association`) and the lifecycle
 (:mod:`~mot_jax.tracking.lifecycle`) run, and frame k's tracks are assembled: the tracks of
 frame k come back from the call that took frame k. Fusing k-1's update with k's prediction
@@ -19,7 +20,8 @@ grown by doubling, so nothing recompiles in steady state.
 
 Host to device, the two packed NumPy inputs go straight into the jitted call: jit's argument
 path is cheaper on these CPUs than a separate ``jax.device_put``. Device to host, the loop reads
-only the packed result, through one explicit copy (:func:`_fetch`; tests/test_tracker.py proves
+only the packed result (two arrays, :class:`StepLayout`), through one explicit copy
+(:func:`_fetch`; tests/test_tracker.py proves
 there is no other under ``jax.transfer_guard_device_to_host("disallow")``).
 """
 
@@ -103,7 +105,8 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
     dets: [D, B + 4] float32 packed :class:`Detections` of frame k.
     det_features: frame k's detection features [D, ...] (pytree) or None.
   Returns:
-    (slots after predicting into frame k, [T, layout.width] float32 packed :class:`StepOutput`).
+    (slots after predicting into frame k, the packed :class:`StepOutput`: (pairs, per_slot)
+    float32 arrays as :class:`StepLayout` names them).
   """
   trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
   layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
@@ -112,8 +115,10 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
   take = det_index >= 0
   idx = jnp.maximum(det_index, 0)
   matched = take & ~birth
-  obs_box = jnp.where(take[:, None], slots.last.boxes[idx], slots.pred)
-  obs_score = jnp.where(take, slots.last.scores[idx], 0.0)
+  last = slots.last[idx]  # [T, B + 4] each slot's row of frame k-1's packed detections
+  b = geometry.box_dim
+  obs_box = jnp.where(take[:, None], last[:, :b], slots.pred)
+  obs_score = jnp.where(take, last[:, b], 0.0)
   step_fn = jax.vmap(update_or_init(model), in_axes=(None, 0, 0, 0, 0, 0, None))
   motion = step_fn(params["motion"], slots.motion, obs_box, obs_score, matched, birth, ctx)
   ext = slots.extras
@@ -128,7 +133,7 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
   occlusion = jnp.zeros(d.scores.shape, jnp.float32)
   if extras is not None and geometry.occlusion is not None:
     occlusion = geometry.occlusion(d.boxes, d.present)
-  new = slots.replace(motion=motion, pred=pred, spread=spread, extras=ext, last=d,
+  new = slots.replace(motion=motion, pred=pred, spread=spread, extras=ext, last=dets,
                       last_features=det_features, last_occlusion=occlusion)
 
   overlap = geometry.overlap(pred, d.boxes)
@@ -148,12 +153,13 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
   return new, layout.pack(pred, overlap, gate, cost_matrix, report)
 
 
-def _fetch(x: jax.Array) -> np.ndarray:
-  """The frame's one explicit device-to-host copy. ``np.asarray`` inside a scoped "allow"
-  costs a few microseconds where ``jax.device_get`` costs ~15 on these CPUs (a frame's budget
-  is a few hundred); every other transfer stays under the caller's transfer guard."""
+def _fetch(out) -> tuple[np.ndarray, ...]:
+  """The frame's one explicit device-to-host copy (of the step's outputs). ``np.asarray``
+  inside a scoped "allow" costs a few microseconds per array where ``jax.device_get`` costs
+  ~15 on these CPUs (a frame's budget is a few hundred); every other transfer stays under the
+  caller's transfer guard."""
   with jax.transfer_guard_device_to_host("allow"):
-    return np.asarray(x)
+    return tuple(np.asarray(x) for x in out)
 
 
 class Tracker:
@@ -199,6 +205,7 @@ class Tracker:
       report = jax.eval_shape(model.report, model.params, mstate, None).shape[0]
     self._layout_flags = (cfg.gate_spread_scale > 0, cost is not None, report)
     self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
+    self._pad_row = Detections.pad_row(self._dummy)
     self._traces = [0]
     # Built once; jax.jit caches one executable per (T, D).
     self._step = jax.jit(functools.partial(
@@ -261,17 +268,22 @@ class Tracker:
   def _detections(self, boxes, scores, classes, det_capacity):
     """Host: threshold, convert to the internal layout, order matchable first, pad."""
     scores = np.asarray(scores, np.float32).reshape(-1)
-    boxes = np.asarray(boxes, np.float32).reshape(len(scores), self.geometry.box_dim)
+    n = len(scores)
+    boxes = np.asarray(boxes, np.float32).reshape(n, self.geometry.box_dim)
+    if classes is not None:
+      classes = np.asarray(classes).reshape(-1)
     keep = scores >= self.cfg.det_score_threshold
-    order = np.flatnonzero(keep)
-    m = len(order)
-    if self.needs_occluders:
-      order = np.concatenate([order, np.flatnonzero(~keep)])
-    n = len(order)
+    m = n
+    if not keep.all():  # matchable rows first, then (appearance) the occluder-only ones
+      order = np.flatnonzero(keep)
+      m = len(order)
+      if self.needs_occluders:
+        order = np.concatenate([order, np.flatnonzero(~keep)])
+      boxes, scores, n = boxes[order], scores[order], len(order)
+      classes = None if classes is None else classes[order]
     d = max(det_capacity, det_bucket(n, self.cfg.min_det_bucket))
-    packed, dets = Detections.pack_host(
-        self.geometry.to_internal(boxes[order]), scores[order],
-        None if classes is None else np.asarray(classes).reshape(-1)[order], m, d, self._dummy)
+    packed, dets = Detections.pack_host(self.geometry.to_internal(boxes), scores, classes, m, d,
+                                        self._pad_row)
     return packed, dets, m
 
   def step(self, state: TrackerState, boxes, scores, classes=None,
@@ -321,41 +333,37 @@ class Tracker:
       cap = new_cap
     born_slots = free[:len(unmatched)]
     assoc = Association.build(cap, matches, born_slots, unmatched)
-    matched = np.zeros(cap, bool)
-    matched[matches[:, 0]] = True
-    born = assoc.birth
-    born_ids = np.zeros(cap, np.int64)
-    born_ids[born_slots] = np.arange(state.next_id, state.next_id + len(unmatched))
-    born_cls = np.zeros(cap, np.int32)
-    born_cls[born_slots] = dets.classes[unmatched]
-    table, emit = lifecycle.advance(table, matched, born, born_ids, born_cls, n_init=cfg.n_init,
+    next_id = state.next_id + len(unmatched)
+    table, emit = lifecycle.advance(table, matches[:, 0], born_slots,
+                                    np.arange(state.next_id, next_id),
+                                    dets.classes[unmatched].astype(np.int32), n_init=cfg.n_init,
                                     max_age=cfg.max_age,
                                     output_max_misses=cfg.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss)
-    tracks = self._report(out, emit, matched, assoc.det_index, dets, table)
+    tracks = self._report(out, emit, assoc, dets, table)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
-                             next_id=state.next_id + len(unmatched), frame=state.frame + 1)
+                             next_id=next_id, frame=state.frame + 1)
     return new_state, tracks
 
-  def _report(self, out, emit, matched, det_index, dets, table) -> Tracks:
+  def _report(self, out, emit, assoc, dets, table) -> Tracks:
     """This frame's tracks: the posterior (or detection) box of matched and new slots, the
     prediction for coasting ones (``output_max_misses``)."""
     slots = np.flatnonzero(emit)
-    di = det_index[slots]
-    j = np.maximum(di, 0)
-    box = dets.boxes[j]  # matched and new slots: the detection (a fresh copy)
-    score = dets.scores[j].astype(np.float64)
+    di = assoc.packed[0].take(slots)
     coast = di < 0
+    j = di.clip(0)
+    box = dets.boxes.take(j, axis=0)  # matched and new slots: the detection (a fresh copy)
+    score = dets.scores.take(j).astype(np.float64)
     if coast.any():  # confirmed tracks reported while missed (output_max_misses)
       box[coast] = out.pred[slots[coast]]
       score[coast] = 0.0
     if out.report is not None:
-      m = matched[slots]
-      if m.any():  # matched slots report their posterior / fused box; the others are births
+      m = ~coast & (assoc.packed[1].take(slots) == 0)  # births report their detection
+      if m.any():
         box[m] = self._matched_box(out, slots[m], box[m])
-    return Tracks(ids=table.track_id[slots], boxes=self.geometry.to_user(box), scores=score,
-                  classes=table.cls[slots].astype(np.int64))
+    return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
+                  classes=table.cls.take(slots).astype(np.int64))
 
   def _matched_box(self, out, slots, det_boxes):
     """[M, B] the box matched slots report for their detections ``det_boxes`` [M, B]."""

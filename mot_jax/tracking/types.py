@@ -47,12 +47,13 @@ class Detections(NamedTuple):
 
   @classmethod
   def pack_host(cls, boxes, scores, classes, num_valid: int, capacity: int,
-                dummy_box) -> tuple[np.ndarray, Detections]:
+                pad_row: np.ndarray) -> tuple[np.ndarray, Detections]:
     """Host: the packed [D, B + 4] array of n real rows (the first ``num_valid`` matchable)
-    padded to ``capacity`` with ``dummy_box``, and typed views into it (classes as float)."""
-    n, b = len(scores), len(dummy_box)
+    padded to ``capacity`` with ``pad_row`` (:meth:`pad_row`), and typed views into it
+    (classes as float)."""
+    n, b = len(scores), len(pad_row) - 4
     packed = np.empty((capacity, b + 4), np.float32)
-    packed[n:] = cls.pad_row(dummy_box)
+    packed[n:] = pad_row
     packed[:n, :b] = boxes
     packed[:n, b] = scores
     packed[:n, b + 1] = 0.0 if classes is None else classes
@@ -116,13 +117,19 @@ class Association(NamedTuple):
 
 
 class StepLayout(NamedTuple):
-  """Names the blocks of the step's packed [T, width] float32 output.
+  """Names the blocks of the step's two packed float32 outputs.
 
-  Per slot: the predicted box for this frame, then one [D] row per pairwise matrix: the
-  geometry's overlap with each detection, the gating overlap (when it differs), the matching
-  cost (when a cost term replaces the IoU distance), then the slot's ``report`` row [P] from
-  which the host computes the box a matched slot reports (when it is not the detection itself:
-  the motion model's ``report`` for its posterior, or the spread for a fused box).
+  * ``pairs`` [T, D * (1 + gate + cost)]: one [D] row per slot and pairwise matrix: the
+    geometry's overlap with each detection, the gating overlap (when it differs), the matching
+    cost (when a cost term replaces the IoU distance);
+  * ``per_slot`` [T, B + P]: the predicted box for this frame, then the slot's ``report`` row
+    [P] from which the host computes the box a matched slot reports, when it is not the
+    detection itself (the motion model's ``report`` for its posterior, or the spread for a
+    fused box).
+
+  Two arrays, not one: concatenated with the pairwise block, the per-slot block's producers
+  (the whole motion update and predict) are fused into the concatenation by XLA and cost more
+  than the second copy (measured on the CPU).
   """
   box_dim: int
   num_dets: int  # D
@@ -130,34 +137,29 @@ class StepLayout(NamedTuple):
   cost: bool
   report: int  # P (0: no report block)
 
-  @property
-  def width(self) -> int:
-    return self.box_dim + self.num_dets * (1 + self.gate + self.cost) + self.report
-
-  def pack(self, pred, overlap, gate=None, cost=None, report=None) -> jax.Array:
-    """Device: concatenates the blocks."""
-    blocks = [pred, overlap]
+  def pack(self, pred, overlap, gate=None, cost=None, report=None):
+    """Device: (pairs, per_slot) as above."""
+    pairs = [overlap]
     if self.gate:
-      blocks.append(gate)
+      pairs.append(gate)
     if self.cost:
-      blocks.append(cost)
-    if self.report:
-      blocks.append(report)
-    return jnp.concatenate([b.astype(jnp.float32) for b in blocks], axis=1)
+      pairs.append(cost)
+    per_slot = [pred] if not self.report else [pred, report]
+    cat = lambda blocks: jnp.concatenate([b.astype(jnp.float32) for b in blocks], axis=1)
+    return cat(pairs), cat(per_slot)
 
-  def unpack(self, out: np.ndarray) -> StepOutput:
-    """Host: views into the fetched array (no copies)."""
+  def unpack(self, out) -> StepOutput:
+    """Host: views into the fetched (pairs, per_slot) arrays (no copies)."""
+    pairs, per_slot = out
     b, d = self.box_dim, self.num_dets
-    pos = b + d
-    overlap = out[:, b:pos]
-    gate = cost = report = None
+    overlap, pos = pairs[:, :d], d
+    gate = cost = None
     if self.gate:
-      gate, pos = out[:, pos:pos + d], pos + d
+      gate, pos = pairs[:, pos:pos + d], pos + d
     if self.cost:
-      cost, pos = out[:, pos:pos + d], pos + d
-    if self.report:
-      report = out[:, pos:pos + self.report]
-    return StepOutput(pred=out[:, :b], overlap=overlap, gate=gate, cost=cost, report=report)
+      cost = pairs[:, pos:pos + d]
+    report = per_slot[:, b:] if self.report else None
+    return StepOutput(pred=per_slot[:, :b], overlap=overlap, gate=gate, cost=cost, report=report)
 
 
 class StepOutput(NamedTuple):
