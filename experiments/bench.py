@@ -247,7 +247,8 @@ def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_app
 
 
 def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
-  """Frames per second of the 3D trackers on KITTI val, Car only and all three classes."""
+  """Frames per second of the 3D trackers on KITTI val, Car only and all three classes (one
+  tracker per class with its ``per_class`` settings, as ``mot-jax track3d`` runs them)."""
   from mot_jax import kitti_runner as kr
   kroot = root / "KITTI"
   seqs = [kr.load_sequence(kroot, s) for s in kr.parse_seqs(kroot, "val")]
@@ -257,23 +258,26 @@ def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
   print("|---|---|---:|---:|")
   for config in configs:
     try:
-      tracker = build_tracker(load_config(config))
+      trackers = kr.build_class_trackers(load_config(config))  # what track3d runs: per class
     except (ImportError, OSError, ValueError) as e:
       print(f"| {config} | - | - | not available: {e} |")
       continue
     for classes in (("Car",), kr.CLASSES_3D):
-      frames = [list(kr.pointrcnn_frames(kroot, s, classes)) for s in seqs]
-      for s in seqs:
-        tracker.warmup(image_size=s.image_size)
-      for f, s in zip(frames, seqs):
-        tracker.run(f, image_size=s.image_size)
+      # Each class through its own tracker, as track3d does; a frame counts once.
+      work = [(trackers[c], [list(kr.pointrcnn_frames(kroot, s, (c,))) for s in seqs])
+              for c in classes]
+      for tracker, frames in work:
+        for f, s in zip(frames, seqs):
+          tracker.warmup(image_size=s.image_size)
+          tracker.run(f, image_size=s.image_size)
       ts = []
       for _ in range(repeats):
         t0 = time.perf_counter()
-        for f, s in zip(frames, seqs):
-          tracker.run(f, image_size=s.image_size)
+        for tracker, frames in work:
+          for f, s in zip(frames, seqs):
+            tracker.run(f, image_size=s.image_size)
         ts.append(time.perf_counter() - t0)
-      n = sum(len(f) for f in frames)
+      n = sum(s.num_frames for s in seqs)
       print(f"| {config} | {'+'.join(classes)} | {n} | {n / np.median(ts):.0f} |")
   print()
 

@@ -456,3 +456,15 @@ def test_association_fast_path_equals_the_full_rules():
     full = association.associate(iou, appearance_cost=1.0 - iou, appearance_max_cost=0.7, **kw)
     assert sorted(map(tuple, fast[0].tolist())) == sorted(map(tuple, full[0].tolist())), trial
     assert sorted(fast[1].tolist()) == sorted(full[1].tolist()), trial
+
+
+def test_gate_above_one_only_for_geometries_whose_distance_reaches_it():
+  from mot_jax.tracking.geometry import box3d
+  from mot_jax.motion.kalman3d import make_kalman3d_motion_model
+  with pytest.raises(ValueError, match="iou_gate"):
+    Tracker(kalman.make_kalman_motion_model(), TrackerConfig(iou_gate=1.5))
+  with pytest.raises(ValueError, match="iou_gate"):
+    Tracker(make_kalman3d_motion_model(), TrackerConfig(iou_gate=1.5, class_aware=True),
+            geometry=box3d("iou3d"))
+  Tracker(make_kalman3d_motion_model(), TrackerConfig(iou_gate=1.5, class_aware=True),
+          geometry=box3d("giou3d"))  # 1 - GIoU reaches 2

@@ -47,6 +47,7 @@ class Geometry:
   overlap: Callable
   occlusion: Callable | None = None
   class_aware: bool = False
+  max_distance: float = 1.0  # the largest association distance 1 - overlap (GIoU: 2)
 
   @property
   def box_dim(self) -> int:
@@ -102,4 +103,5 @@ def box3d(overlap: str = "iou3d", class_aware: bool = True) -> Geometry:
                   dummy_box=(0.0, 0.0, -1000.0, 1.5, 1.6, 3.9, 0.0),
                   to_internal=lambda b: np.asarray(b, np.float32),
                   to_user=lambda b: np.asarray(b, np.float64),
-                  overlap=fn, occlusion=None, class_aware=class_aware)
+                  overlap=fn, occlusion=None, class_aware=class_aware,
+                  max_distance=OVERLAP3D_MAX_DISTANCE[overlap])

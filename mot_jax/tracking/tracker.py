@@ -187,6 +187,10 @@ class Tracker:
     self.geometry = geometry or box2d(cfg.class_aware)
     if self.geometry.class_aware != cfg.class_aware:
       self.geometry = dataclasses.replace(self.geometry, class_aware=cfg.class_aware)
+    if cfg.iou_gate > self.geometry.max_distance:
+      raise ValueError(f"tracker.iou_gate ({cfg.iou_gate}) must be at most "
+                       f"{self.geometry.max_distance} for the {self.geometry.name} geometry's "
+                       f"overlap (1 - overlap never exceeds it; only GIoU reaches 2)")
     if cfg.gate_spread_scale > 0 and self.geometry.name != "box2d":
       raise ValueError("tracker.gate_spread_scale > 0 is defined for 2D boxes only")
     self.cost = cost
