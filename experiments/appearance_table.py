@@ -9,6 +9,15 @@ average). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The Siamese we
 PETS09-S2L1, TUD-Campus or these synthetic seeds (README, "Appearance"). When
 ``runs/deepsort/<seq>.txt`` exist (``experiments/deepsort_baseline.py``), Deep SORT's rows are
 added. Expected: a few minutes on 2 cores.
+
+MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet MobileNetV2
+features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
+is reported: ``--select`` runs :data:`GRID` (``appearance.iou_weight`` x
+``appearance.max_cosine_distance``) with ``kalman_mobilenet`` on PETS09-S2L1, TUD-Campus and
+the selection scenes (synthetic seeds :data:`SELECT_SEEDS`, never reported) and writes
+``OUT/select.json``: the named configs' defaults are the grid's best on the selection scenes
+(IDF1), and the table adds 2-fold rows by sequence (the setting that won on PETS09-S2L1
+reported on TUD-Campus and the other way round).
 """
 
 from __future__ import annotations
@@ -35,12 +44,49 @@ VARIANTS = [
      ["appearance.update_mode=replace"]),
     ("lstm_appearance, gamma = 0.5 (running average)", "lstm_appearance",
      ["appearance.update_mode=fixed", "appearance.fixed_gamma=0.5"]),
+    ("kalman_mobilenet", "kalman_mobilenet", []),
+    ("lstm_mobilenet", "lstm_mobilenet", []),
 ]
+# The --select grids. kalman_mobilenet: (lambda of the mixed cost, Deep SORT's threshold,
+# gallery size: 1 = one eq. 6 template, 8 = the last 8 features, nearest counts);
+# kalman_appearance (Siamese): lambda of its mixed cost.
+# max_cosine_distance 2 = no veto (cosine distances of unit vectors are <= 2).
+GRID = ([(lam, mcd, 1) for lam in (0.0, 0.5, 0.8, 1.0) for mcd in (0.2, 0.3, 0.5)]
+        + [(lam, mcd, 1) for lam in (0.5, 0.8) for mcd in (0.7, 2.0)]
+        + [(lam, 0.5, 8) for lam in (0.5, 0.8)] + [(0.5, 0.3, 8), (0.5, 0.5, 32)])
+GRID_SIAMESE = (0.3, 0.5, 0.8)
+SELECT_SEEDS = (21, 22)
 # Synthetic scenes with long occlusions: 30 walkers at 15 fps, crossing and stopping (seeds 11,
 # 12: the Siamese training uses seeds 1000..1023 and monitors 2000..2002,
 # experiments/configs/siamese.py).
 SYNTH = synthetic.SceneConfig(seed=11, num_frames=300, num_objects=30, width=960, height=540,
                               frame_rate=15)
+SETTING_KEYS = ("iou_weight", "max_cosine_distance", "gallery_size")
+
+
+def grid_overrides(lam: float, mcd: float | None = None, k: int | None = None) -> list[str]:
+  out = [f"appearance.iou_weight={lam}"]
+  if mcd is not None:
+    out += [f"appearance.max_cosine_distance={mcd}", f"appearance.gallery_size={k}"]
+  return out
+
+
+def grid_entries():
+  """(config, settings dict, folder name) of every grid entry."""
+  for lam, mcd, k in GRID:
+    yield ("kalman_mobilenet", {"iou_weight": lam, "max_cosine_distance": mcd, "gallery_size": k},
+           f"lam{lam}_mcd{mcd}" + (f"_g{k}" if k > 1 else ""))
+  for lam in GRID_SIAMESE:
+    yield "kalman_appearance", {"iou_weight": lam}, f"siamese_lam{lam}"
+
+
+def settings_overrides(settings: dict) -> list[str]:
+  return grid_overrides(settings["iou_weight"], settings.get("max_cosine_distance"),
+                        settings.get("gallery_size"))
+
+
+def settings_label(settings: dict) -> str:
+  return ", ".join(f"{k} {settings[k]}" for k in SETTING_KEYS if k in settings)
 
 
 def main():
@@ -49,9 +95,56 @@ def main():
   ap.add_argument("--out", default="runs/appearance")
   ap.add_argument("--deepsort", default="runs/deepsort", help="Deep SORT result folder")
   ap.add_argument("--synthetic-seeds", type=int, nargs="*", default=[11, 12])
+  ap.add_argument("--select", action="store_true", help="run the MobileNetV2 selection grid "
+                  "(writes OUT/select.json) instead of the table")
+  ap.add_argument("--variants", nargs="*", default=None, metavar="CONFIG",
+                  help="only the table rows of these configs (default: all)")
+  ap.add_argument("--workers", type=int, default=1, help="--select: tracking processes")
+  ap.add_argument("--rerun", action="store_true", help="--select: track grid entries again "
+                  "even where OUT/select/<entry> holds every result file")
   ap.add_argument("--debug", action="store_true")
   args = ap.parse_args()
-  return errors.run_reported(Path(__file__).name, lambda: run(args), debug=args.debug)
+  return errors.run_reported(Path(__file__).name,
+                             lambda: (select if args.select else run)(args), debug=args.debug)
+
+
+def select(args) -> None:
+  """The grids on PETS09-S2L1, TUD-Campus and the selection scenes; the best entry of each
+  config on each of them (by IDF1, ties: fewer IDsw, then the earlier entry)."""
+  import dataclasses
+  root = resolve_data_root(args.data_root)
+  out = Path(args.out)
+  real = [root / "MOT15" / "train" / "PETS09-S2L1", root / "MOT15" / "train" / "TUD-Campus"]
+  sel = [synthetic.generate_sequence(out / "data", dataclasses.replace(SYNTH, seed=s),
+                                     name=f"synthetic-select-{s}") for s in SELECT_SEEDS]
+  groups = {"PETS09-S2L1": real[:1], "TUD-Campus": real[1:], "synthetic-select": sel}
+  results = []
+  lines = ["| config | settings | " + " | ".join(f"{g} IDF1 / IDsw" for g in groups) + " |",
+           "|---|---|" + "---:|" * len(groups)]
+  for config, settings, name in grid_entries():
+    folder = out / "select" / name
+    if not all((folder / f"{q.name}.txt").is_file() for q in real + sel) or args.rerun:
+      runner.track_many(real + sel, folder, config, settings_overrides(settings),
+                        progress=False, workers=args.workers)
+    row = {"config": config, **settings}
+    for g, seqs in groups.items():
+      _, comb = metrics.evaluate_folders(seqs, folder, allow_missing=False)
+      row[g] = {"IDF1": comb["IDF1"], "IDsw": comb["IDsw"], "MOTA": comb["MOTA"]}
+    results.append(row)
+    lines.append(f"| {config} | {settings_label(settings)} | " + " | ".join(
+        f"{row[g]['IDF1']:.1f} / {row[g]['IDsw']}" for g in groups) + " |")
+    print(lines[-1], flush=True)
+  chosen = {}
+  for config in dict.fromkeys(r["config"] for r in results):
+    rows = [r for r in results if r["config"] == config]
+    chosen[config] = {
+        g: {k: b[k] for k in SETTING_KEYS if k in b}
+        for g in groups
+        for b in [max(rows, key=lambda r: (round(r[g]["IDF1"], 6), -r[g]["IDsw"]))]}
+  table = "\n".join(lines + ["", "best by IDF1: " + json.dumps(chosen)])
+  print(table)
+  write_atomic(out / "select.md", table + "\n")
+  write_atomic(out / "select.json", json.dumps({"grid": results, "best": chosen}, indent=1))
 
 
 def run(args) -> None:
@@ -69,13 +162,42 @@ def run(args) -> None:
            "|---|---|" + "---:|" * (len(keys) + 1)]
   summary = {}
   folders = {}
-  for label, config, overrides in VARIANTS:
+  variants = [v for v in VARIANTS if not args.variants or v[1] in args.variants]
+  for label, config, overrides in variants:
     folder = out / re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")
-    stats = runner.track_many(real + synth, folder, config, overrides, progress=False)
+    stats = runner.track_many(real + synth, folder, config, overrides, progress=False,
+                              pin=True)
     folders[label] = (folder, {s.name: s for s in stats})
+  # 2-fold by sequence: each real sequence tracked with the setting chosen on the other one.
+  sel_file = out / "select.json"
+  two_fold = {}
+  if sel_file.is_file():
+    best = json.loads(sel_file.read_text())["best"]
+    for config, per_group in best.items():
+      for target, source in (("PETS09-S2L1", "TUD-Campus"), ("TUD-Campus", "PETS09-S2L1")):
+        b = per_group[source]
+        label = f"{config}, chosen on {source} ({settings_label(b)})"
+        folder = out / f"two_fold_{config}_{target.lower()}"
+        seq = [q for q in real if q.name == target]
+        stats = runner.track_many(seq, folder, config, settings_overrides(b), progress=False,
+                                  pin=True)
+        two_fold.setdefault(target, []).append((label, (folder, {s.name: s for s in stats})))
+      # The setting chosen on the selection scenes, on everything reported (unless the named
+      # config already carries it: its own row is that).
+      b = per_group["synthetic-select"]
+      from mot_jax.config import load_config
+      named = load_config(config).appearance
+      if all(getattr(named, k) == v for k, v in b.items()):
+        continue
+      label = f"{config}, chosen on synthetic-select ({settings_label(b)})"
+      folder = out / f"chosen_{config}"
+      stats = runner.track_many(real + synth, folder, config, settings_overrides(b),
+                                progress=False, pin=True)
+      folders[label] = (folder, {s.name: s for s in stats})
   ds = Path(args.deepsort)
   for group, seqs in groups.items():
-    for label, (folder, stats) in folders.items():
+    rows = list(folders.items()) + two_fold.get(group, [])
+    for label, (folder, stats) in rows:
       _, comb = metrics.evaluate_folders(seqs, folder, allow_missing=False)
       frames = sum(stats[s.name].frames for s in seqs if s.name in stats)
       secs = sum(stats[s.name].seconds for s in seqs if s.name in stats)
