@@ -45,6 +45,25 @@ pooled over the 13 sequences: HOTA 43.2 (LSTM) vs 44.5 (Kalman), d -1.3 [-2.2, +
 51.6 vs 53.0, d -1.5 [-2.9, +0.1]; IDsw 783 vs 699, d +84 [+32, +141]. 300 steps is a tenth
 of the default schedule: on 2 of the 5 MOT17 folds (MOT17-02, -04) that model predicts the
 next frame of the held-out gt tracklets worse than Kalman (avg IoU 92.0 / 92.7 vs 95.7 / 96.6).
+
+Levers measured with this protocol (issue 10; ``--steps 300``, the same 13 folds; pooled d =
+LSTM - Kalman with its 95 % interval; Kalman 44.5 HOTA / 53.0 IDF1 / 699 IDsw):
+
+* baseline: d HOTA -1.3 [-2.2, +0.2], d IDF1 -1.5 [-2.9, +0.1], d IDsw +84.
+* ``--train-set data.max_gap=30``: -2.0 [-3.0, -0.2], -1.8 [-3.3, -0.3], +88.
+* ``--lstm-model-set coast_mode=velocity --lstm-model-set coast_after=1`` (baseline models):
+  -1.5 [-2.4, +0.1], -1.7 [-3.3, -0.0], +76; on the max_gap=30 models -2.0, -1.7, +74.
+* ``--lstm-set tracker.matching=deepsort``: -1.4 [-2.3, +0.0], -1.6 [-3.0, -0.0], +109.
+* ``--train-set model.delta_norm=box``: -1.1 [-1.8, -0.4], -2.0 [-3.6, -0.4], +99; with the
+  velocity fallback (coast_after=1): -0.4 [-1.8, +0.3], -1.0 [-3.4, +0.0], +53 (MOT17 alone:
+  +0.1 HOTA, -0.1 IDF1, +2 IDsw); coast_after=3: -0.6, -1.3, +89; coast_after=5: -0.7,
+  -1.5, +96. No variant reaches Kalman on both pooled HOTA and IDF1.
+
+Training already coasts through gaps as tracking does (``lstm.rollout`` scans the tracker's
+``update``: a missed frame feeds the model its own prediction with the missed flag, and the
+loss at every step, inside a gap too, is against the true box), so the gaps are not a
+train / track mismatch beyond their length (training: uniform 1..8 inside 20-step windows;
+detector misses here: 41 % one frame, 19 % longer than 8, 95th percentile 35).
 """
 
 from __future__ import annotations
