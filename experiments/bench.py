@@ -11,9 +11,12 @@ is warmed up before the clock starts), as a ratio to SORT measured in the same r
   detections;
 * each named config (default: kalman and lstm) and each matching rule (deepsort, max_matches);
 
-then the LSTM tracker's speed as a ratio to the Kalman tracker's, and the per-frame latency of
-the fused jitted step against the number of live tracks. Every tracker runs inside
-:func:`mot_jax.cpu_affinity.single_core` (``--no-pin`` leaves the affinity alone).
+then the LSTM tracker's speed as a ratio to the Kalman tracker's, the per-frame latency of the
+fused jitted step against the number of live tracks, and where a Kalman frame's time goes (the
+jitted step, the host around it, the host alone on replayed step outputs). Every tracker runs
+inside :func:`mot_jax.cpu_affinity.single_core` (``--no-pin`` leaves the affinity alone), with
+JAX's CPU computations dispatched inline as ``mot-jax`` runs them
+(:func:`mot_jax.cpu_affinity.inline_cpu_dispatch`; ``--async-dispatch`` keeps JAX's default).
 Expected: a few minutes on 2 cores.
 """
 
@@ -31,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import external  # noqa: E402  (experiments/external.py)
 from mot_jax import errors, runner  # noqa: E402
 from mot_jax.config import build_tracker, load_config  # noqa: E402
-from mot_jax.cpu_affinity import single_core  # noqa: E402
+from mot_jax.cpu_affinity import inline_cpu_dispatch, single_core  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
 
@@ -53,6 +56,8 @@ def main():
   ap.add_argument("--latency-tracks", nargs="*", type=int, default=[1, 16, 64, 256, 1024])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--no-pin", action="store_true", help="leave the process on all cores")
+  ap.add_argument("--async-dispatch", action="store_true",
+                  help="keep JAX's default asynchronous CPU dispatch (mot-jax runs inline)")
   ap.add_argument("--sections", nargs="+", default=["mot17", "appearance", "kitti3d", "penalty"],
                   help="mot17 (2D trackers vs SORT), appearance (PETS09 + a 30-person synthetic "
                        "scene), kitti3d (3D tracker on KITTI val Car), penalty (eq. 9 timing)")
@@ -62,6 +67,8 @@ def main():
 
 
 def run(args) -> None:
+  if not args.async_dispatch:
+    inline_cpu_dispatch()  # as mot-jax does (mot_jax.cpu_affinity)
   root = resolve_data_root(args.data_root)
   with single_core(enable=not args.no_pin):
     if "appearance" in args.sections:
@@ -108,7 +115,8 @@ def run(args) -> None:
         times[key].append(seconds)
   base = f"trackers {args.external[0]}" if args.external else None
   print(f"MOT17 train, 5 FRCNN sequences, {total} frames; median of {args.repeats} interleaved "
-        f"runs; {'pinned to one core' if not args.no_pin else 'not pinned'}\n")
+        f"runs; {'pinned to one core' if not args.no_pin else 'not pinned'}; JAX CPU dispatch "
+        f"{'asynchronous' if args.async_dispatch else 'inline'}\n")
   print("| tracker | frames/s (median) | min..max | ratio to " + (base or "-") + " |")
   print("|---|---:|---:|---:|")
   for key, ts in times.items():

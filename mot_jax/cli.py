@@ -179,6 +179,8 @@ def _config(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
   args = _parser().parse_args(argv)
+  from mot_jax.cpu_affinity import inline_cpu_dispatch
+  inline_cpu_dispatch()  # this process owns its JAX runtime (cpu_affinity docstring)
   return run_reported(f"mot-jax {args.command}", lambda: args.run(args), debug=args.debug)
 
 

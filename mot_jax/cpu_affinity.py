@@ -1,4 +1,5 @@
-"""Scoped single-core pinning of the whole process for latency-bound tracking on the CPU.
+"""Scoped single-core pinning of the whole process for latency-bound tracking on the CPU, and
+inline CPU dispatch for processes that own their JAX runtime.
 
 The tracker is one sequential loop of small kernels. Left to roam, XLA's CPU runtime hands each
 small kernel between threads on different cores, which costs more than it saves on 2-core
@@ -7,6 +8,13 @@ including the runtime's pool threads that already exist, to one core for the dur
 block, and gives each thread its own previous affinity back afterwards, so a library user's
 process is left as it was. It does nothing where affinity is unsupported or JAX's backend is
 not the CPU (a GPU run has nothing to gain).
+
+:func:`inline_cpu_dispatch` is the other half: by default JAX hands every CPU computation to a
+runtime thread and the caller waits for it; on one core the two threads then take turns for
+each of the loop's small calls. Inline dispatch runs the computation in the calling thread.
+It is a setting of JAX's CPU client, so it is process-wide and must be chosen before JAX
+starts: ``mot-jax`` (and its worker processes) and the benchmarks call it; a library user may
+(README, "Online Python API").
 """
 
 from __future__ import annotations
@@ -59,3 +67,16 @@ def single_core(index: int = 0, enable: bool = True):
         os.sched_setaffinity(tid, mask)
       except OSError:
         pass
+
+
+def inline_cpu_dispatch() -> bool:
+  """Runs JAX's CPU computations inline in the calling thread (``jax_cpu_enable_async_dispatch
+  = False``) for the rest of the process. Call it before the first JAX computation: the setting
+  is read when JAX's CPU client starts. Returns False (and changes nothing) when JAX has
+  already started, where the setting could no longer take effect."""
+  import jax
+  from jax._src import xla_bridge  # no public way to ask whether the backends started
+  if xla_bridge.backends_are_initialized():
+    return False
+  jax.config.update("jax_cpu_enable_async_dispatch", False)
+  return True

@@ -300,6 +300,8 @@ _WORKER = {}
 
 
 def _worker_init(config_name, overrides, counter, pin, progress_queue):
+  from mot_jax.cpu_affinity import inline_cpu_dispatch
+  inline_cpu_dispatch()  # as in the parent (mot-jax): a spawned worker starts its own JAX
   with counter.get_lock():
     _WORKER["core"] = counter.value if pin else None
     counter.value += 1
