@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -79,10 +82,21 @@ def test_step_returns_the_frames_own_tracks():
 
 
 def test_import_mot_jax_imports_no_experiment_code():
-  import subprocess
-  import sys
   code = ("import sys, mot_jax; mot_jax.make_tracker('kalman'); "
           "bad = [m for m in sys.modules if m.split('.')[0] in ('experiments', 'external', "
           "'trackers', 'supervision')]; print(bad); sys.exit(1 if bad else 0)")
   r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
   assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_inline_cpu_dispatch_only_before_jax_starts():
+  import jax.numpy as jnp
+  from mot_jax.cpu_affinity import inline_cpu_dispatch
+  jnp.zeros(1).block_until_ready()  # this process's backend has started
+  assert inline_cpu_dispatch() is False
+  code = ("from mot_jax.cpu_affinity import inline_cpu_dispatch; import jax; "
+          "assert inline_cpu_dispatch(); "
+          "assert jax.config.values['jax_cpu_enable_async_dispatch'] is False; "
+          "import jax.numpy as jnp; assert float(jnp.ones(2).sum()) == 2.0")
+  r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+  assert r.returncode == 0, r.stderr
