@@ -57,7 +57,12 @@ LSTM - Kalman with its 95 % interval; Kalman 44.5 HOTA / 53.0 IDF1 / 699 IDsw):
 * ``--train-set model.delta_norm=box``: -1.1 [-1.8, -0.4], -2.0 [-3.6, -0.4], +99; with the
   velocity fallback (coast_after=1): -0.4 [-1.8, +0.3], -1.0 [-3.4, +0.0], +53 (MOT17 alone:
   +0.1 HOTA, -0.1 IDF1, +2 IDsw); coast_after=3: -0.6, -1.3, +89; coast_after=5: -0.7,
-  -1.5, +96. No variant reaches Kalman on both pooled HOTA and IDF1.
+  -1.5, +96.
+* ``--train-set model.delta_norm=box --train-set data.jitter_floor=0.05 --train-set
+  data.p_clean=0.0``: -1.5 [-2.4, -1.1], -1.8 [-3.0, -0.7], +80 (PETS09-S2L1 -9.2 IDF1 and
+  TUD-Campus -5.6 instead of -11.8 / -9.6 without the floor; MOT17 worse).
+
+No variant reaches Kalman on both pooled HOTA and IDF1.
 
 Training already coasts through gaps as tracking does (``lstm.rollout`` scans the tracker's
 ``update``: a missed frame feeds the model its own prediction with the missed flag, and the
