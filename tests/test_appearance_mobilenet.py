@@ -11,6 +11,7 @@ import pytest
 from mot_jax import boxes as bx
 from mot_jax.appearance import crops, parts
 from mot_jax.tracking.parts import Observation
+from occlusion_scene import scene as _scene
 
 
 def _unit(x):
@@ -140,42 +141,6 @@ def test_siamese_cost_mixed_with_iou():
 
 
 # ------------------------------------------------------------------ in the tracker loop
-
-
-def _paint(img, box, kind):
-  """A textured figure in the middle rows of a 30 x 60 box: red stripes ("a") or blue-yellow
-  checks ("b") (as tests/test_appearance_tracker.py)."""
-  x0, y0 = int(box[0]), int(box[1])
-  patch = img[y0 + 15:y0 + 45, x0 + 3:x0 + 27]
-  if kind == "a":
-    patch[:] = (30, 30, 220)
-    patch[::6] = (250, 250, 250)
-  else:
-    patch[:] = (220, 60, 20)
-    patch[(np.add.outer(np.arange(30) // 5, np.arange(24) // 5) % 2) == 1] = (20, 200, 240)
-
-
-def _scene(gap=range(11, 31), n_frames=40):
-  """Person a walks right, is hidden for 20 frames and comes back 21 px below where its motion
-  predicts; a newcomer b appears 15 px above the prediction, closer to it (IoU 0.6 vs 0.48):
-  motion alone hands a's identity to b."""
-  rng = np.random.default_rng(0)
-  frames = []
-  for k in range(1, n_frames + 1):
-    img = np.full((240, 320, 3), 120, np.uint8)
-    img += rng.integers(0, 8, img.shape, dtype=np.uint8)
-    x = 60 + 2 * k
-    if k < gap.start:
-      dets = [("a", [x, 100, 30, 60])]
-    elif k in gap:
-      dets = []
-    else:
-      dets = [("a", [x, 121, 30, 60]), ("b", [x, 85, 30, 60])]
-    for kind, box in dets:
-      _paint(img, box, kind)
-    boxes = np.array([b for _, b in dets], np.float64).reshape(-1, 4)
-    frames.append((boxes, np.full(len(dets), 0.9), None, img.copy()))
-  return frames
 
 
 def _ids(tracker, frames):

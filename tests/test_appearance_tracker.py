@@ -13,6 +13,7 @@ from mot_jax.appearance import parts, siamese
 from mot_jax.config import build_tracker, load_config
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 from mot_jax.motion.kalman import make_kalman_motion_model
+from occlusion_scene import scene as _scene
 
 
 def test_fast_pairwise_similarity_equals_xcorr():
@@ -22,43 +23,6 @@ def test_fast_pairwise_similarity_equals_xcorr():
   b = jax.random.normal(k2, (7,) + cfg.template_shape).at[3].set(0.0)
   np.testing.assert_allclose(np.asarray(parts.pairwise_similarity(cfg, a, b)),
                              np.asarray(siamese.pairwise_similarity(cfg, a, b)), atol=1e-6)
-
-
-def _paint(img, box, kind):
-  """A textured figure in the middle rows 15..45 of a 30 x 60 box (the box is wider than the
-  person, as detector boxes are): red stripes ("a") or blue-yellow checks ("b")."""
-  x0, y0 = int(box[0]), int(box[1])
-  patch = img[y0 + 15:y0 + 45, x0 + 3:x0 + 27]
-  if kind == "a":
-    patch[:] = (30, 30, 220)
-    patch[::6] = (250, 250, 250)
-  else:
-    patch[:] = (220, 60, 20)
-    patch[(np.add.outer(np.arange(30) // 5, np.arange(24) // 5) % 2) == 1] = (20, 200, 240)
-
-
-def _scene(reappear: bool = True, gap=range(11, 31), n_frames=40):
-  """Person a (red) walks right for 10 frames, is hidden for 20, and comes back where its
-  motion predicts, 21 px lower; at the same time a new person b (blue) appears 15 px above the
-  prediction, closer to it. Both detections pass the IoU gate of a's prediction (IoU 0.48 and
-  0.6), so motion alone hands a's identity to b; a's template says otherwise."""
-  rng = np.random.default_rng(0)
-  frames = []
-  for k in range(1, n_frames + 1):
-    img = np.full((240, 320, 3), 120, np.uint8)
-    img += rng.integers(0, 8, img.shape, dtype=np.uint8)
-    x = 60 + 2 * k
-    if k < gap.start or not reappear:
-      dets = [("a", [x, 100, 30, 60])]
-    elif k in gap:
-      dets = []
-    else:
-      dets = [("a", [x, 121, 30, 60]), ("b", [x, 85, 30, 60])]
-    for kind, box in dets:
-      _paint(img, box, kind)
-    boxes = np.array([b for _, b in dets], np.float64).reshape(-1, 4)
-    frames.append((boxes, np.full(len(dets), 0.9), None, img.copy()))
-  return frames
 
 
 def _ids(tracker, frames):
