@@ -20,8 +20,10 @@ from mot_jax.tracking.tracker import TrackerConfig
 # Chosen on KITTI train.seqmap (never val), kalman3d sAMOTA Car: n_init 1 (AB3DMOT's min_hits
 # 3 gives 87.73 here, 2 gives 89.87, 1 gives 90.32); the gate stays 3D IoU > 0.01: AB3DMOT's
 # GIoU > -0.2 measured the same (90.31 at n_init 1, 87.69 at 3) and costs more per frame.
-# Capacities: KITTI frames hold a few dozen objects; both grow by doubling when needed.
-TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=32, min_det_bucket=16,
+# Capacities: a KITTI frame holds up to ~20 detections of a class (PointRCNN Car on val: 5.2 on
+# average, 19 at most); both grow by doubling when needed (same results, one more compile). 16
+# slots instead of 32 quarters the pairwise 3D IoU work of every frame (`make bench`).
+TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16,
                                  iou_gate=0.99, n_init=1, max_age=1,
                                  output_max_misses=1, delete_tentative_on_miss=False,
                                  det_score_threshold=0.0, class_aware=True, cascade=False)
