@@ -356,7 +356,7 @@ class Tracker:
     slots = np.flatnonzero(emit)
     di = assoc.packed[0].take(slots)
     coast = di < 0
-    j = di.clip(0)
+    j = np.maximum(di, 0)
     box = dets.boxes.take(j, axis=0)  # matched and new slots: the detection (a fresh copy)
     score = dets.scores.take(j).astype(np.float64)
     if coast.any():  # confirmed tracks reported while missed (output_max_misses)
