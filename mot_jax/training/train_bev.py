@@ -39,7 +39,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import orbax.checkpoint as ocp
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mot_jax import boxes3d
 from mot_jax.data import tracklets as tracklets2d
@@ -198,15 +197,9 @@ def eval_step(config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, params,
 
 @functools.lru_cache(maxsize=16)
 def _compiled_steps(config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, devices: tuple):
-  mesh = Mesh(np.asarray(devices), ("data",))
-  replicated = NamedSharding(mesh, PartitionSpec())
-  data = NamedSharding(mesh, PartitionSpec("data"))
-  train = jax.jit(functools.partial(train_step, config, model_cfg),
-                  in_shardings=(replicated, data), out_shardings=(replicated, replicated),
-                  donate_argnums=0)
-  evaluate = jax.jit(functools.partial(eval_step, config, model_cfg),
-                     in_shardings=(replicated, data), out_shardings=replicated)
-  return mesh, replicated, data, train, evaluate
+  return train_motion.data_parallel_steps(functools.partial(train_step, config, model_cfg),
+                                          functools.partial(eval_step, config, model_cfg),
+                                          devices)
 
 
 class Trainer:
@@ -337,15 +330,7 @@ def train(config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, workdir: st
           if k in row))
     if done % config.checkpoint_every == 0 or done == end:
       mngr.save(done, args=ocp.args.StandardSave(state))
-  mngr.wait_until_finished()
-  mngr.close()
-  seconds = time.perf_counter() - t0
-  rows = train_motion.read_metrics(workdir)
-  if rows:
-    plot_metrics(workdir)
-  summary = {"steps": int(jax.device_get(state.step)), "seconds_this_run": seconds,
-             "last": rows[-1] if rows else {}}
-  return jax.device_get(state.params), summary
+  return train_motion.finish_run(mngr, state, workdir, t0, plot_metrics)
 
 
 def observed_targets(windows: tracklets3d.SceneWindows, data_cfg: tracklets3d.Data3DConfig,

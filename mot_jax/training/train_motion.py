@@ -164,14 +164,24 @@ def _compiled_steps(config: TrainConfig, model_cfg: lstm.LSTMConfig, devices: tu
   Cached so that every Trainer of the same setting (a resumed run, tests) reuses one
   compilation instead of jitting a fresh bound method.
   """
+  return data_parallel_steps(functools.partial(train_step, config, model_cfg),
+                             functools.partial(eval_step, config, model_cfg), devices)
+
+
+def data_parallel_steps(train_fn, eval_fn, devices: tuple):
+  """A 1-D ``data`` mesh over ``devices`` and the jitted steps on it: ``train_fn(state,
+  batch) -> (state, metrics)`` with the state replicated (and donated) and the batch sharded,
+  ``eval_fn(params, batch) -> metrics`` likewise. Shared by the three trainers.
+
+  Returns:
+    (mesh, replicated sharding, data sharding, jitted train, jitted eval).
+  """
   mesh = Mesh(np.asarray(devices), ("data",))
   replicated = NamedSharding(mesh, PartitionSpec())
   data = NamedSharding(mesh, PartitionSpec("data"))
-  train = jax.jit(functools.partial(train_step, config, model_cfg),
-                  in_shardings=(replicated, data), out_shardings=(replicated, replicated),
-                  donate_argnums=0)
-  evaluate = jax.jit(functools.partial(eval_step, config, model_cfg),
-                     in_shardings=(replicated, data), out_shardings=replicated)
+  train = jax.jit(train_fn, in_shardings=(replicated, data),
+                  out_shardings=(replicated, replicated), donate_argnums=0)
+  evaluate = jax.jit(eval_fn, in_shardings=(replicated, data), out_shardings=replicated)
   return mesh, replicated, data, train, evaluate
 
 
@@ -414,12 +424,18 @@ def train(config: TrainConfig, model_cfg: lstm.LSTMConfig, workdir: str | os.Pat
       log.info("step %d: %s", done, " ".join(f"{k}={v:.4g}" for k, v in row.items()))
     if done % config.checkpoint_every == 0 or done == end:
       mngr.save(done, args=ocp.args.StandardSave(state))
+  return finish_run(mngr, state, workdir, t0, plot_metrics)
+
+
+def finish_run(mngr: ocp.CheckpointManager, state, workdir, t0: float, plot) -> tuple[Any, dict]:
+  """The end of a training run, shared by the three trainers: waits for the checkpoints,
+  plots the metrics log (``plot(workdir)``) and returns (params on the host, summary)."""
   mngr.wait_until_finished()
   mngr.close()
   seconds = time.perf_counter() - t0
   rows = read_metrics(workdir)
   if rows:
-    plot_metrics(workdir)
+    plot(workdir)
   summary = {"steps": int(jax.device_get(state.step)), "seconds_this_run": seconds,
              "last": rows[-1] if rows else {}}
   return jax.device_get(state.params), summary

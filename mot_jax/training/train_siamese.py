@@ -502,15 +502,7 @@ def train(config: TrainConfig, workdir: str | os.PathLike, train_set: reid.CropS
       log.info("step %d: %s", done, " ".join(f"{k}={v:.4g}" for k, v in row.items()))
     if done % config.checkpoint_every == 0 or done == end:
       mngr.save(done, args=ocp.args.StandardSave(state))
-  mngr.wait_until_finished()
-  mngr.close()
-  seconds = time.perf_counter() - t0
-  rows = train_motion.read_metrics(workdir)
-  if rows:
-    plot_metrics(workdir)
-  summary = {"steps": int(jax.device_get(state.step)), "seconds_this_run": seconds,
-             "last": rows[-1] if rows else {}}
-  return jax.device_get(state.params), summary
+  return train_motion.finish_run(mngr, state, workdir, t0, plot_metrics)
 
 
 def provenance(config: TrainConfig, train_set: reid.CropSet, steps: int) -> dict:
