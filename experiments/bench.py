@@ -354,11 +354,11 @@ def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
       slot_det = np.arange(n, dtype=np.int32) % dets
       born = np.stack([slot_det, np.ones(n, np.int32)])  # Association.packed: every slot born
       every = np.stack([slot_det, np.zeros(n, np.int32)])  # then matched, every frame
-      slots, out = tracker._step(tracker.params, slots, born, packed, None, size)
+      slots, out = tracker._step(tracker.step_params, slots, born, packed, None, size)
       ts = []
       for i in range(calls + 1):
         t0 = time.perf_counter()
-        slots, out = tracker._step(tracker.params, slots, every, packed, None, size)
+        slots, out = tracker._step(tracker.step_params, slots, every, packed, None, size)
         jax.device_get(out)
         ts.append(time.perf_counter() - t0)
       rows[n].append(np.median(ts[1:]) * 1e6)

@@ -258,7 +258,7 @@ def test_grow_keeps_slots():
   g = grow_slots(st, model, None, 8, (16., 16., 8., 16.), size)
   assert g.capacity == 8 and g.det_capacity == 8
   np.testing.assert_array_equal(np.asarray(g.pred[1]), [1, 2, 3, 4])
-  for leaf in jax.tree.leaves((g.motion, g.pred, g.spread)):
+  for leaf in jax.tree.leaves((g.motion, g.pred)):
     assert leaf.shape[0] == 8
   table = TrackTable.empty(4)
   table = table._replace(alive=np.array([False, True, False, False]),
@@ -442,20 +442,27 @@ def test_lifecycle_function():
 
 
 def test_association_fast_path_equals_the_full_rules():
-  """The unique-candidates shortcut of associate() gives what the cascade and stage 2 give."""
+  """The shortcuts of associate() (pairs alone in their row and column matched directly, only
+  the competing rest sent to the cascade) give what the cascade and stage 2 give on the whole
+  matrix, for both rules, sparse and dense matrices, with and without the cascade."""
   rng = np.random.default_rng(11)
-  for trial in range(400):
-    t, d = rng.integers(1, 9), rng.integers(0, 9)
-    iou = rng.uniform(0, 1, (t, d)) * (rng.uniform(size=(t, d)) < 0.3)
+  shortcut_only = 0
+  for trial in range(1500):
+    t, d = rng.integers(1, 12), rng.integers(0, 12)
+    density = rng.choice([0.15, 0.3, 0.6])
+    iou = rng.uniform(0, 1, (t, d)) * (rng.uniform(size=(t, d)) < density)
     kw = dict(alive=rng.uniform(size=t) < 0.8, confirmed=rng.uniform(size=t) < 0.6,
               time_since_update=rng.integers(1, 5, t), num_dets=d, iou_gate=0.7,
-              cascade=bool(rng.integers(2)), max_age=3, rule="deepsort")
+              cascade=bool(rng.integers(2)), max_age=int(rng.integers(0, 4)),
+              rule=str(rng.choice(["deepsort", "max_matches"])))
     fast = association.associate(iou, **kw)
     # The same call forced down the full path: an appearance cost equal to the IoU distance
     # with the IoU acceptance threshold reproduces the IoU-only stage 1 exactly.
     full = association.associate(iou, appearance_cost=1.0 - iou, appearance_max_cost=0.7, **kw)
     assert sorted(map(tuple, fast[0].tolist())) == sorted(map(tuple, full[0].tolist())), trial
-    assert sorted(fast[1].tolist()) == sorted(full[1].tolist()), trial
+    assert fast[1].tolist() == full[1].tolist(), trial  # births take ids in this order
+    shortcut_only += len(fast[0]) > 0
+  assert shortcut_only > 500
 
 
 def test_gate_above_one_only_for_geometries_whose_distance_reaches_it():

@@ -40,6 +40,13 @@ def _sub(cost: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
   return cost.take(rows, axis=0).take(cols, axis=1)
 
 
+def _members(idx: np.ndarray, n: int) -> np.ndarray:
+  """The sorted distinct values of idx, all in [0, n) (``np.unique`` sorts, several times slower)."""
+  mask = np.zeros(n, bool)
+  mask[idx] = True
+  return np.flatnonzero(mask)
+
+
 def gate_cost_matrix(cost: np.ndarray, distance: np.ndarray, gate: float,
                      gating_constant: float = INFTY_COST,
                      admissible: np.ndarray | None = None) -> np.ndarray:
@@ -106,7 +113,7 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
   # Levels whose tracks have no admissible detection at all cannot match: skip them.
   candidates = track_idx[(_sub(cost, track_idx, det_idx) <= max_cost).any(axis=1)]
   tsu = time_since_update[candidates]
-  for level in np.unique(tsu):
+  for level in sorted(set(tsu.tolist())):
     if level > cascade_depth or len(unmatched_dets) == 0:
       break
     m, _, unmatched_dets = min_cost_matching(cost, max_cost, candidates[tsu == level],
@@ -167,29 +174,71 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
                              gating_constant, same_class)
     max1 = appearance_max_cost
-  if appearance_cost is None:
-    # Fast path, exact: when every admissible cell of the tracks that may match is alone in its
-    # row and column, the cascade and stage 2 take exactly those pairs, whatever the rule or
-    # the order (no two candidates compete). Tracks the cascade never reaches (confirmed, missed
-    # for more than max_age frames) do not take part.
-    admissible = iou_cost <= iou_max
-    if cascade:
-      admissible &= (~conf | (tsu <= max_age))[:, None]
-    r, c = np.nonzero(admissible)
-    rows, cols = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
-    taken = set(cols)
-    if len(set(rows)) == len(rows) and len(taken) == len(cols):
-      free = [j for j in range(num_dets) if j not in taken]
-      return _pairs(slots[r], c), np.array(free, np.int64)
   rows = np.arange(len(slots))
   dets = np.arange(num_dets)
+  sure = _NO_MATCHES
+  if appearance_cost is None:
+    # Fast path, exact: an admissible cell alone in its row and its column (of the tracks that
+    # may match) is matched by the cascade and stage 2 whatever the rule, the level order or the
+    # rest of the matrix: nothing else can take its detection, and pairing it beats every
+    # assignment without it (each other cell of its row and column is inadmissible, so costs
+    # more than the pair). Only the rest, the tracks and detections that compete, go to the
+    # cascade. Confirmed tracks that neither the cascade (missed for more than max_age frames)
+    # nor stage 2 (missed once) reaches do not take part.
+    admissible = iou_cost <= iou_max
+    if cascade:
+      admissible &= (~conf | (tsu <= max(max_age, 1)))[:, None]
+    r, c = np.nonzero(admissible)
+    rl, cl = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
+    taken = set(cl)
+    if len(set(rl)) == len(rl) and len(taken) == len(cl):
+      free = [j for j in range(num_dets) if j not in taken]
+      return _pairs(slots[r], c), np.array(free, np.int64)
+    alone = ((np.bincount(r, minlength=len(slots))[r] == 1)
+             & (np.bincount(c, minlength=num_dets)[c] == 1))
+    sure = _pairs(r[alone], c[alone])
+    rest = ~alone
+    rr, rc = r[rest], c[rest]
+    if (rc == rc[0]).all():
+      # The rest is one detection wanted by several tracks that want only it (the usual case):
+      # the cascade gives it to the cheapest track of the first group that holds one.
+      winner = _star_winner(rr, iou_cost[rr, rc[0]], conf[rr], tsu[rr], cascade, max_age)
+      matches = np.concatenate([sure, [[winner, rc[0]]]])
+      return _finish(matches, slots, num_dets)
+    rows, dets = _members(rr, len(slots)), _members(rc, num_dets)
+  conf_rows = rows[conf[rows]]
   if cascade:
-    m1, um_tracks, um_dets = matching_cascade(cost1, max1, tsu, rows[conf], dets, max_age, rule)
+    m1, um_tracks, um_dets = matching_cascade(cost1, max1, tsu, conf_rows, dets, max_age, rule)
   else:
-    m1, um_tracks, um_dets = min_cost_matching(cost1, max1, rows[conf], dets, rule)
+    m1, um_tracks, um_dets = min_cost_matching(cost1, max1, conf_rows, dets, rule)
   # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once.
-  stage2 = np.concatenate([rows[~conf], um_tracks[tsu[um_tracks] == 1]])
-  m2, _, um_dets = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
-  matches = np.concatenate([m1, m2])
+  stage2 = np.concatenate([rows[~conf[rows]], um_tracks[tsu[um_tracks] == 1]])
+  m2, _, _ = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
+  return _finish(np.concatenate([sure, m1, m2]), slots, num_dets)
+
+
+def _finish(matches: np.ndarray, slots: np.ndarray, num_dets: int):
+  """(matches with rows mapped to slots, the unmatched detections in ascending order)."""
+  free = np.ones(num_dets, bool)
+  free[matches[:, 1]] = False
   matches[:, 0] = slots[matches[:, 0]]
-  return matches, um_dets
+  return matches, np.flatnonzero(free)
+
+
+def _star_winner(rows: np.ndarray, cost: np.ndarray, confirmed: np.ndarray,
+                 time_since_update: np.ndarray, cascade: bool, max_age: int) -> int:
+  """The track the cascade and stage 2 give a detection to when only ``rows`` want it and each
+  of them wants nothing else (every cell admissible): the first group in the cascade's order
+  (confirmed tracks by age level up to max_age, or all confirmed tracks without the cascade;
+  then stage 2's tentative and once-missed tracks) that holds one of them; in it, the lowest
+  cost, ties to the lower row as the assignment solver breaks them."""
+  if cascade:
+    group = confirmed & (time_since_update <= max_age)
+    if group.any():
+      group &= time_since_update == time_since_update[group].min()
+  else:
+    group = confirmed
+  if not group.any():
+    group = ~confirmed | (time_since_update == 1)
+  idx = np.flatnonzero(group)
+  return int(rows[idx[np.argmin(cost[idx])]])

@@ -3,9 +3,11 @@
 Two halves, split by where they live:
 
 * :class:`SlotState` (device): what the jitted step reads and writes: the motion state, the
-  prediction and its spread, the per-slot extras of every slot, and the previous frame's
-  detections (with their features and occluded fractions), from which the next step gathers
-  each slot's observation.
+  prediction, the per-slot extras of every slot, and the previous frame's detections (with
+  their features and occluded fractions when an extras part uses them), from which the next
+  step gathers each slot's observation. Only what the next step reads is kept: each leaf is
+  passed to and returned from every jitted call, at a dispatch cost of about 2 us per frame
+  (the prediction's spread is used within its own step only).
 * :class:`~mot_jax.tracking.lifecycle.TrackTable` and the pending
   :class:`~mot_jax.tracking.types.Association` (host NumPy): the lifecycle and the association
   that the next step applies.
@@ -33,11 +35,10 @@ class SlotState:
   """Device half of the state. T = slot capacity, D = detection capacity, B = box width."""
   motion: Any  # motion-model state, every leaf [T, ...]
   pred: jax.Array  # [T, B] predicted box for the current frame
-  spread: jax.Array  # [T, B] 1-sigma spread of the prediction
   extras: Any  # per-slot extras, every leaf [T, ...], or None
   last: jax.Array  # [D, B + 4] the previous frame's detections, packed (Detections.pack)
   last_features: Any  # [D, ...] their features (pytree), or None
-  last_occlusion: jax.Array  # [D] their occluded fractions (eq. 6's gamma)
+  last_occlusion: jax.Array | None  # [D] their occluded fractions (eq. 6's gamma), or None
 
   @property
   def capacity(self) -> int:
@@ -45,7 +46,7 @@ class SlotState:
 
   @property
   def det_capacity(self) -> int:
-    return self.last_occlusion.shape[0]
+    return self.last.shape[0]
 
 
 @flax.struct.dataclass
@@ -76,17 +77,17 @@ def _slot_block(model: MotionModel, extras: SlotExtras | None, capacity: int, du
   if extras is not None:
     one = extras.init(extras.params)
     ext = jax.tree.map(lambda x: jnp.tile(x[None], (capacity,) + (1,) * jnp.ndim(x)), one)
-  return dict(motion=motion, pred=box, spread=jnp.zeros_like(box), extras=ext)
+  return dict(motion=motion, pred=box, extras=ext)
 
 
 def _det_block(extras: SlotExtras | None, det_capacity: int, dummy_box) -> dict:
   last = jnp.asarray(Detections.empty(det_capacity, dummy_box).pack())
-  feats = None
+  feats = occlusion = None
   if extras is not None:
     one = extras.empty_features(extras.params)
     feats = jax.tree.map(lambda x: jnp.zeros((det_capacity,) + jnp.shape(x), x.dtype), one)
-  return dict(last=last, last_features=feats,
-              last_occlusion=jnp.zeros((det_capacity,), jnp.float32))
+    occlusion = jnp.zeros((det_capacity,), jnp.float32)
+  return dict(last=last, last_features=feats, last_occlusion=occlusion)
 
 
 def _own_buffers(tree):

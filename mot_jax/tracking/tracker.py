@@ -34,6 +34,7 @@ from collections.abc import Iterable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from mot_jax import boxes as bx
 from mot_jax.motion.base import MotionModel, update_or_init
@@ -93,13 +94,15 @@ def det_bucket(n: int, minimum: int) -> int:
   return max(minimum, 1 << max(0, int(n - 1).bit_length()))
 
 
-def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, geometry: Geometry,
-                 model: MotionModel, extras: SlotExtras | None, cost: CostTerm | None,
-                 cfg: TrackerConfig, layout_flags: tuple, trace_counter: list):
+def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, *, unravel,
+                 geometry: Geometry, model: MotionModel, extras: SlotExtras | None,
+                 cost: CostTerm | None, cfg: TrackerConfig, layout_flags: tuple,
+                 trace_counter: list):
   """Update with frame k-1's association, predict into k, pairwise matrices against k.
 
   Args:
-    params: {"motion", "extras", "cost"} parameter pytrees.
+    flat_params: the {"motion", "extras", "cost"} parameter pytrees raveled into one vector
+      (``unravel`` gives them back).
     slots: the device state after frame k-1's prediction.
     assoc: [2, T] int32 packed :class:`Association` of frame k-1.
     dets: [D, B + 4] float32 packed :class:`Detections` of frame k.
@@ -109,6 +112,7 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
     float32 arrays as :class:`StepLayout` names them).
   """
   trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
+  params = unravel(flat_params)
   layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
   det_index, birth = Association.unpack(assoc)
   d = Detections.unpack(dets, geometry.box_dim)
@@ -130,10 +134,12 @@ def _device_step(params, slots: SlotState, assoc, dets, det_features, ctx, *, ge
                                                              matched, birth)
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
                                                                           motion, ctx)
-  occlusion = jnp.zeros(d.scores.shape, jnp.float32)
-  if extras is not None and geometry.occlusion is not None:
-    occlusion = geometry.occlusion(d.boxes, d.present)
-  new = slots.replace(motion=motion, pred=pred, spread=spread, extras=ext, last=dets,
+  occlusion = None
+  if extras is not None:
+    occlusion = jnp.zeros(d.scores.shape, jnp.float32)
+    if geometry.occlusion is not None:
+      occlusion = geometry.occlusion(d.boxes, d.present)
+  new = slots.replace(motion=motion, pred=pred, extras=ext, last=dets,
                       last_features=det_features, last_occlusion=occlusion)
 
   overlap = geometry.overlap(pred, d.boxes)
@@ -195,8 +201,12 @@ class Tracker:
       raise ValueError("tracker.gate_spread_scale > 0 is defined for 2D boxes only")
     self.cost = cost
     self.extras = extras
-    self.params = {"motion": model.params, "extras": extras and extras.params,
-                   "cost": cost and cost.params}
+    self._params = {"motion": model.params, "extras": extras and extras.params,
+                    "cost": cost and cost.params}
+    # The step takes the parameters as one flat vector and unravels it inside (slices, free
+    # under jit): every array passed to a jitted call costs dispatch time (~1 us each on these
+    # CPUs, a few per cent of a frame for the Kalman filter's five scalars, more for the LSTM).
+    self.step_params, unravel = ravel_pytree(self._params)
     # The box a matched slot reports: its fused box or the model's posterior, from a [P] report
     # row per slot (StepLayout); else the detection (P = 0).
     self._fused = cfg.output_box == "fused"
@@ -213,12 +223,18 @@ class Tracker:
     self._traces = [0]
     # Built once; jax.jit caches one executable per (T, D).
     self._step = jax.jit(functools.partial(
-        _device_step, geometry=self.geometry, model=model, extras=extras, cost=cost, cfg=cfg,
-        layout_flags=self._layout_flags, trace_counter=self._traces), donate_argnums=(1,))
+        _device_step, unravel=unravel, geometry=self.geometry, model=model, extras=extras,
+        cost=cost, cfg=cfg, layout_flags=self._layout_flags, trace_counter=self._traces),
+        donate_argnums=(1,))
     self._embed = None
     self._embed_traces = [0]
     if extras is not None and extras.embed is not None:
       self._embed = jax.jit(self._embed_fn, static_argnums=(2,))
+
+  @property
+  def params(self) -> dict:
+    """{"motion", "extras", "cost"}: the parts' parameters (fixed once the tracker is built)."""
+    return self._params
 
   @property
   def needs_images(self) -> bool:
@@ -313,7 +329,7 @@ class Tracker:
     feats = None
     if self.extras is not None:
       feats = self._features(dets, image, d)
-    slots, out = self._step(self.params, slots, pending.packed, packed, feats,
+    slots, out = self._step(self.step_params, slots, pending.packed, packed, feats,
                                   state.ctx)
     out = self._layout(d).unpack(_fetch(out))
 
@@ -429,6 +445,6 @@ class Tracker:
     if self.extras is not None:
       one = self.extras.empty_features(self.extras.params)
       feats = jax.tree.map(lambda x: jnp.zeros((d,) + jnp.shape(x), x.dtype), one)
-    _, out = self._step(self.params, slots, state.pending.packed, dets.pack(), feats,
+    _, out = self._step(self.step_params, slots, state.pending.packed, dets.pack(), feats,
                               state.ctx)
     jax.block_until_ready(out)
