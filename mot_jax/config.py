@@ -47,6 +47,7 @@ class AppearanceConfig:
   crop_width: int = 64
   num_blocks: int = 19  # MobileNetV2 blocks run (19 = the 1280-d bottleneck)
   stripes: int = 1  # horizontal bands pooled separately
+  crop_interpolation: str = "linear"  # box -> crop resize: "linear" (Deep SORT's) or "area"
   gallery_size: int = 1  # 1: one eq. 6 template; K > 1: the last K features (Deep SORT)
   max_cosine_distance: float = 0.2  # Deep SORT's: pairs farther apart are rejected
 

@@ -18,7 +18,8 @@ def paint(img, box, kind):
     patch[(np.add.outer(np.arange(30) // 5, np.arange(24) // 5) % 2) == 1] = (20, 200, 240)
 
 
-def scene(reappear: bool = True, gap=range(11, 31), n_frames=40):
+def scene(reappear: bool = True, gap=range(11, 31), n_frames=40, offset: int = 21,
+          newcomer: bool = True):
   """Person a (red) walks right for 10 frames, is hidden for 20, and comes back where its
   motion predicts, 21 px lower; at the same time a new person b (blue) appears 15 px above the
   prediction, closer to it. Both detections pass the IoU gate of a's prediction (IoU 0.48 and
@@ -34,7 +35,7 @@ def scene(reappear: bool = True, gap=range(11, 31), n_frames=40):
     elif k in gap:
       dets = []
     else:
-      dets = [("a", [x, 121, 30, 60]), ("b", [x, 85, 30, 60])]
+      dets = [("a", [x, 100 + offset, 30, 60])] + ([("b", [x, 85, 30, 60])] if newcomer else [])
     for kind, box in dets:
       paint(img, box, kind)
     boxes = np.array([b for _, b in dets], np.float64).reshape(-1, 4)

@@ -42,6 +42,18 @@ def test_reidentification_after_a_20_frame_occlusion():
   assert red_before == red_after
 
 
+def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
+  """a comes back 45 px below its prediction after 20 hidden frames: outside eq. 5's IoU gate
+  (IoU < 0.1), inside Deep SORT's Mahalanobis gate (the coasting covariance has grown), so only
+  tracker.gate=mahalanobis gives it its old identity back."""
+  frames = _scene(offset=45, newcomer=False)
+  before, after = _ids(build_tracker(load_config("kalman_appearance")), frames)
+  assert before != after
+  cfg = load_config("kalman_appearance", ["tracker.gate=mahalanobis"])
+  before, after = _ids(build_tracker(cfg), frames)
+  assert before == after
+
+
 def test_no_recompilation_as_detection_counts_vary_within_a_bucket():
   cfg = siamese.SiameseConfig()
   params = siamese.init_params(cfg, jax.random.key(0))

@@ -142,6 +142,23 @@ def test_crop_and_resize_inside_box_is_the_resized_window():
   np.testing.assert_array_equal(out[1], cv2.resize(image, (16, 16), interpolation=cv2.INTER_AREA))
 
 
+def test_crop_and_resize_interpolation():
+  """"linear" is cv2.resize's default (Deep SORT's); enlarging with "area" repeats pixels."""
+  rng = np.random.default_rng(1)
+  image = rng.integers(0, 256, (30, 30, 3), dtype=np.uint8)
+  box = np.array([[3.0, 4.0, 8.0, 10.0]])
+  lin = crops.crop_and_resize(image, box, (40, 32), interpolation="linear")[0]
+  np.testing.assert_array_equal(lin, cv2.resize(image[4:14, 3:11], (32, 40)))
+  area = crops.crop_and_resize(image, box, (40, 32))[0]
+  assert len(np.unique(area.reshape(-1, 3), axis=0)) <= 8 * 10  # blocks of the 8 x 10 window
+  assert len(np.unique(lin.reshape(-1, 3), axis=0)) > 8 * 10
+  with pytest.raises(ValueError, match="interpolation"):
+    crops.crop_and_resize(image, box, 8, interpolation="cubic")
+  with pytest.raises(ValueError, match="crop_interpolation"):
+    from mot_jax.appearance import mobilenet
+    mobilenet.MobileNetConfig(interpolation="nearest")
+
+
 def test_crop_and_resize_partly_outside_is_padded():
   image = np.zeros((20, 20, 3), np.uint8)
   image[:, :10] = 200  # left half bright

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
 from mot_jax import boxes as bx
@@ -76,7 +77,7 @@ def _full_kalman(cfg, boxes):
     k = cov @ H.T @ np.linalg.inv(s)
     mean = mean + k @ (xyah(b) - H @ mean)
     cov = cov - k @ s @ k.T
-  return np.array(preds), mean
+  return np.array(preds), mean, cov
 
 
 def test_block_kalman_equals_full_filter():
@@ -87,7 +88,7 @@ def test_block_kalman_equals_full_filter():
   for _ in range(12):
     boxes.append(boxes[-1] + np.r_[rng.normal(3, 1, 2), rng.normal(0, 0.5, 2)])
   boxes[5] = boxes[6] = None  # two missed frames: coasting
-  want_preds, want_mean = _full_kalman(cfg, boxes)
+  want_preds, want_mean, _ = _full_kalman(cfg, boxes)
   size = jnp.array([1920., 1080.])
   st = model.init(model.params, jnp.asarray(boxes[0], jnp.float32), 1.0, size)
   preds = []
@@ -103,6 +104,45 @@ def test_block_kalman_equals_full_filter():
   np.testing.assert_allclose(np.array(preds), want_cx, rtol=1e-5, atol=1e-3)
   np.testing.assert_allclose(np.asarray(st[0]), want_mean[:4], rtol=1e-5, atol=1e-3)
   np.testing.assert_allclose(np.asarray(st[1]), want_mean[4:], rtol=1e-4, atol=1e-3)
+
+
+def _deepsort_gating_distance(cfg, mean, cov, measurements):
+  """Deep SORT's KalmanFilter.gating_distance (only_position=False), transcribed: project,
+  Cholesky, triangular solve."""
+  h = mean[3]
+  sp = cfg.std_weight_position
+  r = np.diag(np.array([sp * h, sp * h, cfg.std_aspect_measurement, sp * h])**2)
+  m, s = mean[:4], cov[:4, :4] + r
+  chol = np.linalg.cholesky(s)
+  z = scipy.linalg.solve_triangular(chol, (measurements - m).T, lower=True)
+  return np.sum(z * z, axis=0)
+
+
+def test_mahalanobis_gate_equals_deepsort_gating_distance():
+  cfg = kalman.KalmanConfig()
+  model = kalman.make_kalman_motion_model(cfg)
+  rng = np.random.default_rng(3)
+  boxes = [np.array([300., 200, 50, 120])]
+  for _ in range(9):
+    boxes.append(boxes[-1] + np.r_[rng.normal(4, 2, 2), rng.normal(0, 1, 2)])
+  boxes[4] = boxes[7] = None
+  boxes.append(None)  # the last step is a prediction only: the state the gate sees
+  _, mean, cov = _full_kalman(cfg, boxes)
+  size = jnp.array([1920., 1080.])
+  st = model.init(model.params, jnp.asarray(boxes[0], jnp.float32), 1.0, size)
+  for b in boxes[1:]:
+    st, pred, _ = model.predict(model.params, st, size)
+    if b is not None:
+      st = model.update(model.params, st, jnp.asarray(b, jnp.float32), 1.0, jnp.asarray(True),
+                        size)
+  dets = np.asarray(pred) + rng.normal(0, 12, (40, 4)) * np.array([1, 1, 0.5, 0.5])
+  xyah = np.column_stack([dets[:, 0], dets[:, 1], dets[:, 2] / dets[:, 3], dets[:, 3]])
+  want = _deepsort_gating_distance(cfg, mean, cov, xyah)
+  got = np.asarray(model.mahalanobis(model.params, st, jnp.asarray(dets, jnp.float32), size))
+  np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-3)
+  inside = want <= 9.4877
+  assert 0 < inside.sum() < len(want)  # the test boxes straddle the gate
+  assert ((got <= 9.4877) == inside).all()
 
 
 def test_kalman_jit_vmap_shapes():
@@ -406,6 +446,43 @@ def test_class_aware_association():
   assert sorted(m.tolist()) == [[0, 1], [1, 0]]  # each takes the worse box of its own class
   m, _ = association.associate(iou, **kw)
   assert sorted(m.tolist()) == [[0, 0], [1, 1]]
+
+
+def test_stage1_gate_replaces_the_iou_gate_for_the_appearance_stage():
+  """Deep SORT: stage 1 matches on appearance wherever the Mahalanobis gate admits the pair,
+  whatever the IoU; stage 2 (tentative and once-missed tracks) keeps the IoU gate."""
+  iou = np.array([[0.1, 0.0], [0.0, 0.9]])  # track 0 drifted off its detection
+  app = np.array([[0.1, 0.9], [0.9, 0.1]])
+  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
+            time_since_update=np.array([5, 1]), num_dets=2, iou_gate=0.7, cascade=True,
+            max_age=30, appearance_cost=app, appearance_max_cost=0.2)
+  m, ud = association.associate(iou, **kw)  # eq. 5: the IoU gate blocks pair (0, 0)
+  assert m.tolist() == [[1, 1]] and ud.tolist() == [0]
+  gate = np.array([[True, False], [False, True]])
+  m, ud = association.associate(iou, stage1_gate=gate, **kw)
+  assert sorted(m.tolist()) == [[0, 0], [1, 1]] and ud.tolist() == []
+  # Outside the Mahalanobis gate stage 1 cannot match; a once-missed track still matches on
+  # IoU in stage 2, a track missed for longer does not.
+  m, ud = association.associate(iou, stage1_gate=~gate, **kw)
+  assert m.tolist() == [[1, 1]] and ud.tolist() == [0]
+  with pytest.raises(ValueError, match="appearance_cost"):
+    association.associate(iou, **{**kw, "appearance_cost": None}, stage1_gate=gate)
+
+
+def test_mahalanobis_gate_config_errors():
+  from mot_jax.tracking.parts import CostTerm
+  cost = CostTerm("appearance", None, lambda *a: None, max_cost=0.2)
+  cfg = TrackerConfig(gate="mahalanobis")
+  with pytest.raises(ValueError, match="appearance part"):
+    Tracker(kalman.make_kalman_motion_model(), cfg)
+  from mot_jax.config import build_motion_model, load_config
+  lstm = build_motion_model(load_config("lstm"))
+  with pytest.raises(ValueError, match="Mahalanobis distance"):
+    Tracker(lstm, cfg, cost=cost)
+  with pytest.raises(ValueError, match="tracker.gate must be one of"):
+    TrackerConfig(gate="cosine")
+  with pytest.raises(ValueError, match="gate_spread_scale"):
+    TrackerConfig(gate="mahalanobis", gate_spread_scale=1.0)
 
 
 def test_gating_constant_must_exceed_the_cost_threshold():

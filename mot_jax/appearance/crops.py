@@ -14,10 +14,12 @@ import cv2
 import numpy as np
 
 PAD_MODES = ("edge", "constant")
+INTERPOLATIONS = {"area": cv2.INTER_AREA, "linear": cv2.INTER_LINEAR}
 
 
 def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple[int, int], *,
-                    pad: str = "edge", margin: float = 0.0, fill: int = 0) -> np.ndarray:
+                    pad: str = "edge", margin: float = 0.0, fill: int = 0,
+                    interpolation: str = "area") -> np.ndarray:
   """All boxes of one frame as square crops, in one pass.
 
   Args:
@@ -31,6 +33,9 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple
       bottom) before cropping (0 = the box itself; training stores crops with a margin so that
       it can jitter them).
     fill: the constant pad value (0..255).
+    interpolation: "area" (``cv2.INTER_AREA``: area averaging when shrinking, but close to
+      nearest-neighbour when enlarging) or "linear" (``cv2.INTER_LINEAR``, OpenCV's default and
+      Deep SORT's: smooth when enlarging small boxes to an ImageNet-sized input).
 
   Returns:
     [n, S, S, 3] (or [n, H, W, 3]) uint8.
@@ -48,6 +53,10 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple
                      f"got {size!r}")
   if pad not in PAD_MODES:
     raise ValueError(f"crop_and_resize: pad must be one of {PAD_MODES}, got {pad!r}")
+  if interpolation not in INTERPOLATIONS:
+    raise ValueError(f"crop_and_resize: interpolation must be one of {tuple(INTERPOLATIONS)}, "
+                     f"got {interpolation!r}")
+  flag = INTERPOLATIONS[interpolation]
   if margin < 0:
     raise ValueError(f"crop_and_resize: margin must be >= 0, got {margin}")
   out = np.full((len(boxes), int(hw[0]), int(hw[1]), 3), fill, np.uint8)
@@ -73,5 +82,5 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple
     if top or bottom or left or right:
       window = cv2.copyMakeBorder(window, int(top), int(bottom), int(left), int(right), border,
                                   value=value)
-    out[i] = cv2.resize(window, (int(hw[1]), int(hw[0])), interpolation=cv2.INTER_AREA)
+    out[i] = cv2.resize(window, (int(hw[1]), int(hw[0])), interpolation=flag)
   return out

@@ -36,6 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mot_jax.appearance import crops
+
 SETUP_COMMAND = "python data_prep/convert_mobilenetv2.py"
 WEIGHTS_NAME = "mobilenetv2_imagenet.npz"
 # (expansion t, output channels c, repeats n, first stride s) of torchvision's MobileNetV2.
@@ -85,11 +87,17 @@ class MobileNetConfig:
       network's stride, so that every band of ``stripes`` covers whole cells).
     num_blocks: blocks run, 1..19 (19 = the full 1280-d bottleneck, :func:`block_channels`).
     stripes: horizontal bands pooled separately (1 = the global mean, as Deep SORT's embedder).
+    interpolation: how boxes are resized to the crop (:func:`mot_jax.appearance.crops.
+      crop_and_resize`): "linear" (Deep SORT's ``cv2.resize`` default) or "area". Pedestrian
+      boxes are mostly enlarged to the crop, where "area" is close to nearest-neighbour: on
+      PETS09-S2L1 at 224 x 224 its features have a median cosine of 0.68 to Deep SORT's on the
+      same boxes, "linear" 0.98.
   """
   crop_height: int = 128
   crop_width: int = 64
   num_blocks: int = NUM_BLOCKS
   stripes: int = 1
+  interpolation: str = "linear"
 
   def __post_init__(self):
     def fail(key, valid, value):
@@ -97,6 +105,8 @@ class MobileNetConfig:
 
     if not isinstance(self.num_blocks, int) or not 1 <= self.num_blocks <= NUM_BLOCKS:
       fail("num_blocks", f"an int in [1, {NUM_BLOCKS}]", self.num_blocks)
+    if self.interpolation not in crops.INTERPOLATIONS:
+      fail("crop_interpolation", f"one of {tuple(crops.INTERPOLATIONS)}", self.interpolation)
     stride = block_stride(self.num_blocks)
     for key in ("crop_height", "crop_width"):
       v = getattr(self, key)

@@ -171,7 +171,8 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
   return SlotExtras(
       name="mobilenet features", params=params, init=init, update=update,
       empty_features=lambda p: jnp.zeros((dim,), jnp.float32),
-      prepare=lambda image, boxes_xywh: crops.crop_and_resize(image, boxes_xywh, size),
+      prepare=lambda image, boxes_xywh: crops.crop_and_resize(
+          image, boxes_xywh, size, interpolation=net.interpolation),
       embed=lambda p, c: mobilenet.embed(p, net, c),
       needs_image=True,
       needs_occluders=(k == 1 and cfg.update_mode == "occlusion"))
@@ -204,7 +205,8 @@ def feature_cost(cfg: FeatureCostConfig) -> CostTerm:
 
 def _mobilenet_configs(app) -> tuple[mobilenet.MobileNetConfig, FeatureCostConfig]:
   net = mobilenet.MobileNetConfig(crop_height=app.crop_height, crop_width=app.crop_width,
-                                  num_blocks=app.num_blocks, stripes=app.stripes)
+                                  num_blocks=app.num_blocks, stripes=app.stripes,
+                                  interpolation=app.crop_interpolation)
   over = {k: getattr(app, k) for k in ("max_cost", "update_mode", "fixed_gamma")
           if getattr(app, k) is not None}
   cfg = FeatureCostConfig(gallery_size=app.gallery_size, iou_weight=app.iou_weight,

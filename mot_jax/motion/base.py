@@ -55,6 +55,9 @@ class MotionModel:
   update_or_init: Callable | None = None
   report: Callable | None = None  # the posterior split at its gain (module docstring)
   output_host: Callable | None = None
+  # (params, mstate, boxes [D, B], ctx) -> [D] squared Mahalanobis distance of each box to the
+  # predicted observation (Deep SORT's gating distance; ``tracker.gate = "mahalanobis"``)
+  mahalanobis: Callable | None = None
 
 
 def update_or_init(model: MotionModel) -> Callable:

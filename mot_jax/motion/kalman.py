@@ -150,6 +150,18 @@ def output_host(rep, box):
   return post
 
 
+def mahalanobis(params, mstate, boxes, ctx):
+  """[D]: squared Mahalanobis distances of boxes [D, 4] (cx, cy, w, h) to the predicted
+  observation, over all four observed coordinates: Deep SORT's ``gating_distance`` (its
+  ``only_position=False``). The projected covariance of this filter is diagonal (module
+  docstring), so the distance is a sum of four squared, variance-scaled innovations."""
+  del ctx
+  z, s = _projected(params, _unpack(mstate))
+  obs = jnp.stack([boxes[:, 0], boxes[:, 1], boxes[:, 2] / boxes[:, 3], boxes[:, 3]], axis=1)
+  return jnp.sum(jnp.square(obs - z) / s, axis=1)
+
+
 def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:
   return MotionModel(name="kalman", params=_params(config), init=init, predict=predict,
-                     update=update, output=output, report=report, output_host=output_host)
+                     update=update, output=output, report=report, output_host=output_host,
+                     mahalanobis=mahalanobis)

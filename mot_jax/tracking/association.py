@@ -130,7 +130,8 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
               cascade: bool, max_age: int, rule: str = "deepsort",
               appearance_cost: np.ndarray | None = None, appearance_max_cost: float = 1.0,
               gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None,
-              track_classes: np.ndarray | None = None, det_classes: np.ndarray | None = None):
+              track_classes: np.ndarray | None = None, det_classes: np.ndarray | None = None,
+              stage1_gate: np.ndarray | None = None):
   """Matches detections to live tracks, Deep SORT style.
 
   Stage 1 matches confirmed tracks (by age level when ``cascade``) on the association cost:
@@ -150,11 +151,15 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
       defaults to ``iou``.
     track_classes, det_classes: [T], [D] int: when given, a detection matches only tracks of
       its class (class-aware association).
+    stage1_gate: [T, D] bool: admissible pairs of stage 1 in place of eq. 5's IoU gate (Deep
+      SORT's Mahalanobis gate); needs ``appearance_cost``. Stage 2 keeps the IoU gate.
   Returns:
     (matches [M, 2] (slot, det), unmatched_dets [int]).
   """
   if rule not in MATCHING_RULES:
     raise ValueError(f"tracker.matching must be one of {MATCHING_RULES}, got {rule!r}")
+  if stage1_gate is not None and appearance_cost is None:
+    raise ValueError("stage1_gate gates the appearance cost: pass appearance_cost too")
   # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
   slots = np.flatnonzero(alive)
   dist = 1.0 - iou.take(slots, axis=0)[:, :num_dets]
@@ -170,6 +175,12 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
   iou_max = iou_gate if gate_iou is None else 1.0
   if appearance_cost is None:
     cost1, max1 = iou_cost, iou_max
+  elif stage1_gate is not None:
+    # Deep SORT's gated_metric: the appearance cost where the Mahalanobis gate admits the pair.
+    ok = stage1_gate[slots, :num_dets] if same_class is None else (
+        stage1_gate[slots, :num_dets] & same_class)
+    cost1 = np.where(ok, appearance_cost[slots, :num_dets], gating_constant)
+    max1 = appearance_max_cost
   else:
     cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
                              gating_constant, same_class)

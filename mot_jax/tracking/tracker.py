@@ -48,6 +48,12 @@ from mot_jax.tracking.types import (Association, Detections, Frame, Results, Ste
 OUTPUT_BOXES = ("filtered", "detection", "fused")
 
 
+GATES = ("iou", "mahalanobis")
+# Deep SORT's gating threshold: the 0.95 quantile of the chi-square distribution with 4 degrees
+# of freedom (its kalman_filter.chi2inv95[4]).
+CHI2INV95_4 = 9.4877
+
+
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """Association and lifecycle settings (Deep SORT's names where they exist)."""
@@ -68,6 +74,11 @@ class TrackerConfig:
   det_noise: float = 0.05  # detection box sigma as a fraction of its height ("fused")
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
   gate_spread_scale: float = 0.0  # k > 0: gate on IoU with the prediction grown by k sigma
+  # Stage 1's gate: "iou" (eq. 5: IoU distance < iou_gate) or "mahalanobis" (Deep SORT: the
+  # squared Mahalanobis distance to the motion model's predicted observation at most
+  # mahalanobis_threshold; stage 2 keeps the IoU gate). Needs a cost term (appearance).
+  gate: str = "iou"
+  mahalanobis_threshold: float = CHI2INV95_4
 
   def __post_init__(self):
     def need(ok, key, valid):
@@ -87,6 +98,11 @@ class TrackerConfig:
     need(self.det_noise > 0.0, "det_noise", "> 0 (it divides the fused output's weights)")
     need(self.output_max_misses >= 0, "output_max_misses", ">= 0")
     need(self.gate_spread_scale >= 0.0, "gate_spread_scale", ">= 0")
+    need(self.gate in GATES, "gate", f"one of {GATES}")
+    need(self.mahalanobis_threshold > 0.0, "mahalanobis_threshold", "> 0")
+    if self.gate == "mahalanobis" and self.gate_spread_scale > 0:
+      raise ValueError("tracker.gate_spread_scale > 0 widens the IoU gate: it needs "
+                       "tracker.gate='iou', got 'mahalanobis'")
 
 
 def det_bucket(n: int, minimum: int) -> int:
@@ -144,7 +160,12 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
 
   overlap = geometry.overlap(pred, d.boxes)
   gate = None
-  if layout.gate:
+  if layout.gate and cfg.gate == "mahalanobis":
+    # Deep SORT's gate: squared Mahalanobis distance of every detection to every slot's
+    # predicted observation (the host compares it with mahalanobis_threshold).
+    gate = jax.vmap(model.mahalanobis, in_axes=(None, 0, None, None))(params["motion"], motion,
+                                                                       d.boxes, ctx)
+  elif layout.gate:
     # The predictive spread widens the gate ("a possible region of object presence"): gate on
     # the best IoU of the detection with the prediction moved by up to k sigma of its centre;
     # the matching cost stays the plain IoU distance.
@@ -217,7 +238,16 @@ class Tracker:
       mstate = jax.eval_shape(model.init, model.params, jnp.zeros(self.geometry.box_dim),
                               jnp.float32(0), None)
       report = jax.eval_shape(model.report, model.params, mstate, None).shape[0]
-    self._layout_flags = (cfg.gate_spread_scale > 0, cost is not None, report)
+    if cfg.gate == "mahalanobis":
+      if model.mahalanobis is None:
+        raise ValueError(f"tracker.gate='mahalanobis' needs a motion model with a Mahalanobis "
+                         f"distance (kalman has one; {model.name} does not)")
+      if cost is None:
+        raise ValueError("tracker.gate='mahalanobis' gates stage 1's appearance cost, as in "
+                         "Deep SORT: it needs an appearance part (appearance.enabled=true)")
+    self._mahalanobis = cfg.gate == "mahalanobis"
+    self._layout_flags = (cfg.gate_spread_scale > 0 or self._mahalanobis,
+                          cost is not None, report)
     self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
     self._pad_row = Detections.pad_row(self._dummy)
     self._traces = [0]
@@ -338,7 +368,9 @@ class Tracker:
         out.overlap, table.alive, table.confirmed, table.time_since_update, m,
         iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age, rule=cfg.matching,
         appearance_cost=out.cost, gating_constant=cfg.gating_constant,
-        appearance_max_cost=self.cost.max_cost if self.cost else 1.0, gate_iou=out.gate,
+        appearance_max_cost=self.cost.max_cost if self.cost else 1.0,
+        gate_iou=None if self._mahalanobis else out.gate,
+        stage1_gate=(out.gate <= cfg.mahalanobis_threshold) if self._mahalanobis else None,
         track_classes=table.cls if cfg.class_aware else None,
         det_classes=dets.classes if cfg.class_aware else None)
     cap = table.capacity
