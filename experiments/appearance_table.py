@@ -46,6 +46,8 @@ VARIANTS = [
      ["appearance.update_mode=fixed", "appearance.fixed_gamma=0.5"]),
     ("kalman_mobilenet", "kalman_mobilenet", []),
     ("lstm_mobilenet", "lstm_mobilenet", []),
+    ("kalman_deepsort (Deep SORT's rule and settings: Mahalanobis gate, 100-feature gallery)",
+     "kalman_deepsort", []),
 ]
 # The --select grids. kalman_mobilenet: (lambda of the mixed cost, Deep SORT's threshold,
 # gallery size: 1 = one eq. 6 template, 8 = the last 8 features, nearest counts);

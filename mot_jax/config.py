@@ -20,7 +20,7 @@ from mot_jax.tracking.geometry import box2d, box3d
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
-                 "bev_lstm", "kalman_mobilenet", "lstm_mobilenet")
+                 "bev_lstm", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
 MOTIONS_2D = ("kalman", "lstm")
 MOTIONS_3D = ("kalman3d", "bev_lstm")
 APPEARANCE_MODELS = ("siamese", "mobilenet")
@@ -47,7 +47,7 @@ class AppearanceConfig:
   crop_width: int = 64
   num_blocks: int = 19  # MobileNetV2 blocks run (19 = the 1280-d bottleneck)
   stripes: int = 1  # horizontal bands pooled separately
-  crop_interpolation: str = "linear"  # box -> crop resize: "linear" (Deep SORT's) or "area"
+  crop_interpolation: str = "area"  # box -> crop resize: "area" or "linear" (Deep SORT's)
   gallery_size: int = 1  # 1: one eq. 6 template; K > 1: the last K features (Deep SORT)
   max_cosine_distance: float = 0.2  # Deep SORT's: pairs farther apart are rejected
 

@@ -217,3 +217,17 @@ def test_iou_weight_1_without_veto_is_the_kalman_tracker(small_net, synthetic_se
   runner.track_many([synthetic_seq], tmp_path / "v", "kalman_mobilenet", small_net + [
       "appearance.iou_weight=1.0", "appearance.max_cosine_distance=0.01"], progress=False)
   assert (tmp_path / "v" / name).read_text() != kalman
+
+
+def test_deepsort_config_reidentifies_beyond_the_iou_gate(small_net):
+  """kalman_deepsort (Mahalanobis gate, 100-feature gallery, cosine 0.2) gives a its identity
+  back when it reappears 45 px below its prediction, outside eq. 5's IoU gate."""
+  from mot_jax.config import build_tracker, load_config
+  frames = _scene(offset=45, newcomer=False)
+  cfg = load_config("kalman_deepsort", small_net)
+  assert cfg.tracker.gate == "mahalanobis" and cfg.appearance.gallery_size == 100
+  before, after = _ids(build_tracker(cfg), frames)
+  assert before == after
+  iou_gated = load_config("kalman_deepsort", small_net + ["tracker.gate=iou"])
+  before, after = _ids(build_tracker(iou_gated), frames)
+  assert before != after

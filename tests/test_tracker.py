@@ -80,28 +80,37 @@ def _full_kalman(cfg, boxes):
   return np.array(preds), mean, cov
 
 
-def test_block_kalman_equals_full_filter():
-  cfg = kalman.KalmanConfig()
-  model = kalman.make_kalman_motion_model(cfg)
-  rng = np.random.default_rng(1)
-  boxes = [np.array([100., 200, 40, 90])]
-  for _ in range(12):
-    boxes.append(boxes[-1] + np.r_[rng.normal(3, 1, 2), rng.normal(0, 0.5, 2)])
-  boxes[5] = boxes[6] = None  # two missed frames: coasting
-  want_preds, want_mean, _ = _full_kalman(cfg, boxes)
-  size = jnp.array([1920., 1080.])
+def _walk(rng, start, n, drift, jitter, missed=()):
+  """A box (cx, cy, w, h) drifting by N(drift, jitter) per frame; None at the missed frames."""
+  boxes = [np.asarray(start, float)]
+  for _ in range(n):
+    boxes.append(boxes[-1] + np.r_[rng.normal(drift, jitter, 2), rng.normal(0, jitter / 2, 2)])
+  return [None if k in missed else b for k, b in enumerate(boxes)]
+
+
+def _run_block_filter(model, boxes, size):
+  """Our filter through boxes[1:] (None = missed: predict only); (predictions, last state)."""
   st = model.init(model.params, jnp.asarray(boxes[0], jnp.float32), 1.0, size)
   preds = []
   for b in boxes[1:]:
     st, pred, spread = model.predict(model.params, st, size)
     preds.append(np.asarray(pred))
     assert np.all(np.asarray(spread) > 0)
-    matched = b is not None
-    st = model.update(model.params, st, jnp.asarray(b if matched else pred, jnp.float32), 1.0,
-                      jnp.asarray(matched), size)
+    if b is not None:
+      st = model.update(model.params, st, jnp.asarray(b, jnp.float32), 1.0, jnp.asarray(True),
+                        size)
+  return np.array(preds), st
+
+
+def test_block_kalman_equals_full_filter():
+  cfg = kalman.KalmanConfig()
+  model = kalman.make_kalman_motion_model(cfg)
+  boxes = _walk(np.random.default_rng(1), [100., 200, 40, 90], 12, 3, 1, missed=(5, 6))
+  want_preds, want_mean, _ = _full_kalman(cfg, boxes)
+  preds, st = _run_block_filter(model, boxes, jnp.array([1920., 1080.]))
   want_cx = np.column_stack([want_preds[:, 0], want_preds[:, 1],
                              want_preds[:, 2] * want_preds[:, 3], want_preds[:, 3]])
-  np.testing.assert_allclose(np.array(preds), want_cx, rtol=1e-5, atol=1e-3)
+  np.testing.assert_allclose(preds, want_cx, rtol=1e-5, atol=1e-3)
   np.testing.assert_allclose(np.asarray(st[0]), want_mean[:4], rtol=1e-5, atol=1e-3)
   np.testing.assert_allclose(np.asarray(st[1]), want_mean[4:], rtol=1e-4, atol=1e-3)
 
@@ -122,20 +131,12 @@ def test_mahalanobis_gate_equals_deepsort_gating_distance():
   cfg = kalman.KalmanConfig()
   model = kalman.make_kalman_motion_model(cfg)
   rng = np.random.default_rng(3)
-  boxes = [np.array([300., 200, 50, 120])]
-  for _ in range(9):
-    boxes.append(boxes[-1] + np.r_[rng.normal(4, 2, 2), rng.normal(0, 1, 2)])
-  boxes[4] = boxes[7] = None
-  boxes.append(None)  # the last step is a prediction only: the state the gate sees
+  # The last step is a prediction only: the state the gate sees.
+  boxes = _walk(rng, [300., 200, 50, 120], 10, 4, 2, missed=(4, 7, 10))
   _, mean, cov = _full_kalman(cfg, boxes)
   size = jnp.array([1920., 1080.])
-  st = model.init(model.params, jnp.asarray(boxes[0], jnp.float32), 1.0, size)
-  for b in boxes[1:]:
-    st, pred, _ = model.predict(model.params, st, size)
-    if b is not None:
-      st = model.update(model.params, st, jnp.asarray(b, jnp.float32), 1.0, jnp.asarray(True),
-                        size)
-  dets = np.asarray(pred) + rng.normal(0, 12, (40, 4)) * np.array([1, 1, 0.5, 0.5])
+  preds, st = _run_block_filter(model, boxes, size)
+  dets = preds[-1] + rng.normal(0, 12, (40, 4)) * np.array([1, 1, 0.5, 0.5])
   xyah = np.column_stack([dets[:, 0], dets[:, 1], dets[:, 2] / dets[:, 3], dets[:, 3]])
   want = _deepsort_gating_distance(cfg, mean, cov, xyah)
   got = np.asarray(model.mahalanobis(model.params, st, jnp.asarray(dets, jnp.float32), size))
