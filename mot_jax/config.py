@@ -171,15 +171,9 @@ def check_config(cfg: Config) -> None:
 
   Run after all overrides, so that their order does not matter.
   """
-  # The Kalman noise levels are declared in motion/kalman.py without range checks: the
-  # measurement noise (std_weight_position, std_aspect_measurement) must be > 0, or the
-  # innovation covariance is singular and every box becomes NaN; the others must be >= 0.
-  for f in dataclasses.fields(cfg.kalman):
-    value = getattr(cfg.kalman, f.name)
-    positive = f.name in ("std_weight_position", "std_aspect_measurement")
-    if not (value > 0 if positive else value >= 0):
-      raise ValueError(f"kalman.{f.name} must be {'> 0' if positive else '>= 0'} (a noise "
-                       f"standard deviation), got {value!r}")
+  # The Kalman filter's ranges (noise levels, height floor) are checked where they are
+  # declared (KalmanConfig.__post_init__); rebuilding runs them on the final values.
+  KalmanConfig(**dataclasses.asdict(cfg.kalman))
   if cfg.appearance.enabled and cfg.appearance.model == "mobilenet":
     from mot_jax.appearance import mobilenet, parts
     app = cfg.appearance

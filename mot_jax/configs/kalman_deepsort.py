@@ -4,8 +4,9 @@ crops as it cuts them), and Deep SORT's association: a matching cascade on the c
 to the nearest of a track's last 100 features (``nn_budget``), gated by the squared Mahalanobis
 distance to the filter's prediction (chi-square 0.95 quantile, 4 dof) instead of eq. 5's IoU
 gate, pairs farther than ``max_cosine_distance`` 0.2 rejected; then IoU matching (IoU distance
-below 0.7) for tentative tracks and tracks missed once. n_init 3, max_age 30. Every setting is
-Deep SORT's published one; none was chosen here. Needs frames and the set-up step's weights
+below 0.7) for tentative tracks and tracks missed once. n_init 3, max_age 30; no floor on the
+predicted height (Deep SORT has none). Every setting is Deep SORT's published one; none was
+chosen here. Needs frames and the set-up step's weights
 (``python data_prep/convert_mobilenetv2.py``).
 
 Run: ``mot-jax track ../shared/data/MOT15/train/PETS09-S2L1 --out runs/kd --config
@@ -15,6 +16,7 @@ kalman_deepsort``.
 import dataclasses
 
 from mot_jax.config import AppearanceConfig, Config
+from mot_jax.motion.kalman import KalmanConfig
 from mot_jax.tracking.tracker import TrackerConfig
 
 DEEPSORT_FEATURES = AppearanceConfig(enabled=True, model="mobilenet", iou_weight=0.0,
@@ -25,5 +27,6 @@ DEEPSORT_FEATURES = AppearanceConfig(enabled=True, model="mobilenet", iou_weight
 
 def get_config() -> Config:
   return Config(name="kalman_deepsort", motion="kalman", appearance=DEEPSORT_FEATURES,
+                kalman=KalmanConfig(min_height=float("-inf")),
                 tracker=dataclasses.replace(TrackerConfig(), max_age=30, n_init=3,
                                             iou_gate=0.7, gate="mahalanobis"))

@@ -30,11 +30,19 @@ class KalmanConfig:
   std_aspect: float = 1e-2
   std_aspect_velocity: float = 1e-5
   std_aspect_measurement: float = 1e-1
+  # Floor on the predicted box height (pixels) while coasting, so that a box shrinking on its
+  # height velocity stays a box. Deep SORT has none (-inf here): its height may go negative
+  # and the noise, which scales with the height, follows it (config kalman_deepsort).
+  min_height: float = 1.0
 
   def __post_init__(self):
     # The measurement noise must be > 0 (else the innovation covariance is singular and every
     # box becomes NaN); the process noise may be 0.
     for name, value in dataclasses.asdict(self).items():
+      if name == "min_height":
+        if value != value or value == float("inf"):
+          raise ValueError(f"kalman.min_height must be a number or -inf, got {value!r}")
+        continue
       positive = name in ("std_weight_position", "std_aspect_measurement")
       if not (value > 0 if positive else value >= 0):
         raise ValueError(f"kalman.{name} must be {'> 0' if positive else '>= 0'} (a noise "
@@ -98,7 +106,7 @@ def predict(params, mstate, ctx):
   mstate = _unpack(mstate)
   q_pos, q_vel = _pos_vel_std(params, mstate["pos"][3])
   pos = mstate["pos"] + mstate["vel"]
-  pos = pos.at[3].set(jnp.maximum(pos[3], 1.0))  # keep coasting boxes non-degenerate
+  pos = pos.at[3].set(jnp.maximum(pos[3], params["min_height"]))  # coasting boxes stay boxes
   p_pp = mstate["p_pp"] + 2 * mstate["p_pv"] + mstate["p_vv"] + q_pos**2
   p_pv = mstate["p_pv"] + mstate["p_vv"]
   p_vv = mstate["p_vv"] + q_vel**2
