@@ -55,6 +55,9 @@ def get_config(variant: str = "default") -> TrainConfig:
       # The predictive mean sum_p softmax(C)_p (a_p + R_p); the paper's argmax decoding is an
       # ablation (it is worse here: 1-2 IoU points on the held-out sets).
       point_estimate="mean",
+      # Deltas in units of the box's own size, not the image's: chosen on pooled
+      # leave-one-sequence-out CV (README, "Does it track better?"; issue 10).
+      delta_norm="box",
   )
   loss = LossConfig(lambda_c=1.0, lambda_r=1.0, huber_delta=1.0, reg_mask="true")
   if variant == "paper":
