@@ -351,7 +351,10 @@ def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
                                                   *lstm_overrides], workdir, model_key))
       kalman_res.append(track_and_score(s, "kalman", list(kalman_overrides), workdir, None))
     done = json.loads((workdir / "train" / key / "done.json").read_text())
-    next_frame = {src: {p: ev[p]["avg_iou"] for p in ("lstm", "kalman")}
+    # Next-frame avg IoU of both predictors, and the LSTM's calibration: the fraction of its
+    # one-step centre errors within 2 predicted sigma (0.95 if calibrated).
+    next_frame = {src: {**{p: ev[p]["avg_iou"] for p in ("lstm", "kalman")},
+                        "lstm_coverage_2sd": ev["lstm"].get("coverage_2sd")}
                   for src, ev in done.get("eval", {}).items()}
     rows.append({"name": fold.name, "sequences": [s.name for s in fold.held_out],
                  "benchmarks": [s.benchmark for s in fold.held_out], "train_key": key,
@@ -401,17 +404,26 @@ def format_report(res: dict) -> str:
   lines = [f"Cross-validation ({protocol}), {s['steps']} training steps per fold{extra}. "
            f"Evaluator: "
            f"{metrics.EVALUATOR_NAME}. d = LSTM - Kalman; next-frame = avg IoU (%) of the "
-           "LSTM / Kalman predictors on the held-out gt tracklets.", "",
+           "LSTM / Kalman predictors on the held-out gt tracklets; 2-sigma coverage = the "
+           "fraction of the LSTM's one-step centre errors there within twice its predicted "
+           "spread (0.95 if calibrated).", "",
            "| held out | HOTA L | HOTA K | d HOTA | IDF1 L | IDF1 K | d IDF1 | IDsw L | IDsw K | "
-           "d IDsw | next-frame L / K |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+           "d IDsw | next-frame L / K | 2-sigma coverage |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
   for r in res["folds"]:
     l, k = r["lstm"], r["kalman"]
     nf = " ; ".join(f"{v['lstm']:.1f} / {v['kalman']:.1f}" for v in r["next_frame"].values())
+    cov = " ; ".join(f"{v['lstm_coverage_2sd']:.3f}" for v in r["next_frame"].values()
+                     if v.get("lstm_coverage_2sd") is not None)
     lines.append(f"| {r['name']} | {l['HOTA']:.1f} | {k['HOTA']:.1f} | "
                  f"{l['HOTA'] - k['HOTA']:+.1f} | {l['IDF1']:.1f} | {k['IDF1']:.1f} | "
                  f"{l['IDF1'] - k['IDF1']:+.1f} | {int(l['IDsw'])} | {int(k['IDsw'])} | "
-                 f"{int(l['IDsw']) - int(k['IDsw']):+d} | {nf or '-'} |")
+                 f"{int(l['IDsw']) - int(k['IDsw']):+d} | {nf or '-'} | {cov or '-'} |")
+  covs = [v["lstm_coverage_2sd"] for r in res["folds"] for v in r["next_frame"].values()
+          if v.get("lstm_coverage_2sd") is not None]
+  if covs:
+    lines += ["", f"LSTM 2-sigma coverage over the folds: median {np.median(covs):.3f}, "
+              f"range {min(covs):.3f}..{max(covs):.3f} (0.95 if calibrated)."]
   lines += ["", f"Pooled (counts summed over the folds' sequences); d with a paired bootstrap "
             f"95 % interval over folds ({s['bootstrap']} resamples, seed {s['seed']}):", "",
             "| pooled | folds | HOTA L / K | d HOTA [95 %] | IDF1 L / K | d IDF1 [95 %] | "

@@ -96,8 +96,10 @@ def _fake_result(idtp, idfp, idfn, idsw, htp=10.0):
 def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
   from mot_jax import config_utils
   seqs = _seqs("MOT17-02-FRCNN", "TUD-Campus")
+  # Every later key at the value it had before it existed (the training default is now
+  # delta_norm="box", which is part of the key).
   base = config_utils.apply_overrides(config_utils.load_config_file(cv_2d.DEFAULT_CONFIG),
-                                      ["num_steps=10"])
+                                      ["num_steps=10", "model.delta_norm='image'"])
   fold = cv_2d.make_folds(seqs)[0]
   cfg, key = cv_2d.fold_train_config(base, fold, seqs, ["0000"], tmp_path)
   # The key is the hash of the config without the later keys (as computed before they existed).
@@ -107,6 +109,15 @@ def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
     for k in keys:
       del keyed[group][k]
   assert key == cv_2d.hash_of(keyed)
+  box = config_utils.apply_overrides(base, ["model.delta_norm='box'"])
+  box_cfg, box_key = cv_2d.fold_train_config(box, fold, seqs, ["0000"], tmp_path)
+  keyed = config_utils.to_dict(box_cfg)
+  keyed["data"]["kitti_train_seqmap"] = ["0000"]
+  for group, keys in cv_2d.KEYS_ADDED_LATER.items():
+    for k in keys:
+      if not (group, k) == ("model", "delta_norm"):
+        del keyed[group][k]
+  assert box_key != key and box_key == cv_2d.hash_of(keyed)
   moved = config_utils.apply_overrides(base, ["model.coast_mode='velocity'"])
   assert cv_2d.fold_train_config(moved, fold, seqs, ["0000"], tmp_path)[1] != key
 

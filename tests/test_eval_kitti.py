@@ -179,7 +179,8 @@ def trackeval_kitti_2d(kitti_root: Path, seqs, tracker_data: Path, classes, tmp:
     lines.append(f"{seq} empty 000000 {n:06d}")
     dst = gt / "label_02" / f"{seq}.txt"
     if not dst.exists():
-      dst.symlink_to(K.label_path(kitti_root, seq))
+      dst.symlink_to(Path(K.label_path(kitti_root, seq)).resolve())  # absolute: a relative
+      # data root would make a link that points nowhere
   (gt / "evaluate_tracking.seqmap.training").write_text("\n".join(lines) + "\n")
   trackers = tracker_data.parent.parent
   cfg = dict(GT_FOLDER=str(gt), TRACKERS_FOLDER=str(trackers),
