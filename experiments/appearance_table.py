@@ -13,7 +13,9 @@ added. Expected: a few minutes on 2 cores.
 MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet MobileNetV2
 features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
 is reported: ``--select`` runs :data:`GRID` (``appearance.iou_weight`` x
-``appearance.max_cosine_distance``) with ``kalman_mobilenet`` on PETS09-S2L1, TUD-Campus and
+``appearance.max_cosine_distance`` x ``appearance.gallery_size``) with ``kalman_mobilenet``,
+:data:`GRID_SIAMESE` with ``kalman_appearance`` and :data:`GRID_DEEPSORT` (the cosine
+threshold) with ``kalman_deepsort`` on PETS09-S2L1, TUD-Campus and
 the selection scenes (synthetic seeds :data:`SELECT_SEEDS`, never reported) and writes
 ``OUT/select.json``: the named configs' defaults are the grid's best on the selection scenes
 (IDF1), and the table adds 2-fold rows by sequence (the setting that won on PETS09-S2L1
@@ -57,6 +59,8 @@ GRID = ([(lam, mcd, 1) for lam in (0.0, 0.5, 0.8, 1.0) for mcd in (0.2, 0.3, 0.5
         + [(lam, mcd, 1) for lam in (0.5, 0.8) for mcd in (0.7, 2.0)]
         + [(lam, 0.5, 8) for lam in (0.5, 0.8)] + [(0.5, 0.3, 8), (0.5, 0.5, 32)])
 GRID_SIAMESE = (0.3, 0.5, 0.8)
+# kalman_deepsort (Deep SORT's rule, gallery 100): its cosine threshold only (0.2 = Deep SORT's).
+GRID_DEEPSORT = (0.2, 0.3, 0.5, 2.0)
 SELECT_SEEDS = (21, 22)
 # Synthetic scenes with long occlusions: 30 walkers at 15 fps, crossing and stopping (seeds 11,
 # 12: the Siamese training uses seeds 1000..1023 and monitors 2000..2002,
@@ -80,6 +84,9 @@ def grid_entries():
            f"lam{lam}_mcd{mcd}" + (f"_g{k}" if k > 1 else ""))
   for lam in GRID_SIAMESE:
     yield "kalman_appearance", {"iou_weight": lam}, f"siamese_lam{lam}"
+  for mcd in GRID_DEEPSORT:
+    yield ("kalman_deepsort", {"iou_weight": 0.0, "max_cosine_distance": mcd, "gallery_size": 100},
+           f"deepsort_mcd{mcd}")
 
 
 def settings_overrides(settings: dict) -> list[str]:
