@@ -65,6 +65,8 @@ def _coerce(key: str, current: Any, value: Any) -> Any:
       fail("an int")
     return value
   if isinstance(current, float):
+    if isinstance(value, str) and value.strip().lower() in ("inf", "+inf", "-inf"):
+      return float(value)  # as `mot-jax config show` prints infinities (kalman.min_height)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
       fail("a number")
     return float(value)

@@ -553,3 +553,12 @@ def test_gate_above_one_only_for_geometries_whose_distance_reaches_it():
             geometry=box3d("iou3d"))
   Tracker(make_kalman3d_motion_model(), TrackerConfig(iou_gate=1.5, class_aware=True),
           geometry=box3d("giou3d"))  # 1 - GIoU reaches 2
+
+
+def test_infinite_float_overrides_round_trip():
+  """`mot-jax config show kalman_deepsort` prints kalman.min_height=-inf; --set takes it back."""
+  from mot_jax.config import load_config
+  assert load_config("kalman", ["kalman.min_height=-inf"]).kalman.min_height == float("-inf")
+  assert load_config("kalman_deepsort").kalman.min_height == float("-inf")
+  with pytest.raises(ValueError, match="kalman.min_height"):
+    load_config("kalman", ["kalman.min_height=inf"])

@@ -6,8 +6,8 @@ Two halves, split by where they live:
   prediction, the per-slot extras of every slot, and the previous frame's detections (with
   their features and occluded fractions when an extras part uses them), from which the next
   step gathers each slot's observation. Only what the next step reads is kept: each leaf is
-  passed to and returned from every jitted call, at a dispatch cost of about 2 us per frame
-  (the prediction's spread is used within its own step only).
+  passed to and returned from every jitted call, and each costs dispatch time per frame (the
+  prediction's spread is used within its own step only).
 * :class:`~mot_jax.tracking.lifecycle.TrackTable` and the pending
   :class:`~mot_jax.tracking.types.Association` (host NumPy): the lifecycle and the association
   that the next step applies.

@@ -225,8 +225,8 @@ class Tracker:
     self._params = {"motion": model.params, "extras": extras and extras.params,
                     "cost": cost and cost.params}
     # The step takes the parameters as one flat vector and unravels it inside (slices, free
-    # under jit): every array passed to a jitted call costs dispatch time (~1 us each on these
-    # CPUs, a few per cent of a frame for the Kalman filter's five scalars, more for the LSTM).
+    # under jit): every array passed to a jitted call costs dispatch time on these CPUs, and the
+    # parameters are several arrays (the Kalman filter's scalars, the LSTM's weights).
     self.step_params, unravel = ravel_pytree(self._params)
     # The box a matched slot reports: its fused box or the model's posterior, from a [P] report
     # row per slot (StepLayout); else the detection (P = 0).
