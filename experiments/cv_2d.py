@@ -96,7 +96,8 @@ METRICS = ("HOTA", "IDF1", "IDsw")
 # Training-config keys added after the cache existed: left out of a fold's cache key while they
 # hold their default, so models trained before the key existed are reused (their training is
 # the same computation).
-KEYS_ADDED_LATER = {"model": {"coast_mode": "model", "coast_after": 1, "delta_norm": "image"},
+KEYS_ADDED_LATER = {"model": {"coast_mode": "model", "coast_after": 1, "delta_norm": "image",
+                              "observe": "detection"},
                     "data": {"jitter_floor": 0.0}}
 
 log = logging.getLogger("cv_2d")

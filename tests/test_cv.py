@@ -141,7 +141,7 @@ def test_model_variant_copies_the_weights_with_a_changed_config(tmp_path):
                               tmp_path)[1]
   assert other != key
   with pytest.raises(Exception, match="coast_mode"):
-    cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='kalman'"],
+    cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='bogus'"],
                         tmp_path)
 
 

@@ -1,6 +1,6 @@
 """The LSTM's coasting fallback (LSTMConfig.coast_mode / coast_after, issue 10): off by default
 (same state pytree, same numbers), constant velocity or a frozen box after coast_after missed
-frames, reset on a match; and resuming a workdir written before the keys existed."""
+frames, a Kalman filter's prediction ("kalman"), reset on a match; and resuming a workdir written before the keys existed."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from mot_jax import config_utils
-from mot_jax.motion import lstm
+from mot_jax.motion import kalman, lstm
+from mot_jax.motion.lstm import COAST_MODES
 from mot_jax.training import train_motion
 
 CFG = lstm.LSTMConfig(hidden_size=16, head_hidden=8, anchors=(-1.0, 0.0, 1.0),
@@ -89,6 +90,65 @@ def test_freeze_keeps_the_box_of_frame_coast_after(params):
     np.testing.assert_array_equal(boxes[k], boxes[1])
 
 
+@pytest.mark.parametrize("after", [1, 3])
+def test_kalman_coasting_follows_a_kalman_filter_on_the_same_boxes(params, after):
+  """coast_mode "kalman": the coasted boxes from frame ``after`` on are the predictions of the
+  Kalman tracker's own filter (default KalmanConfig) fed the same boxes: the matched ones, then
+  the LSTM's coasted boxes for frames 1..after as misses (the filter only predicts there)."""
+  base, _ = _run(CFG, params)
+  cfg = dataclasses.replace(CFG, coast_mode="kalman", coast_after=after)
+  boxes, ms = _run(cfg, params)
+  np.testing.assert_array_equal(boxes[:after], base[:after])
+  km = kalman.make_kalman_motion_model()
+  v = jnp.asarray((4.0, -2.0, 0.3, 0.6))
+  kf = km.init(km.params, BOX, jnp.float32(0.9), None)
+  for t in range(1, 6):
+    kf, _, _ = km.predict(km.params, kf, None)
+    kf = km.update(km.params, kf, BOX + t * v, jnp.float32(0.9), True, None)
+  want = []
+  for k in range(len(boxes)):
+    kf, pred, _ = km.predict(km.params, kf, None)
+    want.append(np.asarray(pred))
+  np.testing.assert_allclose(boxes[after:], np.stack(want)[after:], rtol=1e-5)
+  assert not np.allclose(boxes[after:], base[after:], atol=1e-2)  # the fallback acts
+  # A birth starts the filter as Kalman's init leaves it.
+  w = lstm.pack_params(cfg, params)
+  box = jnp.asarray([350.0, 230.0, 41.0, 101.0])
+  born = lstm.update_or_init(cfg, w, ms, box, jnp.float32(0.8), False, True, IMAGE)
+  np.testing.assert_array_equal(np.asarray(born.kf),
+                                np.asarray(km.init(km.params, box, jnp.float32(0.8), None)))
+  assert int(born.misses) == 0
+
+
+def test_filtered_observation_is_the_kalman_posterior_in_tracking_and_training(params):
+  """observe "filtered": a matched frame feeds the LSTM the Kalman tracker's posterior after
+  that box, and training's rollout (the same update) sees the same boxes."""
+  cfg = dataclasses.replace(CFG, observe="filtered")
+  assert cfg.uses_filter and not CFG.uses_filter
+  w = lstm.pack_params(cfg, params)
+  km = kalman.make_kalman_motion_model()
+  rng = np.random.default_rng(0)
+  obs = np.asarray(BOX) + np.cumsum(rng.normal(0, 3, (8, 4)), axis=0).astype(np.float32)
+  obs[:, 2:] = np.abs(obs[:, 2:])
+  ms = lstm.init(cfg, w, jnp.asarray(obs[0]), jnp.float32(0.9), IMAGE)
+  kf = km.init(km.params, jnp.asarray(obs[0]), jnp.float32(0.9), None)
+  np.testing.assert_array_equal(np.asarray(ms.last_box), obs[0])
+  seen = [obs[0]]
+  for t in range(1, len(obs)):
+    ms = lstm.update(cfg, w, ms, jnp.asarray(obs[t]), jnp.float32(0.9), True, IMAGE)
+    kf, _, _ = km.predict(km.params, kf, None)
+    kf = km.update(km.params, kf, jnp.asarray(obs[t]), jnp.float32(0.9), True, None)
+    np.testing.assert_allclose(np.asarray(ms.last_box), np.asarray(km.output(km.params, kf)),
+                               rtol=1e-6)
+    seen.append(np.asarray(ms.last_box))
+  assert not np.allclose(np.stack(seen), obs, atol=0.1)  # the filter smooths
+  out = lstm.rollout(cfg, params, jnp.asarray(obs), jnp.full(len(obs), 0.9),
+                     jnp.zeros(len(obs), bool), IMAGE)
+  np.testing.assert_allclose(np.asarray(out["last_box"]), np.stack(seen), rtol=1e-5)
+  np.testing.assert_allclose(np.asarray(out["logits"][-1]), np.asarray(ms.logits), rtol=1e-4,
+                             atol=1e-5)
+
+
 def test_a_match_resets_the_fallback_and_birth_starts_fresh(params):
   cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=2)
   w = lstm.pack_params(cfg, params)
@@ -137,9 +197,12 @@ def test_fallback_jits_vmaps_and_trains_through_rollout(params):
 
 def test_config_rejects_bad_coast_values():
   with pytest.raises(ValueError, match="model.coast_mode"):
-    lstm.LSTMConfig(coast_mode="kalman")
-  with pytest.raises(ValueError, match="model.coast_after"):
-    lstm.LSTMConfig(coast_after=0)
+    lstm.LSTMConfig(coast_mode="bogus")
+  for mode in COAST_MODES:  # a frame's prediction is made before it is known to be missed
+    with pytest.raises(ValueError, match="model.coast_after"):
+      lstm.LSTMConfig(coast_mode=mode, coast_after=0)
+  with pytest.raises(ValueError, match="model.observe"):
+    lstm.LSTMConfig(observe="kalman")
   # Weights written before the keys existed load with the defaults.
   d = config_utils.to_dict(CFG)
   del d["coast_mode"], d["coast_after"]

@@ -28,8 +28,11 @@ the true bin = the anchor closest to the target y and the mask the one-hot of ar
 (``reg_mask="pred"``, eq. 2 as written) or of the true bin (``"true"``).
 
 Coasting fallback (``coast_mode``, off by default; issue 10): after ``coast_after`` missed frames
-in a row a track continues at its last LSTM-predicted box delta ("velocity") or stays put
-("freeze") instead of following the LSTM's own rollout.
+in a row a track continues at its last LSTM-predicted box delta ("velocity"), stays put
+("freeze"), or follows a constant-velocity Kalman filter (Deep SORT's, :mod:`mot_jax.motion.kalman`
+with its default noise) that runs beside the LSTM on the same observations ("kalman": its
+velocity is smoothed over the track's whole history, the LSTM's is one step's) instead of
+following the LSTM's own rollout.
 
 Tracker contract (:mod:`mot_jax.motion.base`): :func:`init`, :func:`predict` and
 :func:`update` work on ONE track and are jit/vmap-able; training (:func:`rollout`) scans the very
@@ -53,12 +56,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import config_utils, weights_io
+from mot_jax.motion import kalman
 from mot_jax.motion.base import MotionModel
 
 PARAM_NAMES = ("cx", "cy", "w", "h")
 FEATURES = ("delta", "conf", "missed", "size", "position")
-COAST_MODES = ("model", "velocity", "freeze")
+COAST_MODES = ("model", "velocity", "freeze", "kalman")
 DELTA_NORMS = ("image", "box")
+OBSERVATIONS = ("detection", "filtered")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
 
 
@@ -82,7 +87,8 @@ class LSTMConfig:
   # Coasting fallback (off by default). "model": every missed frame's box is the LSTM's
   # prediction (the paper; training sees the same). "velocity": frames 1..coast_after of a run
   # of missed frames are the LSTM's, later ones repeat the box delta of frame coast_after
-  # (constant velocity); "freeze": later ones keep frame coast_after's box. The cell still
+  # (constant velocity); "freeze": later ones keep frame coast_after's box; "kalman": later
+  # ones are the prediction of a Kalman filter updated on every matched box. The cell still
   # steps on every missed frame (missed flag set), so the carry is the one training produces.
   coast_mode: str = "model"
   coast_after: int = 1
@@ -91,6 +97,11 @@ class LSTMConfig:
   # pixels grows with its apparent size, and small, slow, distant objects in a 1920-px frame
   # move ~0.05 % of the image per frame, below the image-unit model's precision).
   delta_norm: str = "image"
+  # What a matched frame feeds the LSTM (its delta input and the box the next delta starts
+  # from): "detection", the matched box (the paper), or "filtered", the posterior of a Kalman
+  # filter (Deep SORT's, default noise) updated on the matched boxes, which smooths detection
+  # jitter that training's jitter does not reach. Training's rollout runs the same filter.
+  observe: str = "detection"
 
   def __post_init__(self):
     bad = set(self.features) - set(FEATURES)
@@ -111,9 +122,16 @@ class LSTMConfig:
     if self.delta_norm not in DELTA_NORMS:
       raise ValueError(f"model.delta_norm must be one of {DELTA_NORMS}, got "
                        f"{self.delta_norm!r}")
+    if self.observe not in OBSERVATIONS:
+      raise ValueError(f"model.observe must be one of {OBSERVATIONS}, got {self.observe!r}")
     if self.coast_after < 1:
       raise ValueError(f"model.coast_after must be >= 1 (missed frames predicted by the LSTM "
                        f"before the fallback), got {self.coast_after!r}")
+
+  @property
+  def uses_filter(self) -> bool:
+    """Whether a track carries a Kalman filter (``MotionState.kf``)."""
+    return self.coast_mode == "kalman" or self.observe == "filtered"
 
   @property
   def num_bins(self) -> int:
@@ -238,6 +256,8 @@ class MotionState:
   # Only with LSTMConfig.coast_mode != "model" (else None: no leaves, the default pytree):
   misses: jax.Array | None = None  # [] int32 consecutive missed frames so far
   hold: jax.Array | None = None  # [4] pixels: the box delta of the last LSTM-predicted missed frame
+  # Only with LSTMConfig.uses_filter (coast_mode "kalman" or observe "filtered"):
+  kf: jax.Array | None = None  # [5, 4] the Kalman filter's state (mot_jax.motion.kalman)
 
 
 def init_params(config: LSTMConfig, key: jax.Array) -> Any:
@@ -395,14 +415,22 @@ def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
   image_size = jnp.asarray(image_size, jnp.float32)
   x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size, last_box=box)
   carry, logits, reg = packed_cell_step(config, weights, zero_carry(config), x)
-  return MotionState(carry=carry, last_box=box, logits=logits, reg=reg, **_fresh_coast(config))
+  return MotionState(carry=carry, last_box=box, logits=logits, reg=reg,
+                     **_fresh_coast(config, box, score))
 
 
-def _fresh_coast(config: LSTMConfig) -> dict[str, Any]:
-  """The coasting-fallback fields of a track that was just matched (none in "model" mode)."""
-  if config.coast_mode == "model":
-    return {}
-  return {"misses": jnp.zeros((), jnp.int32), "hold": jnp.zeros((4,), jnp.float32)}
+def _fresh_coast(config: LSTMConfig, box, score) -> dict[str, Any]:
+  """The coasting-fallback and filter fields of a track born on ``box`` (none by default)."""
+  fields = {}
+  if config.coast_mode != "model":
+    fields = {"misses": jnp.zeros((), jnp.int32), "hold": jnp.zeros((4,), jnp.float32)}
+  if config.uses_filter:
+    fields["kf"] = kalman.init(_KALMAN, box, score, None)
+  return fields
+
+
+# The filter of coast_mode "kalman" / observe "filtered": Deep SORT's noise (KalmanConfig's defaults), as constants.
+_KALMAN = {k: np.float32(v) for k, v in dataclasses.asdict(kalman.KalmanConfig()).items()}
 
 
 def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
@@ -411,15 +439,19 @@ def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
   Returns:
     (mstate unchanged, pred_box [4] cx, cy, w, h, spread [4] std in pixels).
 
-  With ``coast_mode`` "velocity" / "freeze", a track that has missed ``coast_after`` or more
-  frames in a row predicts ``last_box + hold`` / ``last_box`` instead of the LSTM's box.
+  With ``coast_mode`` "velocity" / "freeze" / "kalman", a track that has missed ``coast_after``
+  or more frames in a row predicts ``last_box + hold`` / ``last_box`` / the Kalman filter's
+  predicted box instead of the LSTM's box.
   """
   del weights  # the pending prediction was computed by the last init/update
   image_size = jnp.asarray(image_size, jnp.float32)
   out = decode(config, mstate.logits, mstate.reg)
   px = delta_unit(config, mstate.last_box, image_size) / config.target_scale
   delta = out["point"] * px
-  if config.coast_mode != "model":
+  if config.coast_mode == "kalman":
+    _, kf_box, _ = kalman.predict(_KALMAN, mstate.kf, None)
+    delta = jnp.where(mstate.misses >= config.coast_after, kf_box - mstate.last_box, delta)
+  elif config.coast_mode != "model":
     fallback = mstate.hold if config.coast_mode == "velocity" else jnp.zeros_like(delta)
     delta = jnp.where(mstate.misses >= config.coast_after, fallback, delta)
   box = mstate.last_box + delta
@@ -431,7 +463,8 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
            image_size) -> MotionState:
   """Advances a track by one frame.
 
-  Matched: the observed box is the input (delta vs the last box, its confidence, missed 0).
+  Matched: the observed box is the input (delta vs the last box, its confidence, missed 0);
+  with ``observe="filtered"`` the observed box is the Kalman posterior after this box.
   Unmatched: the model coasts on its own prediction (predicted delta, confidence 0, missed 1);
   the coasted box carries no gradient (training treats it as given, like scheduled sampling).
   With ``coast_mode`` other than "model" the coasted box follows :func:`predict`'s fallback
@@ -449,18 +482,24 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   image_size = jnp.asarray(image_size, jnp.float32)
   _, pred_box, _ = predict(config, weights, mstate, image_size)
   matched = jnp.asarray(matched, bool)
-  obs = jnp.where(matched, jnp.asarray(box, jnp.float32), jax.lax.stop_gradient(pred_box))
+  box = jnp.asarray(box, jnp.float32)
+  coast = {}
+  if config.uses_filter:
+    kf, _, _ = kalman.predict(_KALMAN, mstate.kf, None)
+    coast["kf"] = kalman.update(_KALMAN, kf, box, score, matched, None)
+    if config.observe == "filtered":
+      box = kalman.output(_KALMAN, coast["kf"])
+  obs = jnp.where(matched, box, jax.lax.stop_gradient(pred_box))
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
   x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size,
                last_box=mstate.last_box)
   carry, logits, reg = packed_cell_step(config, weights, mstate.carry, x)
-  coast = {}
   if config.coast_mode != "model":
     misses = jnp.where(matched, 0, mstate.misses + 1)
     # Remember the delta of the missed frames the LSTM still predicts (1..coast_after).
     held = (~matched) & (mstate.misses < config.coast_after)
     hold = jnp.where(matched, 0.0, jnp.where(held, obs - mstate.last_box, mstate.hold))
-    coast = {"misses": misses.astype(jnp.int32), "hold": hold.astype(jnp.float32)}
+    coast.update(misses=misses.astype(jnp.int32), hold=hold.astype(jnp.float32))
   return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg, **coast)
 
 
@@ -474,10 +513,14 @@ def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score,
   """
   birth = jnp.asarray(birth, bool)
   box = jnp.asarray(box, jnp.float32)
-  fresh = mstate.replace(carry=zero_carry(config), last_box=box, **_fresh_coast(config))
+  fresh = mstate.replace(carry=zero_carry(config), last_box=box,
+                         **_fresh_coast(config, box, score))
   start = jax.tree.map(lambda f, s: jnp.where(birth, f, s), fresh, mstate)
-  return update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
-                image_size)
+  new = update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
+               image_size)
+  if config.uses_filter:  # a new filter starts as init leaves it (no update yet)
+    new = new.replace(kf=jnp.where(birth, fresh.kf, new.kf))
+  return new
 
 
 def rollout(config: LSTMConfig, params, obs, conf, missed, image_size):
