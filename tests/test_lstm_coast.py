@@ -78,7 +78,7 @@ def test_velocity_repeats_the_last_lstm_delta_after_coast_after_frames(params, a
   for k in range(after, len(boxes)):
     np.testing.assert_allclose(deltas[k], deltas[after - 1], atol=1e-4)
   assert int(ms.misses) == len(boxes)
-  np.testing.assert_allclose(np.asarray(ms.hold), deltas[after - 1], atol=1e-4)
+  np.testing.assert_allclose(np.asarray(ms.hold[:4]), deltas[after - 1], atol=1e-4)
 
 
 def test_freeze_keeps_the_box_of_frame_coast_after(params):
@@ -111,12 +111,12 @@ def test_kalman_coasting_follows_a_kalman_filter_on_the_same_boxes(params, after
     want.append(np.asarray(pred))
   np.testing.assert_allclose(boxes[after:], np.stack(want)[after:], rtol=1e-5)
   assert not np.allclose(boxes[after:], base[after:], atol=1e-2)  # the fallback acts
-  # A birth starts the filter as Kalman's init leaves it.
+  # A birth starts the filter as Kalman's init and predict leave it.
   w = lstm.pack_params(cfg, params)
   box = jnp.asarray([350.0, 230.0, 41.0, 101.0])
   born = lstm.update_or_init(cfg, w, ms, box, jnp.float32(0.8), False, True, IMAGE)
-  np.testing.assert_array_equal(np.asarray(born.kf),
-                                np.asarray(km.init(km.params, box, jnp.float32(0.8), None)))
+  fresh, _, _ = km.predict(km.params, km.init(km.params, box, jnp.float32(0.8), None), None)
+  np.testing.assert_array_equal(np.asarray(born.kf[:5]), np.asarray(fresh))
   assert int(born.misses) == 0
 
 
@@ -177,7 +177,7 @@ def test_fallback_jits_vmaps_and_trains_through_rollout(params):
   boxes = jnp.tile(BOX, (n, 1)) + jnp.arange(n, dtype=jnp.float32)[:, None]
   ms = jax.jit(jax.vmap(model.init, in_axes=(None, 0, 0, None)))(
       model.params, boxes, jnp.full((n,), 0.9), IMAGE)
-  assert ms.misses.shape == (n,) and ms.hold.shape == (n, 4)
+  assert ms.misses.shape == (n,) and ms.hold.shape == (n, 5)
   step = jax.jit(jax.vmap(model.update_or_init, in_axes=(None, 0, 0, 0, 0, 0, None)))
   matched = jnp.asarray([True, False, False, True, False])
   ms = step(model.params, ms, boxes, jnp.full((n,), 0.9), matched, jnp.zeros(n, bool), IMAGE)

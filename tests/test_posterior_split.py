@@ -10,26 +10,31 @@ import jax
 import numpy as np
 import pytest
 
+from mot_jax.motion import lstm
 from mot_jax.motion.base import posterior
 from mot_jax.motion.kalman import make_kalman_motion_model
 from mot_jax.motion.kalman3d import make_kalman3d_motion_model
 
 
-def _states(model, boxes, steps):
-  """Predicted states after a birth on ``boxes`` and ``steps`` coasting predictions."""
+def _states(model, boxes, steps, ctx=None):
+  """Predicted states after a birth on ``boxes`` and ``steps`` coasting frames."""
   init = jax.vmap(model.init, in_axes=(None, 0, 0, None))
   pred = jax.vmap(model.predict, in_axes=(None, 0, None))
-  s = init(model.params, boxes, np.ones(len(boxes), np.float32), None)
+  coast = jax.vmap(model.update, in_axes=(None, 0, 0, 0, None, None))
+  ones = np.ones(len(boxes), np.float32)
+  s = init(model.params, boxes, ones, ctx)
   for _ in range(steps):
-    s, _, _ = pred(model.params, s, None)
+    if model.name == "lstm":  # its predict leaves the state as it is: coast with update
+      s = coast(model.params, s, boxes, 0 * ones, False, ctx)
+    s, _, _ = pred(model.params, s, ctx)
   return s
 
 
-def _check(model, boxes, dets, steps):
-  states = _states(model, boxes, steps)
+def _check(model, boxes, dets, steps, ctx=None):
+  states = _states(model, boxes, steps, ctx)
   want = jax.vmap(posterior(model), in_axes=(None, 0, 0, 0, None))(
-      model.params, states, dets, np.ones(len(dets), np.float32), None)
-  rep = np.asarray(jax.vmap(model.report, in_axes=(None, 0, None))(model.params, states, None))
+      model.params, states, dets, np.ones(len(dets), np.float32), ctx)
+  rep = np.asarray(jax.vmap(model.report, in_axes=(None, 0, None))(model.params, states, ctx))
   got = model.output_host(rep, dets)
   np.testing.assert_allclose(got, np.asarray(want), rtol=2e-5, atol=2e-4)
 
@@ -55,3 +60,20 @@ def test_kalman_3d_split_equals_posterior_with_orientation_correction(steps):
                                np.full(n // 3, math.pi - 1e-3),
                                -boxes[2 * (n // 3):, 6]]).astype(np.float32)
   _check(make_kalman3d_motion_model(), boxes, dets, steps)
+
+
+@pytest.mark.parametrize("steps", [0, 3])
+def test_lstm_with_a_filter_reports_the_filters_posterior(steps):
+  """observe "filtered" / coast_mode "kalman": the LSTM's filtered box is its Kalman
+  filter's posterior, split at the gain like the Kalman tracker's; without a filter the
+  LSTM has no posterior (the tracker reports the detection or the fused box)."""
+  cfg = lstm.LSTMConfig(hidden_size=8, head_hidden=0, observe="filtered", delta_norm="box")
+  model = lstm.make_lstm_motion_model(lstm.init_params(cfg, jax.random.key(0)), cfg)
+  rng = np.random.default_rng(2)
+  n = 100
+  boxes = np.c_[rng.uniform(0, 1900, (n, 2)), rng.uniform(5, 300, (n, 2))].astype(np.float32)
+  dets = (boxes * rng.uniform(0.8, 1.2, boxes.shape)).astype(np.float32)
+  _check(model, boxes, dets, steps, ctx=np.asarray([1920.0, 1080.0], np.float32))
+  plain = lstm.LSTMConfig(hidden_size=8, head_hidden=0)
+  assert lstm.make_lstm_motion_model(lstm.init_params(plain, jax.random.key(0)),
+                                     plain).output_host is None

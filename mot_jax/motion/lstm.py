@@ -34,6 +34,12 @@ with its default noise) that runs beside the LSTM on the same observations ("kal
 velocity is smoothed over the track's whole history, the LSTM's is one step's) instead of
 following the LSTM's own rollout.
 
+Filtered observations (``observe="filtered"``, off by default; issue 10): a matched frame feeds
+the LSTM the posterior of that same filter instead of the raw detection. Training's rollout runs
+the filter too (on the jittered ground truth), so the model learns the motion of filtered boxes.
+A model with the filter reports its posterior as the tracker's "filtered" output box. The
+committed weights use both (``mot_jax/weights/lstm_2d.json``).
+
 Tracker contract (:mod:`mot_jax.motion.base`): :func:`init`, :func:`predict` and
 :func:`update` work on ONE track and are jit/vmap-able; training (:func:`rollout`) scans the very
 same :func:`update`, which calls the one cell function :func:`cell_step`.
@@ -253,11 +259,23 @@ class MotionState:
   last_box: jax.Array  # [4] cx, cy, w, h pixels: last observation, or prediction when coasting
   logits: jax.Array  # [P, 4] pending anchor logits for the next frame
   reg: jax.Array  # [P, 4] pending regression offsets for the next frame
-  # Only with LSTMConfig.coast_mode != "model" (else None: no leaves, the default pytree):
-  misses: jax.Array | None = None  # [] int32 consecutive missed frames so far
-  hold: jax.Array | None = None  # [4] pixels: the box delta of the last LSTM-predicted missed frame
-  # Only with LSTMConfig.uses_filter (coast_mode "kalman" or observe "filtered"):
-  kf: jax.Array | None = None  # [5, 4] the Kalman filter's state (mot_jax.motion.kalman)
+  # The optional fields are packed few and wide: every array of the slot state crosses the
+  # tracker's jitted call each frame, and each costs dispatch time there.
+  # Only with coast_mode "velocity" / "freeze" (else None: no leaves): [5] = [:4] the box delta
+  # (pixels) of the last LSTM-predicted missed frame, [4] the consecutive missed frames so far.
+  hold: jax.Array | None = None
+  # Only with LSTMConfig.uses_filter (coast_mode "kalman" or observe "filtered"): [6, 4] = rows
+  # 0-4 the Kalman filter's state (mot_jax.motion.kalman) predicted into the next frame, the
+  # prior the next update corrects (one filter predict per frame, at the end of update); row 5,
+  # column 0 the consecutive missed frames (with coast_mode "kalman"; else 0).
+  kf: jax.Array | None = None
+
+  @property
+  def misses(self) -> jax.Array | None:
+    """[...] consecutive missed frames so far (float32), or None in coast_mode "model"."""
+    if self.kf is not None:
+      return self.kf[..., 5, 0]
+    return None if self.hold is None else self.hold[..., 4]
 
 
 def init_params(config: LSTMConfig, key: jax.Array) -> Any:
@@ -422,10 +440,11 @@ def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
 def _fresh_coast(config: LSTMConfig, box, score) -> dict[str, Any]:
   """The coasting-fallback and filter fields of a track born on ``box`` (none by default)."""
   fields = {}
-  if config.coast_mode != "model":
-    fields = {"misses": jnp.zeros((), jnp.int32), "hold": jnp.zeros((4,), jnp.float32)}
+  if config.coast_mode in ("velocity", "freeze"):
+    fields["hold"] = jnp.zeros((5,), jnp.float32)
   if config.uses_filter:
-    fields["kf"] = kalman.init(_KALMAN, box, score, None)
+    kf, _, _ = kalman.predict(_KALMAN, kalman.init(_KALMAN, box, score, None), None)
+    fields["kf"] = jnp.concatenate([kf, jnp.zeros((1, 4), jnp.float32)])
   return fields
 
 
@@ -449,10 +468,10 @@ def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
   px = delta_unit(config, mstate.last_box, image_size) / config.target_scale
   delta = out["point"] * px
   if config.coast_mode == "kalman":
-    _, kf_box, _ = kalman.predict(_KALMAN, mstate.kf, None)
+    kf_box = kalman.output(_KALMAN, mstate.kf[:5])  # the filter's predicted box
     delta = jnp.where(mstate.misses >= config.coast_after, kf_box - mstate.last_box, delta)
   elif config.coast_mode != "model":
-    fallback = mstate.hold if config.coast_mode == "velocity" else jnp.zeros_like(delta)
+    fallback = mstate.hold[:4] if config.coast_mode == "velocity" else jnp.zeros_like(delta)
     delta = jnp.where(mstate.misses >= config.coast_after, fallback, delta)
   box = mstate.last_box + delta
   box = box.at[2:].set(jnp.maximum(box[2:], 1.0))
@@ -485,21 +504,25 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   box = jnp.asarray(box, jnp.float32)
   coast = {}
   if config.uses_filter:
-    kf, _, _ = kalman.predict(_KALMAN, mstate.kf, None)
-    coast["kf"] = kalman.update(_KALMAN, kf, box, score, matched, None)
+    post = kalman.update(_KALMAN, mstate.kf[:5], box, score, matched, None)
     if config.observe == "filtered":
-      box = kalman.output(_KALMAN, coast["kf"])
+      box = kalman.output(_KALMAN, post)
+    kf_next, _, _ = kalman.predict(_KALMAN, post, None)
   obs = jnp.where(matched, box, jax.lax.stop_gradient(pred_box))
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
   x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size,
                last_box=mstate.last_box)
   carry, logits, reg = packed_cell_step(config, weights, mstate.carry, x)
+  misses = jnp.zeros((), jnp.float32)
   if config.coast_mode != "model":
-    misses = jnp.where(matched, 0, mstate.misses + 1)
+    misses = jnp.where(matched, 0.0, mstate.misses + 1.0).astype(jnp.float32)
+  if config.coast_mode in ("velocity", "freeze"):
     # Remember the delta of the missed frames the LSTM still predicts (1..coast_after).
     held = (~matched) & (mstate.misses < config.coast_after)
-    hold = jnp.where(matched, 0.0, jnp.where(held, obs - mstate.last_box, mstate.hold))
-    coast.update(misses=misses.astype(jnp.int32), hold=hold.astype(jnp.float32))
+    hold = jnp.where(matched, 0.0, jnp.where(held, obs - mstate.last_box, mstate.hold[:4]))
+    coast["hold"] = jnp.concatenate([hold.astype(jnp.float32), misses[None]])
+  if config.uses_filter:
+    coast["kf"] = jnp.concatenate([kf_next, jnp.zeros((1, 4), jnp.float32).at[0, 0].set(misses)])
   return MotionState(carry=carry, last_box=obs, logits=logits, reg=reg, **coast)
 
 
@@ -518,7 +541,7 @@ def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score,
   start = jax.tree.map(lambda f, s: jnp.where(birth, f, s), fresh, mstate)
   new = update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
                image_size)
-  if config.uses_filter:  # a new filter starts as init leaves it (no update yet)
+  if config.uses_filter:  # a new filter starts as init + predict leave it (no update yet)
     new = new.replace(kf=jnp.where(birth, fresh.kf, new.kf))
   return new
 
@@ -596,12 +619,33 @@ def motion_loss(loss_cfg: LossConfig, anchors, logits, reg, target, weight):
   return mean(total), {"ce": mean(ce), "reg": mean(lr), "bin_acc": mean(acc)}
 
 
+def output(weights, mstate: MotionState):
+  """The filtered box after a matched update (``observe="filtered"`` only): the box the LSTM
+  was fed, the Kalman filter's posterior."""
+  del weights
+  return mstate.last_box
+
+
+def report(weights, mstate: MotionState, image_size):
+  """The Kalman filter's :func:`mot_jax.motion.kalman.report` on its prediction into this
+  frame (``observe="filtered"`` only), from which the host computes :func:`output`."""
+  del weights, image_size
+  return kalman.report(_KALMAN, mstate.kf[:5], None)
+
+
 def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
-  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`) on packed weights."""
-  return MotionModel(name="lstm", params=pack_params(config, params), init=functools.partial(init, config),
+  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`) on packed weights.
+
+  A model fed its Kalman filter's posterior (``observe="filtered"``) reports that posterior as
+  its filtered box (``tracker.output_box="filtered"``)."""
+  posterior = {}
+  if config.observe == "filtered":
+    posterior = {"output": output, "report": report, "output_host": kalman.output_host}
+  return MotionModel(name="lstm", params=pack_params(config, params),
+                     init=functools.partial(init, config),
                      predict=functools.partial(predict, config),
                      update=functools.partial(update, config),
-                     update_or_init=functools.partial(update_or_init, config))
+                     update_or_init=functools.partial(update_or_init, config), **posterior)
 
 
 def config_to_json(config: LSTMConfig) -> str:

@@ -235,9 +235,11 @@ class Tracker:
     if self._fused:
       report = self.geometry.box_dim
     elif cfg.output_box == "filtered" and model.output_host is not None:
+      # Shapes only; a 2D context (the image size) for models that read it (the LSTM).
+      ctx = jax.ShapeDtypeStruct((2,), jnp.float32)
       mstate = jax.eval_shape(model.init, model.params, jnp.zeros(self.geometry.box_dim),
-                              jnp.float32(0), None)
-      report = jax.eval_shape(model.report, model.params, mstate, None).shape[0]
+                              jnp.float32(0), ctx)
+      report = jax.eval_shape(model.report, model.params, mstate, ctx).shape[0]
     if cfg.gate == "mahalanobis":
       if model.mahalanobis is None:
         raise ValueError(f"tracker.gate='mahalanobis' needs a motion model with a Mahalanobis "
