@@ -30,7 +30,7 @@ def main():
   ap.add_argument("--out", default="runs/baselines")
   # NAME or NAME:RULE (tracker.matching): both matching rules of both trackers by default.
   ap.add_argument("--configs", nargs="+", default=["kalman", "kalman:max_matches", "lstm",
-                                                    "lstm:deepsort"])
+                                                    "lstm:max_matches"])
   ap.add_argument("--external", nargs="*", default=["sort", "sort_default", "bytetrack", "ocsort"])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--workers", type=int, default=2)

@@ -62,7 +62,24 @@ LSTM - Kalman with its 95 % interval; Kalman 44.5 HOTA / 53.0 IDF1 / 699 IDsw):
   data.p_clean=0.0``: -1.5 [-2.4, -1.1], -1.8 [-3.0, -0.7], +80 (PETS09-S2L1 -9.2 IDF1 and
   TUD-Campus -5.6 instead of -11.8 / -9.6 without the floor; MOT17 worse).
 
-No variant reaches Kalman on both pooled HOTA and IDF1.
+* the same committed design (box + velocity 1) at ``--steps 1000``: -0.5 [-1.2, +0.3],
+  -0.9 [-2.5, +0.5], +95 (2-sigma coverage median 0.815): a longer schedule does not help.
+
+A Kalman filter beside the LSTM (issue 10, this round; box-normalised models):
+
+* ``--lstm-model-set coast_mode=kalman --lstm-model-set coast_after=1`` (coast on the filter
+  from the second missed frame; 300-step box models): -0.2 [-1.4, +0.3], -0.4 [-2.1, +0.3],
+  +34; PETS09-S2L1 still -10.8 IDF1.
+* plus ``--lstm-model-set observe=filtered`` at tracking time only (the LSTM fed the filter's
+  posterior; the models trained on raw boxes): -0.5 [-1.3, -0.2], -0.1 [-0.6, +0.4], -3;
+  PETS09-S2L1 +0.2 IDF1 (from -10.8), MOT17 -0.7 HOTA.
+* trained that way (``--train-set model.observe=filtered``), coast_mode kalman 1: -0.1
+  [-0.6, +0.3], -0.1 [-0.7, +0.5], +11; with ``--lstm-set tracker.output_box=filtered``: +0.0
+  [-0.3, +0.5], -0.0 [-0.6, +0.5], +20; with ``tracker.matching=deepsort`` as well (the
+  committed design): +0.1 [-0.3, +0.6], +0.1 [-0.5, +0.7], +21 (6 / 13 folds better).
+* the committed design at ``--steps 1000``: -0.0 [-0.5, +0.4], -0.1 [-0.9, +0.4], +33.
+
+No variant beats Kalman on pooled HOTA and IDF1 beyond the noise: the best ties it.
 
 Training already coasts through gaps as tracking does (``lstm.rollout`` scans the tracker's
 ``update``: a missed frame feeds the model its own prediction with the missed flag, and the

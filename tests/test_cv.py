@@ -97,9 +97,10 @@ def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
   from mot_jax import config_utils
   seqs = _seqs("MOT17-02-FRCNN", "TUD-Campus")
   # Every later key at the value it had before it existed (the training default is now
-  # delta_norm="box", which is part of the key).
+  # delta_norm="box" and observe="filtered", which are part of the key).
   base = config_utils.apply_overrides(config_utils.load_config_file(cv_2d.DEFAULT_CONFIG),
-                                      ["num_steps=10", "model.delta_norm='image'"])
+                                      ["num_steps=10", "model.delta_norm='image'",
+                                       "model.observe='detection'"])
   fold = cv_2d.make_folds(seqs)[0]
   cfg, key = cv_2d.fold_train_config(base, fold, seqs, ["0000"], tmp_path)
   # The key is the hash of the config without the later keys (as computed before they existed).

@@ -58,6 +58,10 @@ def get_config(variant: str = "default") -> TrainConfig:
       # Deltas in units of the box's own size, not the image's: chosen on pooled
       # leave-one-sequence-out CV (README, "Does it track better?"; issue 10).
       delta_norm="box",
+      # Feed the LSTM the posterior of a Kalman filter run on the matched boxes, not the raw
+      # detection: chosen on the same CV (issue 10; detection jitter, not motion, is what
+      # the raw-input LSTM followed off its target).
+      observe="filtered",
   )
   loss = LossConfig(lambda_c=1.0, lambda_r=1.0, huber_delta=1.0, reg_mask="true")
   if variant == "paper":
@@ -73,7 +77,10 @@ def get_config(variant: str = "default") -> TrainConfig:
                         grad_clip=1.0),
       seed=0,
       batch_size=512,
-      num_steps=3000,
+      # 300 steps: the schedule the leave-one-sequence-out CV validated (its folds train 300);
+      # 1000 steps was no better there, and the 3000-step model of the same design tracked
+      # worse on MOT15 (README, "Does it track better?"), though it predicts gt tracklets better.
+      num_steps=300,
       log_every=50,
       eval_every=250,
       checkpoint_every=500,

@@ -16,12 +16,11 @@ from mot_jax.tracking.tracker import TrackerConfig
 
 
 def get_config() -> Config:
-  # The LSTM has no filter of its own: report the prediction and the detection weighted by the
-  # LSTM's spread ("fused"). Chosen over "detection" and det_noise 0.1 on the LSTM's training
-  # sequences only (MOT17-02/04/05 and the five MOT15 training sequences).
-  # Matching: Deep SORT's rule (the default) and "max_matches" differ by <= 0.4 IDF1 on the
-  # README's MOT17 / MOT15 rows; for this tracker max_matches was the better one (README,
-  # "Tracking results"), for the Kalman tracker deepsort.
+  # The committed weights carry a Kalman filter beside the LSTM (observe "filtered", coast_mode
+  # "kalman" in lstm_2d.json): report its posterior ("filtered", as the kalman tracker does) and
+  # match with Deep SORT's rule. Both chosen on pooled leave-one-sequence-out CV
+  # (experiments/cv_2d.py; README, "Does it track better?"), over "fused" / "detection" output
+  # and "max_matches".
   return Config(name="lstm", motion="lstm",
-                tracker=dataclasses.replace(TrackerConfig(), output_box="fused",
-                                            matching="max_matches"))
+                tracker=dataclasses.replace(TrackerConfig(), output_box="filtered",
+                                            matching="deepsort"))
