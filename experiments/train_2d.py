@@ -1,6 +1,7 @@
 """Trains the 2D LSTM motion model; rerunning the same command resumes.
 
-    python experiments/train_2d.py --workdir runs/lstm_2d --export mot_jax/weights/lstm_2d
+    python experiments/train_2d.py --workdir runs/lstm_2d --export mot_jax/weights/lstm_2d \
+        --export-set coast_mode=kalman --export-set coast_after=1   # the committed weights
 
 A short run (a smoke test, about a minute): ``--workdir runs/lstm_short --set num_steps=20``
 (the held-out evaluation still runs at the end); ``--stop-after N`` stops after N steps as an
@@ -12,7 +13,6 @@ run time are in experiments/configs/lstm_2d.py. A failure prints one line
 import argparse
 import json
 import logging
-import shutil
 import sys
 from pathlib import Path
 
@@ -33,6 +33,9 @@ def main(argv=None):
                       help="config override, e.g. --set loss.lambda_c=0.5 (repeatable)")
   parser.add_argument("--export", default=None,
                       help="also write the weights to EXPORT.msgpack + EXPORT.json")
+  parser.add_argument("--export-set", action="append", default=[], metavar="KEY=VALUE",
+                      help="a model key set in the exported JSON only, for tracking-time "
+                           "settings, e.g. --export-set coast_mode=kalman (repeatable)")
   parser.add_argument("--stop-after", type=int, default=None,
                       help="stop after this many steps (an interruption; rerun to resume)")
   parser.add_argument("--debug", action="store_true",
@@ -52,12 +55,13 @@ def run(args) -> None:
   export = Path(args.export).with_suffix("") if args.export else None
   if export is not None:
     check_output_file(export.with_suffix(".msgpack"))
+  elif args.export_set:
+    raise ValueError("--export-set changes the exported JSON: it needs --export")
+  config_utils.apply_overrides(config.model, args.export_set)  # bad keys fail before training
   summary = train_motion.train_and_evaluate(config, args.workdir, args.data_root,
                                             stop_after=args.stop_after)
   if export is not None and "eval" in summary:
-    export.parent.mkdir(parents=True, exist_ok=True)
-    for ext in (".msgpack", ".json"):
-      shutil.copyfile(Path(args.workdir) / f"lstm_2d{ext}", export.with_suffix(ext))
+    export_weights(Path(args.workdir) / "lstm_2d", export, args.export_set)
     print(f"exported weights to {export}.msgpack / .json")
   elif export is not None:
     errors.warn(f"not exported to {export}: the run stopped at step {summary['steps']} of "
@@ -65,6 +69,14 @@ def run(args) -> None:
   if "eval" in summary:
     print((Path(args.workdir) / "eval.md").read_text())
   print(json.dumps({k: v for k, v in summary.items() if k != "eval"}, indent=2))
+
+
+def export_weights(weights: Path, export: Path, overrides) -> None:
+  """Writes the trained ``weights`` (path without suffix) to ``export`` (atomically), with the
+  ``LSTMConfig`` overrides applied to its JSON (the msgpack is unchanged)."""
+  params, cfg = lstm.load_weights(weights)
+  export.parent.mkdir(parents=True, exist_ok=True)
+  lstm.save_weights(export, params, config_utils.apply_overrides(cfg, list(overrides)))
 
 
 if __name__ == "__main__":

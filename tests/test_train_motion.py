@@ -232,3 +232,18 @@ def test_train_2d_command_runs_and_resumes(tmp_path, data):
   assert {"kitti", "mot17"} <= set(ev) and ev["kitti"]["lstm"]["n"] > 1000
   params, cfg = lstm.load_weights(tmp_path / "export" / "w")
   assert cfg.hidden_size == 8 and len(cfg.anchor_table) == cfg.num_anchors
+
+
+def test_export_set_writes_tracking_keys_into_the_exported_json_only(tmp_path):
+  """train_2d --export-set: the exported JSON carries the overrides, the weights are the run's."""
+  sys.path.insert(0, str(ROOT / "experiments"))
+  import train_2d
+  cfg = lstm.LSTMConfig(hidden_size=8, head_hidden=4)
+  params = lstm.init_params(cfg, jax.random.key(0))
+  lstm.save_weights(tmp_path / "run" / "lstm_2d", params, cfg)
+  train_2d.export_weights(tmp_path / "run" / "lstm_2d", tmp_path / "export" / "w",
+                          ["coast_mode=kalman", "coast_after=2"])
+  got, got_cfg = lstm.load_weights(tmp_path / "export" / "w")
+  assert got_cfg == dataclasses.replace(cfg, coast_mode="kalman", coast_after=2)
+  assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(params)))
+  assert lstm.load_weights(tmp_path / "run" / "lstm_2d")[1] == cfg  # the run's own file stays

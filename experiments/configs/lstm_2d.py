@@ -2,7 +2,10 @@
 
 Command (from the project root; ``make train-2d ARGS="..."`` forwards here)::
 
-    python experiments/train_2d.py --workdir runs/lstm_2d --export mot_jax/weights/lstm_2d
+    python experiments/train_2d.py --workdir runs/lstm_2d --export mot_jax/weights/lstm_2d \
+        --export-set coast_mode=kalman --export-set coast_after=1
+
+(the ``--export-set`` keys are tracking-time settings written into the exported JSON only).
 
 Variants: ``--config experiments/configs/lstm_2d.py:paper`` is the paper's literal setting
 (anchors {0, 0.1, 0.5, 0.8} on deltas normalised by the image size, no target scaling, the
@@ -16,22 +19,23 @@ ETH-Sunnyday, KITTI-13, TUD-Campus and KITTI val.seqmap.
 Expected result (held-out next-frame prediction from exact gt boxes, see
 ``mot_jax/eval/prediction.py``; Kalman = the tracker's Deep SORT constant-velocity filter,
 ``mot_jax/motion/kalman.py``), for the committed ``mot_jax/weights/lstm_2d``, printed by
-``python experiments/eval_motion_2d.py --weights mot_jax/weights/lstm_2d`` (about 25 s)::
+``make eval-motion-2d`` (5-step = coasting, which this model does on its Kalman filter, so the
+5-step columns equal Kalman's)::
 
     set           predictor  avg IoU %  AP@0.5  centre err 1-step  5-step (px)
-    KITTI val     LSTM         89.17    0.977        3.00            15.17
+    KITTI val     LSTM         81.42    0.911        5.83            27.76
                   Kalman       76.74    0.828        7.79            27.76
-    MOT17-10/13   LSTM         90.07    0.990        2.28            11.86
+    MOT17-10/13   LSTM         85.69    0.968        3.44            13.23
                   Kalman       83.67    0.973        3.63            13.23
-    MOT15 (3)     LSTM         82.60    0.966        4.46            13.88
+    MOT15 (3)     LSTM         77.89    0.886        6.97            20.48
                   Kalman       76.78    0.827        7.05            20.48
 
-Training ends at loss ~2.36 (held-out windows, clean observations: ~2.40). A run is a
-deterministic function of the config on one machine; two code revisions that compiled the
-same maths differently gave IoUs 0.03 points apart.
+Training ends at loss ~8.39 (the last logged training batch). Reruns of the same command agree
+to float rounding, not bit for bit: one rerun's weights differed by up to 0.016, with every
+``make baselines`` LSTM row identical.
 
-Expected run time: 3000 steps of batch 512 at ~11-14 steps/s on 2 CPU cores: ~4-5 minutes
-training, ~10 s data loading, ~10 s evaluation.
+Expected run time: 300 steps of batch 512 on 2 CPU cores: ~50 s in all (training, data
+loading and the held-out evaluation).
 """
 
 from mot_jax.motion.lstm import LossConfig, LSTMConfig

@@ -2,9 +2,9 @@
 
 Uses the default weights committed in ``mot_jax/weights/lstm_2d.{msgpack,json}``; reproduce
 them with ``python experiments/train_2d.py --workdir runs/lstm_2d --export
-mot_jax/weights/lstm_2d`` (``make train-2d`` trains into runs/lstm_2d but exports only with
-``ARGS="--export mot_jax/weights/lstm_2d"``), then set the tracking-time keys ``"coast_mode":
-"kalman", "coast_after": 1`` in the exported JSON (README, "LSTM motion model"). Run:
+mot_jax/weights/lstm_2d --export-set coast_mode=kalman --export-set coast_after=1`` (``make
+train-2d`` trains into runs/lstm_2d but exports only with ``ARGS="--export ..."``; the
+``--export-set`` keys are tracking-time settings written into the exported JSON). Run:
 ``mot-jax track ../shared/data/MOT17/train/MOT17-* --out runs/lstm --config lstm``.
 Expected result and run time: README.md, "Tracking results" (the "mot_jax lstm" rows) and
 "LSTM motion model". ``mot-jax config show lstm`` lists every key with its value.

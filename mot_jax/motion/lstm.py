@@ -71,6 +71,9 @@ COAST_MODES = ("model", "velocity", "freeze", "kalman")
 DELTA_NORMS = ("image", "box")
 OBSERVATIONS = ("detection", "filtered")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
+# The filter of coast_mode "kalman" / observe "filtered": Deep SORT's noise (KalmanConfig's
+# defaults) as NumPy constants (no JAX arrays at import: the CPU dispatch mode is set later).
+_KALMAN = {k: np.float32(v) for k, v in dataclasses.asdict(kalman.KalmanConfig()).items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -447,9 +450,6 @@ def _fresh_coast(config: LSTMConfig, box, score) -> dict[str, Any]:
     fields["kf"] = jnp.concatenate([kf, jnp.zeros((1, 4), jnp.float32)])
   return fields
 
-
-# The filter of coast_mode "kalman" / observe "filtered": Deep SORT's noise (KalmanConfig's defaults), as constants.
-_KALMAN = {k: np.float32(v) for k, v in dataclasses.asdict(kalman.KalmanConfig()).items()}
 
 
 def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
