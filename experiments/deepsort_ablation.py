@@ -102,7 +102,9 @@ def feature_agreement(seq, dets, feats, frames=range(1, 60, 3)) -> dict[str, flo
   net = mobilenet.MobileNetConfig(crop_height=224, crop_width=224)
   params = mobilenet.load_params(net)
   embed = jax.jit(lambda c: mobilenet.embed(params, net, c))
-  cos = {"package crops": [], "crop_and_resize, area": [], "crop_and_resize, linear": []}
+  modes = {"area": {"interpolation": "area"}, "linear": {"interpolation": "linear"},
+           "linear, clip": {"interpolation": "linear", "window": "clip"}}
+  cos = {"package crops": [], **{f"crop_and_resize, {m}": [] for m in modes}}
   source = seq.frames()
   try:
     for k in frames:
@@ -113,9 +115,9 @@ def feature_agreement(seq, dets, feats, frames=range(1, 60, 3)) -> dict[str, flo
       ref = feats[k - 1] / np.linalg.norm(feats[k - 1], axis=1, keepdims=True)
       batches = {"package crops": np.stack([cv2.resize(c, (224, 224))
                                             for c in _package_crops(image, boxes)])}
-      for mode in ("area", "linear"):
-        batches[f"crop_and_resize, {mode}"] = crops_mod.crop_and_resize(
-            image, boxes, (224, 224), interpolation=mode)
+      for mode, kw in modes.items():
+        batches[f"crop_and_resize, {mode}"] = crops_mod.crop_and_resize(image, boxes, (224, 224),
+                                                                         **kw)
       for key, batch in batches.items():
         cos[key] += list(np.sum(np.asarray(embed(batch)) * ref, axis=1))
   finally:
