@@ -297,3 +297,32 @@ def test_jitter_floor_adds_noise_at_confidence_one_and_default_is_unchanged():
   want = boxes + normal * noisy.jitter * (1.0 - c)[..., None] * size
   want = want.at[..., 2:].set(jnp.maximum(want[..., 2:], 1.0))
   np.testing.assert_array_equal(np.asarray(a), np.asarray(want))
+
+
+def test_mahalanobis_is_kalmans_about_the_lstm_prediction(params):
+  """gate="mahalanobis" with the LSTM: Deep SORT's distance under the filter's innovation
+  covariance, centred on the LSTM's predicted box; while coasting on the filter (coast_mode
+  "kalman") that box is the filter's, so the distance is the Kalman tracker's own."""
+  cfg = dataclasses.replace(CFG, coast_mode="kalman", coast_after=1)
+  w = lstm.pack_params(cfg, params)
+  model = lstm.make_lstm_motion_model(params, cfg)
+  assert model.mahalanobis is not None
+  assert lstm.make_lstm_motion_model(params, CFG).mahalanobis is None  # no filter: no gate
+  boxes = jnp.asarray([[330.0, 235.0, 42.0, 103.0], [360.0, 250.0, 30.0, 80.0]])
+  _, ms = _run(cfg, params, n_miss=1)  # a first miss still predicts with the LSTM ...
+  ms = lstm.update(cfg, w, ms, BOX + 6 * jnp.asarray((4.0, -2.0, 0.3, 0.6)), jnp.float32(0.9),
+                   True, IMAGE)  # ... and a match resets the misses: the LSTM's prediction
+  _, pred, _ = lstm.predict(cfg, w, ms, IMAGE)
+  assert not np.allclose(np.asarray(pred), np.asarray(kalman.output(lstm._KALMAN, ms.kf[:5])),
+                         atol=1e-2)
+  z = np.array([pred[0], pred[1], pred[2] / pred[3], pred[3]], np.float64)
+  s = np.asarray(kalman.projected_variance(lstm._KALMAN, ms.kf[:5]), np.float64)
+  b = np.asarray(boxes, np.float64)
+  obs = np.column_stack([b[:, 0], b[:, 1], b[:, 2] / b[:, 3], b[:, 3]])
+  want = np.sum((obs - z) ** 2 / s, axis=1)
+  np.testing.assert_allclose(np.asarray(model.mahalanobis(w, ms, boxes, IMAGE)), want,
+                             rtol=1e-5)
+  _, ms = _run(cfg, params, n_miss=2)  # coasting: the filter's prediction
+  np.testing.assert_allclose(np.asarray(model.mahalanobis(w, ms, boxes, IMAGE)),
+                             np.asarray(kalman.mahalanobis(lstm._KALMAN, ms.kf[:5], boxes, None)),
+                             rtol=1e-5)

@@ -165,6 +165,17 @@ def mahalanobis(params, mstate, boxes, ctx):
   docstring), so the distance is a sum of four squared, variance-scaled innovations."""
   del ctx
   z, s = _projected(params, _unpack(mstate))
+  return squared_mahalanobis(z, s, boxes)
+
+
+def projected_variance(params, mstate):
+  """[4] the variance of the predicted observation (cx, cy, a, h), measurement noise included
+  (the diagonal of the innovation covariance)."""
+  return _projected(params, _unpack(mstate))[1]
+
+
+def squared_mahalanobis(z, s, boxes):
+  """[D]: sum over (cx, cy, a, h) of (obs - z)^2 / s for boxes [D, 4] (cx, cy, w, h)."""
   obs = jnp.stack([boxes[:, 0], boxes[:, 1], boxes[:, 2] / boxes[:, 3], boxes[:, 3]], axis=1)
   return jnp.sum(jnp.square(obs - z) / s, axis=1)
 

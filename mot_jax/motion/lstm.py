@@ -633,14 +633,27 @@ def report(weights, mstate: MotionState, image_size):
   return kalman.report(_KALMAN, mstate.kf[:5], None)
 
 
+def mahalanobis(config: LSTMConfig, weights, mstate: MotionState, boxes, image_size):
+  """[D] squared Mahalanobis distances of boxes [D, 4] to this frame's predicted box (the
+  LSTM's, or the filter's while coasting: :func:`predict`) under the Kalman filter's innovation
+  covariance (``uses_filter`` only): Deep SORT's gating distance about the LSTM's prediction,
+  for ``tracker.gate="mahalanobis"``."""
+  _, box, _ = predict(config, weights, mstate, image_size)
+  z = jnp.stack([box[0], box[1], box[2] / box[3], box[3]])
+  return kalman.squared_mahalanobis(z, kalman.projected_variance(_KALMAN, mstate.kf[:5]), boxes)
+
+
 def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
   """The tracker-facing motion model (see :mod:`mot_jax.motion.base`) on packed weights.
 
   A model fed its Kalman filter's posterior (``observe="filtered"``) reports that posterior as
-  its filtered box (``tracker.output_box="filtered"``)."""
+  its filtered box (``tracker.output_box="filtered"``); a model with the filter gates by the
+  Mahalanobis distance under its covariance (``tracker.gate="mahalanobis"``)."""
   posterior = {}
   if config.observe == "filtered":
     posterior = {"output": output, "report": report, "output_host": kalman.output_host}
+  if config.uses_filter:
+    posterior["mahalanobis"] = functools.partial(mahalanobis, config)
   return MotionModel(name="lstm", params=pack_params(config, params),
                      init=functools.partial(init, config),
                      predict=functools.partial(predict, config),
