@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -470,6 +471,23 @@ def test_stage1_gate_replaces_the_iou_gate_for_the_appearance_stage():
     association.associate(iou, **{**kw, "appearance_cost": None}, stage1_gate=gate)
 
 
+def test_stage2_max_age_lets_iou_match_tracks_the_appearance_cost_rejects():
+  """A confirmed track last matched 4 frames ago sits on a detection (IoU 0.9) that its
+  appearance cost rejects: Deep SORT's stage 2 (tracks matched in the previous frame) leaves it
+  unmatched; stage2_max_age 4 matches it on IoU. A track unmatched for longer still does not."""
+  iou = np.array([[0.9, 0.0], [0.0, 0.85]])
+  app = np.array([[0.9, 0.9], [0.9, 0.9]])  # every pair rejected (max cost 0.5)
+  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
+            time_since_update=np.array([4, 5]), num_dets=2, iou_gate=0.7, cascade=True,
+            max_age=30, appearance_cost=app, appearance_max_cost=0.5)
+  m, ud = association.associate(iou, **kw)
+  assert m.tolist() == [] and ud.tolist() == [0, 1]
+  m, ud = association.associate(iou, stage2_max_age=4, **kw)
+  assert m.tolist() == [[0, 0]] and ud.tolist() == [1]
+  with pytest.raises(ValueError, match="stage2_max_age"):
+    TrackerConfig(stage2_max_age=0)
+
+
 def test_mahalanobis_gate_config_errors():
   from mot_jax.tracking.parts import CostTerm
   cost = CostTerm("appearance", None, lambda *a: None, max_cost=0.2)
@@ -477,9 +495,16 @@ def test_mahalanobis_gate_config_errors():
   with pytest.raises(ValueError, match="appearance part"):
     Tracker(kalman.make_kalman_motion_model(), cfg)
   from mot_jax.config import build_motion_model, load_config
-  lstm = build_motion_model(load_config("lstm"))
+  from mot_jax.motion import lstm as lstm_mod
+  committed = build_motion_model(load_config("lstm"))  # fed its Kalman filter: has the gate
+  Tracker(committed, cfg, cost=cost)
+  no_filter = dataclasses.replace(lstm_mod.LSTMConfig(hidden_size=8, head_hidden=4),
+                                  coast_mode="velocity", observe="detection")
+  assert not no_filter.uses_filter
+  bare = lstm_mod.make_lstm_motion_model(lstm_mod.init_params(no_filter, jax.random.key(0)),
+                                         no_filter)
   with pytest.raises(ValueError, match="Mahalanobis distance"):
-    Tracker(lstm, cfg, cost=cost)
+    Tracker(bare, cfg, cost=cost)
   with pytest.raises(ValueError, match="tracker.gate must be one of"):
     TrackerConfig(gate="cosine")
   with pytest.raises(ValueError, match="gate_spread_scale"):

@@ -131,7 +131,7 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
               appearance_cost: np.ndarray | None = None, appearance_max_cost: float = 1.0,
               gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None,
               track_classes: np.ndarray | None = None, det_classes: np.ndarray | None = None,
-              stage1_gate: np.ndarray | None = None):
+              stage1_gate: np.ndarray | None = None, stage2_max_age: int = 1):
   """Matches detections to live tracks, Deep SORT style.
 
   Stage 1 matches confirmed tracks (by age level when ``cascade``) on the association cost:
@@ -153,6 +153,9 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
       its class (class-aware association).
     stage1_gate: [T, D] bool: admissible pairs of stage 1 in place of eq. 5's IoU gate (Deep
       SORT's Mahalanobis gate); needs ``appearance_cost``. Stage 2 keeps the IoU gate.
+    stage2_max_age: with ``appearance_cost``, stage 2 takes the confirmed tracks that stage 1
+      left with ``time_since_update`` up to this (Deep SORT: 1). Without one, stage 1 is
+      already IoU matching and stage 2 takes those at 1.
   Returns:
     (matches [M, 2] (slot, det), unmatched_dets [int]).
   """
@@ -223,7 +226,8 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
   else:
     m1, um_tracks, um_dets = min_cost_matching(cost1, max1, conf_rows, dets, rule)
   # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once.
-  stage2 = np.concatenate([rows[~conf[rows]], um_tracks[tsu[um_tracks] == 1]])
+  recent = tsu[um_tracks] == 1 if appearance_cost is None else tsu[um_tracks] <= stage2_max_age
+  stage2 = np.concatenate([rows[~conf[rows]], um_tracks[recent]])
   m2, _, _ = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
   return _finish(np.concatenate([sure, m1, m2]), slots, num_dets)
 

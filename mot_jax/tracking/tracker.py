@@ -79,6 +79,11 @@ class TrackerConfig:
   # mahalanobis_threshold; stage 2 keeps the IoU gate). Needs a cost term (appearance).
   gate: str = "iou"
   mahalanobis_threshold: float = CHI2INV95_4
+  # With a cost term (appearance): stage 2's IoU matching takes tentative tracks and confirmed
+  # tracks last matched at most this many frames ago (Deep SORT: 1, the previous frame). With
+  # max_age, a track that the appearance cost rejects can still match by IoU, as the
+  # motion-only tracker's cascade would let it.
+  stage2_max_age: int = 1
 
   def __post_init__(self):
     def need(ok, key, valid):
@@ -100,6 +105,8 @@ class TrackerConfig:
     need(self.gate_spread_scale >= 0.0, "gate_spread_scale", ">= 0")
     need(self.gate in GATES, "gate", f"one of {GATES}")
     need(self.mahalanobis_threshold > 0.0, "mahalanobis_threshold", "> 0")
+    need(isinstance(self.stage2_max_age, int) and self.stage2_max_age >= 1, "stage2_max_age",
+         "an int >= 1")
     if self.gate == "mahalanobis" and self.gate_spread_scale > 0:
       raise ValueError("tracker.gate_spread_scale > 0 widens the IoU gate: it needs "
                        "tracker.gate='iou', got 'mahalanobis'")
@@ -243,7 +250,8 @@ class Tracker:
     if cfg.gate == "mahalanobis":
       if model.mahalanobis is None:
         raise ValueError(f"tracker.gate='mahalanobis' needs a motion model with a Mahalanobis "
-                         f"distance (kalman has one; {model.name} does not)")
+                         f"distance (kalman and an LSTM with its Kalman filter have one; "
+                         f"this {model.name} does not)")
       if cost is None:
         raise ValueError("tracker.gate='mahalanobis' gates stage 1's appearance cost, as in "
                          "Deep SORT: it needs an appearance part (appearance.enabled=true)")
@@ -374,7 +382,8 @@ class Tracker:
         gate_iou=None if self._mahalanobis else out.gate,
         stage1_gate=(out.gate <= cfg.mahalanobis_threshold) if self._mahalanobis else None,
         track_classes=table.cls if cfg.class_aware else None,
-        det_classes=dets.classes if cfg.class_aware else None)
+        det_classes=dets.classes if cfg.class_aware else None,
+        stage2_max_age=cfg.stage2_max_age)
     cap = table.capacity
     free = np.flatnonzero(~table.alive)
     if len(unmatched) > len(free):  # grow by doubling; never drop a track
