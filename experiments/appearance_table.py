@@ -3,9 +3,10 @@
 Run: ``make appearance`` (= ``python experiments/appearance_table.py --data-root ../shared/data
 --out runs/appearance``). Tracks PETS09-S2L1 (795 frames) and TUD-Campus (71 frames) from their
 videos with the SORT paper's Faster R-CNN detections (MOT15 ``det/``), and synthetic scenes with
-long occlusions, with: kalman, lstm, kalman_appearance, lstm_appearance, and lstm_appearance
-with each eq. 6 template-update variant (plain replacement gamma = 0, fixed gamma = 0.5 running
-average). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The Siamese weights never saw
+long occlusions, with: kalman, lstm, kalman_appearance, lstm_appearance, lstm_appearance with
+each eq. 6 template-update variant (plain replacement gamma = 0, fixed gamma = 0.5 running
+average), and both appearance configs with one eq. 6 template and Deep SORT's stage 2 (the
+paper's eq. 5-6 as written). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The Siamese weights never saw
 PETS09-S2L1, TUD-Campus or these synthetic seeds (README, "Appearance"). When
 ``runs/deepsort/<seq>.txt`` exist (``experiments/deepsort_baseline.py``), Deep SORT's rows are
 added. Expected: a few minutes on 2 cores.
@@ -14,7 +15,8 @@ MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet
 features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
 is reported: ``--select`` runs :data:`GRID` (``appearance.iou_weight`` x
 ``appearance.max_cosine_distance`` x ``appearance.gallery_size``) with ``kalman_mobilenet``,
-:data:`GRID_SIAMESE` with ``kalman_appearance`` and :data:`GRID_DEEPSORT` (the cosine
+:data:`GRID_SIAMESE` (stage 1's gate x gallery size x lambda x stage 2's age) with
+``kalman_appearance`` and :data:`GRID_DEEPSORT` (the cosine
 threshold) with ``kalman_deepsort`` on PETS09-S2L1, TUD-Campus and
 the selection scenes (synthetic seeds :data:`SELECT_SEEDS`, never reported) and writes
 ``OUT/select.json``: the named configs' defaults are the grid's best on the selection scenes
@@ -46,6 +48,12 @@ VARIANTS = [
      ["appearance.update_mode=replace"]),
     ("lstm_appearance, gamma = 0.5 (running average)", "lstm_appearance",
      ["appearance.update_mode=fixed", "appearance.fixed_gamma=0.5"]),
+    # The paper's eq. 5-6 as written (one template per track; Deep SORT's stage 2), the named
+    # configs of earlier rounds.
+    ("kalman_appearance, one eq. 6 template, Deep SORT's stage 2", "kalman_appearance",
+     ["appearance.gallery_size=1", "tracker.stage2_max_age=1"]),
+    ("lstm_appearance, one eq. 6 template, Deep SORT's stage 2", "lstm_appearance",
+     ["appearance.gallery_size=1", "tracker.stage2_max_age=1"]),
     ("kalman_mobilenet", "kalman_mobilenet", []),
     ("lstm_mobilenet", "lstm_mobilenet", []),
     ("kalman_deepsort (Deep SORT's rule and settings: Mahalanobis gate, 100-feature gallery)",
@@ -53,12 +61,16 @@ VARIANTS = [
 ]
 # The --select grids. kalman_mobilenet: (lambda of the mixed cost, Deep SORT's threshold,
 # gallery size: 1 = one eq. 6 template, 8 = the last 8 features, nearest counts);
-# kalman_appearance (Siamese): lambda of its mixed cost.
+# kalman_appearance (Siamese): (stage 1's gate: eq. 5's IoU gate or Deep SORT's Mahalanobis
+# gate; gallery size: 1 = one eq. 6 template, 16 = the last 16 eq. 6 templates, the most
+# similar counts; lambda of the mixed cost; stage 2's IoU matching for tracks last matched up
+# to 1 frame ago (Deep SORT) or up to max_age 30).
 # max_cosine_distance 2 = no veto (cosine distances of unit vectors are <= 2).
 GRID = ([(lam, mcd, 1) for lam in (0.0, 0.5, 0.8, 1.0) for mcd in (0.2, 0.3, 0.5)]
         + [(lam, mcd, 1) for lam in (0.5, 0.8) for mcd in (0.7, 2.0)]
         + [(lam, 0.5, 8) for lam in (0.5, 0.8)] + [(0.5, 0.3, 8), (0.5, 0.5, 32)])
-GRID_SIAMESE = (0.3, 0.5, 0.8)
+GRID_SIAMESE = [(gate, k, lam, s2) for s2 in (1, 30) for gate in ("iou", "mahalanobis")
+                for k in (1, 16) for lam in (0.0, 0.5, 0.8)]
 # kalman_deepsort (Deep SORT's rule, gallery 100): its cosine threshold only (0.2 = Deep SORT's).
 GRID_DEEPSORT = (0.2, 0.3, 0.5, 2.0)
 SELECT_SEEDS = (21, 22)
@@ -67,31 +79,37 @@ SELECT_SEEDS = (21, 22)
 # experiments/configs/siamese.py).
 SYNTH = synthetic.SceneConfig(seed=11, num_frames=300, num_objects=30, width=960, height=540,
                               frame_rate=15)
-SETTING_KEYS = ("iou_weight", "max_cosine_distance", "gallery_size")
-
-
-def grid_overrides(lam: float, mcd: float | None = None, k: int | None = None) -> list[str]:
-  out = [f"appearance.iou_weight={lam}"]
-  if mcd is not None:
-    out += [f"appearance.max_cosine_distance={mcd}", f"appearance.gallery_size={k}"]
-  return out
+SETTING_KEYS = ("gate", "stage2_max_age", "iou_weight", "max_cosine_distance", "gallery_size")
+TRACKER_KEYS = ("gate", "stage2_max_age")  # tracker.*; the others are appearance.*
 
 
 def grid_entries():
   """(config, settings dict, folder name) of every grid entry."""
+  for gate, k, lam, s2 in GRID_SIAMESE:
+    yield ("kalman_appearance",
+           {"gate": gate, "stage2_max_age": s2, "iou_weight": lam, "gallery_size": k},
+           f"siamese_{gate}_g{k}_lam{lam}" + (f"_s{s2}" if s2 > 1 else ""))
   for lam, mcd, k in GRID:
     yield ("kalman_mobilenet", {"iou_weight": lam, "max_cosine_distance": mcd, "gallery_size": k},
            f"lam{lam}_mcd{mcd}" + (f"_g{k}" if k > 1 else ""))
-  for lam in GRID_SIAMESE:
-    yield "kalman_appearance", {"iou_weight": lam}, f"siamese_lam{lam}"
   for mcd in GRID_DEEPSORT:
     yield ("kalman_deepsort", {"iou_weight": 0.0, "max_cosine_distance": mcd, "gallery_size": 100},
            f"deepsort_mcd{mcd}")
 
 
 def settings_overrides(settings: dict) -> list[str]:
-  return grid_overrides(settings["iou_weight"], settings.get("max_cosine_distance"),
-                        settings.get("gallery_size"))
+  """``--set`` overrides of a grid entry (:data:`TRACKER_KEYS` are ``tracker.*``, the rest
+  ``appearance.*``)."""
+  return [f"{'tracker' if k in TRACKER_KEYS else 'appearance'}.{k}={settings[k]}"
+          for k in SETTING_KEYS if k in settings]
+
+
+def named_settings(config: str) -> dict:
+  """The grid keys' values in the named config."""
+  from mot_jax.config import load_config
+  cfg = load_config(config)
+  return {k: getattr(cfg.tracker if k in TRACKER_KEYS else cfg.appearance, k)
+          for k in SETTING_KEYS}
 
 
 def settings_label(settings: dict) -> str:
@@ -194,9 +212,8 @@ def run(args) -> None:
       # The setting chosen on the selection scenes, on everything reported (unless the named
       # config already carries it: its own row is that).
       b = per_group["synthetic-select"]
-      from mot_jax.config import load_config
-      named = load_config(config).appearance
-      if all(getattr(named, k) == v for k, v in b.items()):
+      named = named_settings(config)
+      if all(named[k] == v for k, v in b.items()):
         continue
       label = f"{config}, chosen on synthetic-select ({settings_label(b)})"
       folder = out / f"chosen_{config}"

@@ -41,6 +41,10 @@ class AppearanceConfig:
   fixed_gamma: float | None = None  # gamma of update_mode "fixed"
   # both models: lambda of the mixed cost lambda (1 - IoU) + (1 - lambda) appearance cost
   iou_weight: float = 0.0
+  # both models: 1 = one eq. 6 template per track; K > 1 = the last K matched frames' entries,
+  # each eq. 6 of the one before (update_mode "replace": Deep SORT's gallery); the most similar
+  # entry counts
+  gallery_size: int = 1
   # model="mobilenet" only:
   mobilenet_weights: str = ""  # "" = mot_jax.appearance.mobilenet.default_weights_path()
   crop_height: int = 128  # crops cut at crop_height x crop_width (Deep SORT's 128 x 64)
@@ -48,7 +52,7 @@ class AppearanceConfig:
   num_blocks: int = 19  # MobileNetV2 blocks run (19 = the 1280-d bottleneck)
   stripes: int = 1  # horizontal bands pooled separately
   crop_interpolation: str = "area"  # box -> crop resize: "area" or "linear" (Deep SORT's)
-  gallery_size: int = 1  # 1: one eq. 6 template; K > 1: the last K features (Deep SORT)
+  crop_window: str = "pad"  # "pad" (rounded box, outside padded) or "clip" (Deep SORT's crop_bb)
   max_cosine_distance: float = 0.2  # Deep SORT's: pairs farther apart are rejected
 
   def __post_init__(self):
@@ -273,7 +277,8 @@ def build_appearance(cfg: AppearanceConfig):
   over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
                                        "fixed_gamma") if getattr(cfg, k) is not None}
   scfg = dataclasses.replace(scfg, **over)
-  return parts.template_extras(params, scfg), parts.appearance_cost(scfg, cfg.iou_weight)
+  return (parts.template_extras(params, scfg, cfg.gallery_size),
+          parts.appearance_cost(scfg, cfg.iou_weight))
 
 
 def build_geometry(cfg: Config):

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 
-import cv2
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mot_jax.appearance import parts, siamese
 from mot_jax.config import build_tracker, load_config
+from mot_jax.tracking.parts import Observation
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 from mot_jax.motion.kalman import make_kalman_motion_model
 from occlusion_scene import scene as _scene
@@ -31,6 +33,28 @@ def _ids(tracker, frames):
   after = rows[rows[:, 0] == 40]
   red_after = after[np.argmax(after[:, 3]), 1] if len(after) else None  # the lower box
   return before[0, 1], red_after
+
+
+def test_siamese_gallery_costs_the_most_similar_entry_and_follows_eq6():
+  """appearance.gallery_size K > 1 with the Siamese cost: eq. 4 of the most similar of a slot's
+  valid entries; each matched frame writes eq. 6 of the newest entry."""
+  cfg = siamese.SiameseConfig()
+  ex = parts.template_extras(None, cfg, gallery_size=3)
+  cost = parts.appearance_cost(cfg)
+  keys = jax.random.split(jax.random.key(1), 4)
+  t = [jax.random.normal(k, cfg.template_shape) for k in keys]
+  obs = lambda f, occ=0.0: Observation(box=None, score=None, features=f,
+                                      occlusion=jnp.float32(occ))
+  s = ex.update(None, ex.init(None), obs(t[0]), jnp.bool_(False), jnp.bool_(True))
+  s = ex.update(None, s, obs(t[1], 0.25), jnp.bool_(True), jnp.bool_(False))
+  np.testing.assert_allclose(np.asarray(s["gallery"][1]), 0.25 * t[0] + 0.75 * t[1], atol=1e-6)
+  np.testing.assert_array_equal(np.asarray(s["valid"]), [True, True, False])
+  slots = types.SimpleNamespace(extras=jax.tree.map(lambda x: x[None], s))
+  dets = jnp.stack([t[0], t[2], t[3]])
+  got = np.asarray(cost.fn(None, slots, None, dets, None))[0]
+  each = np.asarray(parts.appearance_cost(cfg).fn(
+      None, types.SimpleNamespace(extras=s["gallery"][:2]), None, dets, None))
+  np.testing.assert_allclose(got, each.min(axis=0), rtol=1e-6)
 
 
 def test_reidentification_after_a_20_frame_occlusion():
@@ -54,11 +78,13 @@ def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
   assert before == after
 
 
-def test_no_recompilation_as_detection_counts_vary_within_a_bucket():
+@pytest.mark.parametrize("gallery_size", [1, 3])
+def test_no_recompilation_as_detection_counts_vary_within_a_bucket(gallery_size):
   cfg = siamese.SiameseConfig()
   params = siamese.init_params(cfg, jax.random.key(0))
   tr = Tracker(make_kalman_motion_model(), TrackerConfig(min_det_bucket=8),
-               extras=parts.template_extras(params, cfg), cost=parts.appearance_cost(cfg))
+               extras=parts.template_extras(params, cfg, gallery_size),
+               cost=parts.appearance_cost(cfg))
   rng = np.random.default_rng(1)
   img = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
   traces = []

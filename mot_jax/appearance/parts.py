@@ -27,20 +27,49 @@ from mot_jax.appearance import crops, mobilenet, siamese
 from mot_jax.tracking.parts import CostTerm, SlotExtras
 
 
-def template_extras(params, config: siamese.SiameseConfig) -> SlotExtras:
-  """Per-slot templates [h, w, c] with eq. 6's update (``config.update_mode``)."""
-  shape = config.template_shape
+def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1) -> SlotExtras:
+  """Per-slot templates [h, w, c] with eq. 6's update (``config.update_mode``).
 
-  def update(p, template, obs, matched, birth):
-    del p
-    new = siamese.update_template(template, obs.features, obs.occlusion, config.update_mode,
-                                  config.fixed_gamma)
-    # Unmatched slots keep their template: a lost track is re-identified for max_age frames.
-    return jnp.where(birth, obs.features, jnp.where(matched, new, template))
+  ``gallery_size`` K > 1: a gallery {"gallery" [K, h, w, c], "valid" [K], "next" []} of the last
+  K matched frames' templates, each eq. 6 applied to the one before (Deep SORT's ``nn_budget``
+  of features with the occlusion-aware update); the cost takes the most similar entry."""
+  shape = config.template_shape
+  k = int(gallery_size)
+  if k < 1:
+    raise ValueError(f"appearance.gallery_size must be an int >= 1, got {gallery_size!r}")
+
+  def eq6(template, obs):
+    return siamese.update_template(template, obs.features, obs.occlusion, config.update_mode,
+                                   config.fixed_gamma)
+
+  if k == 1:
+    def init(p):
+      return jnp.zeros(shape, jnp.float32)
+
+    def update(p, template, obs, matched, birth):
+      del p
+      # Unmatched slots keep their template: a lost track is re-identified for max_age frames.
+      return jnp.where(birth, obs.features, jnp.where(matched, eq6(template, obs), template))
+  else:
+    def init(p):
+      return {"gallery": jnp.zeros((k, *shape), jnp.float32), "valid": jnp.zeros((k,), bool),
+              "next": jnp.zeros((), jnp.int32)}
+
+    def update(p, ex, obs, matched, birth):
+      del p
+      slot = ex["next"]
+      entry = eq6(ex["gallery"][(slot - 1) % k], obs)
+      upd = {"gallery": ex["gallery"].at[slot].set(entry),
+             "valid": ex["valid"].at[slot].set(True), "next": (slot + 1) % k}
+      born = {"gallery": jnp.zeros((k, *shape), jnp.float32).at[0].set(obs.features),
+              "valid": jnp.zeros((k,), bool).at[0].set(True),
+              "next": jnp.asarray(1 % k, jnp.int32)}
+      pick = lambda b, u, o: jnp.where(birth, b, jnp.where(matched, u, o))
+      return jax.tree.map(pick, born, upd, ex)
 
   return SlotExtras(
       name="siamese templates", params=params,
-      init=lambda p: jnp.zeros(shape, jnp.float32),
+      init=init,
       update=update,
       empty_features=lambda p: jnp.zeros(shape, jnp.float32),
       prepare=lambda image, boxes_xywh: crops.crop_and_resize(image, boxes_xywh,
@@ -80,7 +109,14 @@ def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> C
 
   def fn(params, slots, dets, det_features, ctx):
     del params, ctx
-    sim = pairwise_similarity(config, slots.extras, det_features)
+    ex = slots.extras
+    if isinstance(ex, dict):  # a gallery (template_extras with gallery_size > 1)
+      t, k = ex["valid"].shape
+      sim = pairwise_similarity(config, ex["gallery"].reshape(t * k, *ex["gallery"].shape[2:]),
+                                det_features).reshape(t, k, -1)
+      sim = jnp.max(jnp.where(ex["valid"][:, :, None], sim, -1.0), axis=1)  # sum f >= -1
+    else:
+      sim = pairwise_similarity(config, ex, det_features)
     cost = siamese.cost_from_similarity(config, sim)
     if lam == 0:
       return cost
@@ -105,13 +141,14 @@ class FeatureCostConfig:
   ``iou_weight = 0`` is Deep SORT's rule (appearance alone decides inside the gate).
 
   Attributes:
-    gallery_size: K features kept per track. 1: one template updated by eq. 6
-      (``update_mode``: gamma = the detection's occluded fraction, 0 = replace, or fixed);
-      K > 1: the last K matched features (Deep SORT's ``nn_budget``), the nearest one counts.
+    gallery_size: K features kept per track, the nearest one counts. 1: one template updated
+      by eq. 6 (``update_mode``: gamma = the detection's occluded fraction, 0 = replace, or
+      fixed); K > 1: the last K matched frames' entries, each eq. 6 applied to the one before
+      (``update_mode="replace"``: the detections' own features, Deep SORT's ``nn_budget``).
     iou_weight: lambda in [0, 1].
     max_cosine_distance: in (0, 2]; features are unit-norm, so d_cos = 1 - cosine.
     max_cost: acceptance threshold of the mixed cost, in (0, 2].
-    update_mode, fixed_gamma: eq. 6 for ``gallery_size = 1``.
+    update_mode, fixed_gamma: eq. 6.
   """
   gallery_size: int = 1
   iou_weight: float = 0.0
@@ -158,9 +195,17 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
       new = new / jnp.maximum(jnp.linalg.norm(new), 1e-12)
       upd = {"gallery": new[None], "valid": jnp.ones((1,), bool), "next": ex["next"]}
     else:
+      # The new entry is eq. 6 applied to the newest entry: with gamma = 0 ("replace") the
+      # detection's own feature (Deep SORT's nn_budget gallery); with gamma = the occluded
+      # fraction, a half-hidden detection writes a feature half of which is the track's last.
       slot = ex["next"]
-      upd = {"gallery": ex["gallery"].at[slot].set(f), "valid": ex["valid"].at[slot].set(True),
-             "next": (slot + 1) % k}
+      entry = f
+      if cfg.update_mode != "replace":
+        last = ex["gallery"][(slot - 1) % k]
+        entry = siamese.update_template(last, f, obs.occlusion, cfg.update_mode, cfg.fixed_gamma)
+        entry = entry / jnp.maximum(jnp.linalg.norm(entry), 1e-12)
+      upd = {"gallery": ex["gallery"].at[slot].set(entry),
+             "valid": ex["valid"].at[slot].set(True), "next": (slot + 1) % k}
     born = {"gallery": jnp.zeros((k, dim), jnp.float32).at[0].set(f),
             "valid": jnp.zeros((k,), bool).at[0].set(True),
             "next": jnp.asarray(1 % k, jnp.int32)}
@@ -172,10 +217,10 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
       name="mobilenet features", params=params, init=init, update=update,
       empty_features=lambda p: jnp.zeros((dim,), jnp.float32),
       prepare=lambda image, boxes_xywh: crops.crop_and_resize(
-          image, boxes_xywh, size, interpolation=net.interpolation),
+          image, boxes_xywh, size, interpolation=net.interpolation, window=net.window),
       embed=lambda p, c: mobilenet.embed(p, net, c),
       needs_image=True,
-      needs_occluders=(k == 1 and cfg.update_mode == "occlusion"))
+      needs_occluders=cfg.update_mode == "occlusion")
 
 
 def cosine_distance(gallery, valid, det_features) -> jax.Array:
@@ -206,7 +251,8 @@ def feature_cost(cfg: FeatureCostConfig) -> CostTerm:
 def _mobilenet_configs(app) -> tuple[mobilenet.MobileNetConfig, FeatureCostConfig]:
   net = mobilenet.MobileNetConfig(crop_height=app.crop_height, crop_width=app.crop_width,
                                   num_blocks=app.num_blocks, stripes=app.stripes,
-                                  interpolation=app.crop_interpolation)
+                                  interpolation=app.crop_interpolation,
+                                  window=app.crop_window)
   over = {k: getattr(app, k) for k in ("max_cost", "update_mode", "fixed_gamma")
           if getattr(app, k) is not None}
   cfg = FeatureCostConfig(gallery_size=app.gallery_size, iou_weight=app.iou_weight,

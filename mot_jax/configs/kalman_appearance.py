@@ -1,6 +1,15 @@
 """The Kalman tracker with the Siamese appearance cost (eq. 4-6): stage 1 of Deep SORT's cascade
-matches on eq. 4's cost where the IoU of the Kalman prediction passes the gate (eq. 5), and
-templates follow eq. 6 with the occluded fraction as gamma. Needs frames (img1/ or a video).
+matches on eq. 4's cost where the IoU of the Kalman prediction passes the gate (eq. 5); each
+track keeps a gallery of its last 16 matched frames' templates, each written by eq. 6 (gamma =
+the detection's occluded fraction) from the one before, and the most similar entry counts;
+stage 2 matches what stage 1 left on IoU for tentative tracks and tracks last matched up to
+max_age frames ago. Needs frames (img1/ or a video).
+
+The gallery size, the IoU-gated stage 1 and the stage-2 age were chosen on the selection scenes
+(synthetic seeds 21, 22; ``python experiments/appearance_table.py --data-root ../shared/data
+--out runs/appearance_r5 --select --workers 2``: the best IDF1 of the Siamese grid there, 67.7
+vs 60.9 for one eq. 6 template with Deep SORT's stage 2), never on PETS09-S2L1, TUD-Campus or
+the reported synthetic seeds.
 
 Run: ``mot-jax track ../shared/data/MOT15/train/PETS09-S2L1 --out runs/ka --config
 kalman_appearance``. Results: README.md, "Appearance".
@@ -11,9 +20,12 @@ import dataclasses
 from mot_jax.config import AppearanceConfig, Config
 from mot_jax.tracking.tracker import TrackerConfig
 
+SIAMESE = AppearanceConfig(enabled=True, gallery_size=16)
+# A lost track keeps its gallery for max_age frames (re-identification); stage 2's IoU matching
+# takes tracks the appearance cost rejected, up to the same age.
+TRACKER = {"max_age": 30, "stage2_max_age": 30, "gate": "iou"}
+
 
 def get_config() -> Config:
-  return Config(name="kalman_appearance", motion="kalman",
-                appearance=AppearanceConfig(enabled=True),
-                # A lost track keeps its template for max_age frames (re-identification).
-                tracker=dataclasses.replace(TrackerConfig(), max_age=30))
+  return Config(name="kalman_appearance", motion="kalman", appearance=SIAMESE,
+                tracker=dataclasses.replace(TrackerConfig(), **TRACKER))

@@ -19,7 +19,7 @@ from mot_jax.tracking.tracker import TrackerConfig
 # 62.9), never on PETS09-S2L1 / TUD-Campus or the reported synthetic seeds: the mixed cost with
 # lambda 0.5, Deep SORT's veto at cosine distance 0.3, a gallery of the last 8 features.
 MOBILENET = AppearanceConfig(enabled=True, model="mobilenet", iou_weight=0.5,
-                             max_cosine_distance=0.3, gallery_size=8)
+                             max_cosine_distance=0.3, gallery_size=8, update_mode="replace")
 
 
 def get_config() -> Config:
