@@ -9,7 +9,7 @@ average), and both appearance configs with one eq. 6 template and Deep SORT's st
 paper's eq. 5-6 as written). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The Siamese weights never saw
 PETS09-S2L1, TUD-Campus or these synthetic seeds (README, "Appearance"). When
 ``runs/deepsort/<seq>.txt`` exist (``experiments/deepsort_baseline.py``), Deep SORT's rows are
-added. Expected: a few minutes on 2 cores.
+added. Expected: about 20 minutes on 2 cores (``--select``: about 35 more).
 
 MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet MobileNetV2
 features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
