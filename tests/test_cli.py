@@ -157,3 +157,22 @@ def test_render_errors_are_one_line(tmp_path, capsys):
     assert cli.main(["render", str(seq)] + argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("mot-jax render: error: ") and want in err and err.count("\n") == 1
+
+
+def test_track_lstm_appearance_on_a_video_folder(data_root, tmp_path, capsys):
+  """The issue's contract: `mot-jax track SEQ --config lstm_appearance` on a folder that holds
+  a video and det/det.txt (no image folder, no gt), with the committed weights."""
+  src = data_root / "MOT15" / "train" / "TUD-Campus"
+  seq = tmp_path / "TUD-Campus"
+  (seq / "det").mkdir(parents=True)
+  shutil.copy(src / "TUD-Campus.mp4", seq / "TUD-Campus.mp4")
+  shutil.copy(src / "det" / "det.txt", seq / "det" / "det.txt")
+  shutil.copy(src / "seqinfo.ini", seq / "seqinfo.ini")
+  out = tmp_path / "out"
+  assert cli.main(["track", str(seq), "--out", str(out), "--config", "lstm_appearance",
+                   "--no-progress"]) == 0
+  rows = [line.split(",") for line in (out / "TUD-Campus.txt").read_text().splitlines()]
+  frames = {int(float(r[0])) for r in rows}
+  ids = {int(float(r[1])) for r in rows}
+  assert len(rows) > 200 and len(frames) > 60 and 5 <= len(ids) <= 40
+  assert "TUD-Campus: 71 frames" in capsys.readouterr().out
