@@ -27,6 +27,32 @@ from mot_jax.appearance import crops, mobilenet, siamese
 from mot_jax.tracking.parts import CostTerm, SlotExtras
 
 
+def _ring_gallery(k: int, shape: tuple[int, ...], write):
+  """``(init, update)`` of a per-slot ring {"gallery" [k, *shape], "valid" [k], "next" []} of the
+  last k matched frames' entries: a birth starts it with the detection's features, a match writes
+  ``write(newest entry, obs)`` at "next", an unmatched slot keeps its ring (a lost track is
+  re-identified for max_age frames)."""
+
+  def init(p):
+    del p
+    return {"gallery": jnp.zeros((k, *shape), jnp.float32), "valid": jnp.zeros((k,), bool),
+            "next": jnp.zeros((), jnp.int32)}
+
+  def update(p, ex, obs, matched, birth):
+    del p
+    slot = ex["next"]
+    entry = write(ex["gallery"][(slot - 1) % k], obs)
+    upd = {"gallery": ex["gallery"].at[slot].set(entry),
+           "valid": ex["valid"].at[slot].set(True), "next": (slot + 1) % k}
+    born = {"gallery": jnp.zeros((k, *shape), jnp.float32).at[0].set(obs.features),
+            "valid": jnp.zeros((k,), bool).at[0].set(True),
+            "next": jnp.asarray(1 % k, jnp.int32)}
+    pick = lambda b, u, o: jnp.where(birth, b, jnp.where(matched, u, o))
+    return jax.tree.map(pick, born, upd, ex)
+
+  return init, update
+
+
 def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1) -> SlotExtras:
   """Per-slot templates [h, w, c] with eq. 6's update (``config.update_mode``).
 
@@ -51,21 +77,7 @@ def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1
       # Unmatched slots keep their template: a lost track is re-identified for max_age frames.
       return jnp.where(birth, obs.features, jnp.where(matched, eq6(template, obs), template))
   else:
-    def init(p):
-      return {"gallery": jnp.zeros((k, *shape), jnp.float32), "valid": jnp.zeros((k,), bool),
-              "next": jnp.zeros((), jnp.int32)}
-
-    def update(p, ex, obs, matched, birth):
-      del p
-      slot = ex["next"]
-      entry = eq6(ex["gallery"][(slot - 1) % k], obs)
-      upd = {"gallery": ex["gallery"].at[slot].set(entry),
-             "valid": ex["valid"].at[slot].set(True), "next": (slot + 1) % k}
-      born = {"gallery": jnp.zeros((k, *shape), jnp.float32).at[0].set(obs.features),
-              "valid": jnp.zeros((k,), bool).at[0].set(True),
-              "next": jnp.asarray(1 % k, jnp.int32)}
-      pick = lambda b, u, o: jnp.where(birth, b, jnp.where(matched, u, o))
-      return jax.tree.map(pick, born, upd, ex)
+    init, update = _ring_gallery(k, shape, eq6)
 
   return SlotExtras(
       name="siamese templates", params=params,
@@ -179,39 +191,18 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
   (OpenCV, host) and embeds them in one batched jitted call."""
   k, dim = cfg.gallery_size, net.feature_dim
 
-  def init(p):
-    del p
-    return {"gallery": jnp.zeros((k, dim), jnp.float32), "valid": jnp.zeros((k,), bool),
-            "next": jnp.zeros((), jnp.int32)}
+  def write(last, obs):
+    # Eq. 6 of the newest entry and the detection's feature, renormalised (cosine needs unit
+    # norm); "replace" writes the feature itself (Deep SORT's nn_budget gallery); with gamma =
+    # the occluded fraction, a half-hidden detection writes a feature half of which is the
+    # track's last.
+    if cfg.update_mode == "replace":
+      return obs.features
+    new = siamese.update_template(last, obs.features, obs.occlusion, cfg.update_mode,
+                                  cfg.fixed_gamma)
+    return new / jnp.maximum(jnp.linalg.norm(new), 1e-12)
 
-  def update(p, ex, obs, matched, birth):
-    del p
-    f = obs.features
-    if k == 1:
-      # Eq. 6 on the feature vector, renormalised (cosine needs unit norm).
-      new = siamese.update_template(ex["gallery"][0], f, obs.occlusion, cfg.update_mode,
-                                    cfg.fixed_gamma)
-      new = jnp.where(ex["valid"][0], new, f)
-      new = new / jnp.maximum(jnp.linalg.norm(new), 1e-12)
-      upd = {"gallery": new[None], "valid": jnp.ones((1,), bool), "next": ex["next"]}
-    else:
-      # The new entry is eq. 6 applied to the newest entry: with gamma = 0 ("replace") the
-      # detection's own feature (Deep SORT's nn_budget gallery); with gamma = the occluded
-      # fraction, a half-hidden detection writes a feature half of which is the track's last.
-      slot = ex["next"]
-      entry = f
-      if cfg.update_mode != "replace":
-        last = ex["gallery"][(slot - 1) % k]
-        entry = siamese.update_template(last, f, obs.occlusion, cfg.update_mode, cfg.fixed_gamma)
-        entry = entry / jnp.maximum(jnp.linalg.norm(entry), 1e-12)
-      upd = {"gallery": ex["gallery"].at[slot].set(entry),
-             "valid": ex["valid"].at[slot].set(True), "next": (slot + 1) % k}
-    born = {"gallery": jnp.zeros((k, dim), jnp.float32).at[0].set(f),
-            "valid": jnp.zeros((k,), bool).at[0].set(True),
-            "next": jnp.asarray(1 % k, jnp.int32)}
-    pick = lambda b, u, o: jnp.where(birth, b, jnp.where(matched, u, o))
-    return jax.tree.map(pick, born, upd, ex)
-
+  init, update = _ring_gallery(k, (dim,), write)
   size = (net.crop_height, net.crop_width)
   return SlotExtras(
       name="mobilenet features", params=params, init=init, update=update,
