@@ -649,16 +649,16 @@ def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
   A model fed its Kalman filter's posterior (``observe="filtered"``) reports that posterior as
   its filtered box (``tracker.output_box="filtered"``); a model with the filter gates by the
   Mahalanobis distance under its covariance (``tracker.gate="mahalanobis"``)."""
-  posterior = {}
+  optional = {}
   if config.observe == "filtered":
-    posterior = {"output": output, "report": report, "output_host": kalman.output_host}
+    optional = {"output": output, "report": report, "output_host": kalman.output_host}
   if config.uses_filter:
-    posterior["mahalanobis"] = functools.partial(mahalanobis, config)
+    optional["mahalanobis"] = functools.partial(mahalanobis, config)
   return MotionModel(name="lstm", params=pack_params(config, params),
                      init=functools.partial(init, config),
                      predict=functools.partial(predict, config),
                      update=functools.partial(update, config),
-                     update_or_init=functools.partial(update_or_init, config), **posterior)
+                     update_or_init=functools.partial(update_or_init, config), **optional)
 
 
 def config_to_json(config: LSTMConfig) -> str:

@@ -225,7 +225,8 @@ def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
     m1, um_tracks, um_dets = matching_cascade(cost1, max1, tsu, conf_rows, dets, max_age, rule)
   else:
     m1, um_tracks, um_dets = min_cost_matching(cost1, max1, conf_rows, dets, rule)
-  # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once.
+  # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once (with an
+  # appearance cost, up to stage2_max_age frames).
   recent = tsu[um_tracks] == 1 if appearance_cost is None else tsu[um_tracks] <= stage2_max_age
   stage2 = np.concatenate([rows[~conf[rows]], um_tracks[recent]])
   m2, _, _ = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
