@@ -79,7 +79,8 @@ SELECT_SEEDS = (21, 22)
 # experiments/configs/siamese.py).
 SYNTH = synthetic.SceneConfig(seed=11, num_frames=300, num_objects=30, width=960, height=540,
                               frame_rate=15)
-SETTING_KEYS = ("gate", "stage2_max_age", "iou_weight", "max_cosine_distance", "gallery_size")
+SETTING_KEYS = ("gate", "stage2_max_age", "iou_weight", "max_cosine_distance", "gallery_size",
+                "update_mode")
 TRACKER_KEYS = ("gate", "stage2_max_age")  # tracker.*; the others are appearance.*
 
 
@@ -90,7 +91,11 @@ def grid_entries():
            {"gate": gate, "stage2_max_age": s2, "iou_weight": lam, "gallery_size": k},
            f"siamese_{gate}_g{k}_lam{lam}" + (f"_s{s2}" if s2 > 1 else ""))
   for lam, mcd, k in GRID:
-    yield ("kalman_mobilenet", {"iou_weight": lam, "max_cosine_distance": mcd, "gallery_size": k},
+    # One template: eq. 6 (occluded fraction); K > 1: the last K features themselves (the
+    # grid's meaning since it was first run; kalman_mobilenet's own update_mode is "replace").
+    mode = "occlusion" if k == 1 else "replace"
+    yield ("kalman_mobilenet", {"iou_weight": lam, "max_cosine_distance": mcd, "gallery_size": k,
+                                "update_mode": mode},
            f"lam{lam}_mcd{mcd}" + (f"_g{k}" if k > 1 else ""))
   for mcd in GRID_DEEPSORT:
     yield ("kalman_deepsort", {"iou_weight": 0.0, "max_cosine_distance": mcd, "gallery_size": 100},
