@@ -6,8 +6,9 @@ videos with the SORT paper's Faster R-CNN detections (MOT15 ``det/``), and synth
 long occlusions, with: kalman, lstm, kalman_appearance, lstm_appearance, lstm_appearance with
 each eq. 6 template-update variant (plain replacement gamma = 0, fixed gamma = 0.5 running
 average), and both appearance configs with one eq. 6 template and Deep SORT's stage 2 (the
-paper's eq. 5-6 as written). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The Siamese weights never saw
-PETS09-S2L1, TUD-Campus or these synthetic seeds (README, "Appearance"). When
+paper's eq. 5-6 as written). Scored by ``mot_jax.eval.metrics`` (follows TrackEval). The
+Siamese weights never saw PETS09-S2L1, TUD-Campus or these synthetic seeds (README,
+"Appearance"). When
 ``runs/deepsort/<seq>.txt`` exist (``experiments/deepsort_baseline.py``), Deep SORT's rows are
 added. Expected: about 20 minutes on 2 cores (``--select``: about 35 more).
 
