@@ -35,7 +35,11 @@ column says which), so an identity that moves to a new id after drifting shows t
 
 Each row also gives, for both trackers, the gap of the track that follows g (h*(g), or the
 stand-in above) and the IoU / centre error of its prediction into that frame, and the median gt motion in that frame (px / frame; a moving camera moves
-every box). A contact sheet shows the event frames that have images (both trackers' boxes side
+every box). Under each identity, a table lists for the first ``--trace-frames`` frames of each
+event (from the frame before it) every detection on the identity (IoU >= 0.3 with its gt box):
+its IoU with that box and with the other gt box it overlaps most, and the track id each
+tracker gave it (taken or born from; -1 = none), which shows who took the detection the loser
+missed. A contact sheet shows the event frames that have images (both trackers' boxes side
 by side, the identity's gt box in white).
 """
 
@@ -70,6 +74,15 @@ class Trace:
   pred_box: np.ndarray  # [P, 4] x, y, w, h: the prediction into pred_frame
   pred_gap: np.ndarray  # [P] int64 frames since the track's last match (1 = matched last frame)
   pred_matched: np.ndarray  # [P] bool: the track took a detection in pred_frame
+  # (frame, track id, row of the frame's detections in det.txt order) of every detection a
+  # track took or was born from, [Q] int64 each
+  took: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.zeros(0, np.int64),) * 3
+
+  def taken_by(self, frame: int, det: int) -> int:
+    """The track id that took (or was born from) row ``det`` of a frame's detections, or -1."""
+    f, ids, rows = self.took
+    hit = np.flatnonzero((f == frame) & (rows == det))
+    return int(ids[hit[0]]) if len(hit) else -1
 
   def prediction(self, frame: int, track_id: int):
     """(box [4], gap, matched) of a track's prediction into a frame, or None when the track
@@ -87,7 +100,7 @@ def trace_tracker(name: str, config: str, overrides, seq: mc.Sequence) -> Trace:
   from mot_jax.config import build_tracker, load_config
   tracker = build_tracker(load_config(config, list(overrides)))
   state = tracker.init((seq.info.im_width, seq.info.im_height))
-  rows, preds = [], []
+  rows, preds, taken = [], [], []
   for k, (boxes, scores, classes, image) in enumerate(
       seq.iter_frames(images=tracker.needs_images), start=1):
     before = state.table
@@ -100,6 +113,12 @@ def trace_tracker(name: str, config: str, overrides, seq: mc.Sequence) -> Trace:
     took = (after.time_since_update[:len(alive)][alive] == 0) & \
         (after.track_id[:len(alive)][alive] == ids)
     preds.append((np.full(len(ids), k), ids, tracker.geometry.to_user(pred), tsu + 1, took))
+    # Frame k's association indexes, per slot, the matchable detections (score at least the
+    # threshold) in their det.txt order: map it back to the frame's rows.
+    matchable = np.flatnonzero(np.asarray(scores) >= tracker.cfg.det_score_threshold)
+    slot = np.flatnonzero(state.pending.det_index >= 0)
+    taken.append((np.full(len(slot), k), after.track_id[slot],
+                  matchable[state.pending.det_index[slot]]))
     rows.append((np.full(len(tracks.ids), k), tracks.ids, tracks.boxes, tracks.scores))
   cat = lambda parts, i, shape: (np.concatenate([p[i] for p in parts]) if parts
                                  else np.zeros(shape))
@@ -108,7 +127,8 @@ def trace_tracker(name: str, config: str, overrides, seq: mc.Sequence) -> Trace:
                      scores=cat(rows, 3, 0).astype(np.float64), path=f"<{name}>")
   return Trace(name, res, cat(preds, 0, 0).astype(np.int64), cat(preds, 1, 0).astype(np.int64),
                cat(preds, 2, (0, 4)).astype(np.float64).reshape(-1, 4),
-               cat(preds, 3, 0).astype(np.int64), cat(preds, 4, 0).astype(bool))
+               cat(preds, 3, 0).astype(np.int64), cat(preds, 4, 0).astype(bool),
+               tuple(cat(taken, i, 0).astype(np.int64) for i in range(3)))
 
 
 def check_same_rows(trace: Trace, path: Path, num_frames: int) -> None:
@@ -307,7 +327,38 @@ def divergences(a: IdentityView, b: IdentityView, g: int) -> list[tuple[int, int
   return [tuple(x) for x in runs]
 
 
-def diagnose(seq: mc.Sequence, ta: Trace, tb: Trace, top: int = 5) -> dict:
+def detections_near(seq: mc.Sequence, ta: Trace, tb: Trace, g: int, first: int, last: int,
+                    min_iou: float = 0.3) -> list[dict]:
+  """Per frame of [first, last]: each detection overlapping gt id g's box (IoU >= min_iou),
+  its IoU with g and with the other gt box it overlaps most, and the track id each tracker gave
+  it (-1: none; a tracker that skips the detection for its score shows -1 too)."""
+  out = []
+  gt = seq.gt
+  if seq.det is None:
+    return out
+  for f in range(max(first, 1), last + 1):
+    gi = np.flatnonzero((gt.frame == f) & (gt.ids == g))
+    di = np.flatnonzero(seq.det.frame == f)
+    if not len(gi) or not len(di):
+      continue
+    others = np.flatnonzero((gt.frame == f) & (gt.ids != g))
+    for j, d in enumerate(di):
+      iou_g = float(metrics.box_iou(seq.det.boxes[d][None], gt.boxes[gi])[0, 0])
+      if iou_g < min_iou:
+        continue
+      row = {"frame": f, "det": j, "score": float(seq.det.scores[d]), "iou_g": iou_g,
+             "other_gt": None, "other_iou": 0.0,
+             "a_id": ta.taken_by(f, j), "b_id": tb.taken_by(f, j)}
+      if len(others):
+        ious = metrics.box_iou(seq.det.boxes[d][None], gt.boxes[others])[0]
+        o = int(np.argmax(ious))
+        row.update(other_gt=int(gt.ids[others[o]]), other_iou=float(ious[o]))
+      out.append(row)
+  return out
+
+
+def diagnose(seq: mc.Sequence, ta: Trace, tb: Trace, top: int = 5,
+             trace_frames: int = 10) -> dict:
   """Per-identity IDF1 differences and their divergence events (see the module docstring)."""
   n = seq.info.seq_length
   va, vb = identity_view(seq.gt, ta.rows, n), identity_view(seq.gt, tb.rows, n)
@@ -335,6 +386,8 @@ def diagnose(seq: mc.Sequence, ta: Trace, tb: Trace, top: int = 5) -> dict:
           ev.update({f"{name}_gap": gap,
                      f"{name}_iou": float(metrics.box_iou(va.box[s][None], box[None])[0, 0]),
                      f"{name}_err_px": float(np.linalg.norm(_centre(box) - _centre(va.box[s])))})
+      ev["detections"] = detections_near(seq, ta, tb, g, frame - 1, min(int(va.frame[e]),
+                                                                       frame + trace_frames - 2))
       events.append(ev)
     all_events += events
     ids.append({"gt_id": g, "frames": int(np.sum(va.gid == g)),
@@ -377,6 +430,19 @@ def format_report(res: dict) -> str:
                    f"{fmt(e['b_iou'], '.2f')} | {fmt(e['a_err_px'], '.1f')} | "
                    f"{fmt(e['b_err_px'], '.1f')} | {fmt(e['camera_px'], '.1f')} |")
     lines.append("")
+    for e in ident["events"]:
+      if not e.get("detections"):
+        continue
+      lines += [f"Detections on gt {ident['gt_id']} around frames {e['first']}-{e['last']} "
+                f"(IoU >= 0.3 with its box; the track id each tracker gave the detection, -1 = "
+                f"none):", "",
+                f"| frame | det | score | IoU gt {ident['gt_id']} | most-overlapped other gt | "
+                f"{a} took it as | {b} took it as |", "|---:|---:|---:|---:|---|---:|---:|"]
+      for d in e["detections"]:
+        other = "-" if d["other_gt"] is None else f"gt {d['other_gt']} ({d['other_iou']:.2f})"
+        lines.append(f"| {d['frame']} | {d['det']} | {d['score']:.2f} | {d['iou_g']:.2f} | "
+                     f"{other} | {d['a_id']} | {d['b_id']} |")
+      lines.append("")
   lines += ["## Events by loser and category (count, frames)", "",
             "| loser: category | events | frames |", "|---|---:|---:|"]
   for k, v in res["counts"].items():
@@ -440,6 +506,8 @@ def main(argv=None) -> int:
     parser.add_argument(f"--{side}-results", default=None,
                         help="result folder the re-run must reproduce")
   parser.add_argument("--top", type=int, default=5, help="identities to list")
+  parser.add_argument("--trace-frames", type=int, default=10, help="frames of each event (from "
+                      "the one before it) whose detections near the identity are listed")
   parser.add_argument("--out", default="out/diagnose_2d", help="folder for report.md, .json, "
                       "sheet.jpg")
   parser.add_argument("--debug", action="store_true", help="print tracebacks on errors")
@@ -449,6 +517,8 @@ def main(argv=None) -> int:
     from mot_jax import runner
     if args.top < 1:
       raise ValueError(f"--top must be >= 1, got {args.top}")
+    if args.trace_frames < 0:
+      raise ValueError(f"--trace-frames must be >= 0, got {args.trace_frames}")
     out = runner.check_output_folder(args.out)
     seq = mc.load_sequence(args.seq_dir, need_gt=True)
     traces = []
@@ -460,7 +530,7 @@ def main(argv=None) -> int:
         check_same_rows(t, runner.result_file(results, seq.root, seq.info),
                         seq.info.seq_length)
       traces.append(t)
-    res = diagnose(seq, *traces, top=args.top)
+    res = diagnose(seq, *traces, top=args.top, trace_frames=args.trace_frames)
     report = format_report(res)
     out.mkdir(parents=True, exist_ok=True)
     mc.write_atomic(out / "report.md", report)

@@ -330,6 +330,31 @@ def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
   del mc
 
 
+def test_trace_records_which_detection_each_track_took(syn_seq):
+  # Reporting the detection itself (output_box=detection; the association is the same), each
+  # reported row's box is the det.txt row its track took or was born from: the trace must name
+  # that row for that track, and no row twice in a frame.
+  t = diagnose_2d.trace_tracker("K", "kalman", ["tracker.output_box=detection"], syn_seq)
+  frames, ids, rows = t.took
+  assert len(frames) >= len(t.rows.frame)
+  for f in np.unique(frames):
+    assert len(set(rows[frames == f].tolist())) == int(np.sum(frames == f))
+  det = syn_seq.det
+  checked = 0
+  for f, tid, box in zip(t.rows.frame, t.rows.ids, t.rows.boxes):
+    fd = np.flatnonzero(det.frame == f)
+    j = np.flatnonzero(np.abs(det.boxes[fd] - box).max(axis=1) < 1e-3)
+    assert len(j) >= 1
+    assert t.taken_by(int(f), int(j[0])) == tid
+    checked += 1
+  assert checked > 50
+  # detections_near lists the detections on an identity with the ids each tracker gave them.
+  g = int(np.bincount(syn_seq.gt.ids).argmax())
+  near = diagnose_2d.detections_near(syn_seq, t, t, g, 1, 40)
+  assert near and all(d["iou_g"] >= 0.3 and d["a_id"] == d["b_id"] for d in near)
+  assert any(d["a_id"] >= 0 for d in near)
+
+
 @pytest.mark.slow
 def test_diagnose_command_writes_report_and_sheet(syn_seq, tmp_path, capsys):
   out = tmp_path / "out"
