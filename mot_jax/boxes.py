@@ -102,3 +102,16 @@ def occluded_fraction(boxes, valid, xp=jnp):
   n = boxes.shape[0]
   keep = valid[:, None] & valid[None, :] & ~xp.eye(n, dtype=bool)
   return xp.max(xp.where(keep, ioa, 0), axis=1, initial=0)
+
+
+def occluded_fraction_by(boxes, occluders, mask, xp=jnp):
+  """Occluded fraction of each box by a set of other boxes: max_j IOA(i, j) over mask[i, j].
+
+  Args:
+    boxes: [N, 4] cxcywh.
+    occluders: [M, 4] cxcywh.
+    mask: [N, M] bool: which occluders count for which box.
+  Returns:
+    [N] in [0, 1] (0 where no occluder counts).
+  """
+  return xp.max(xp.where(mask, ioa_matrix(boxes, occluders, xp), 0), axis=1, initial=0)

@@ -24,6 +24,9 @@ NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalm
 MOTIONS_2D = ("kalman", "lstm")
 MOTIONS_3D = ("kalman3d", "bev_lstm")
 APPEARANCE_MODELS = ("siamese", "mobilenet")
+# What occludes a matched detection in eq. 6's gamma: the frame's other detections (the paper's
+# occluded fraction), or also the predicted boxes of live tracks that took no detection.
+OCCLUDERS = ("detections", "detections+coasting")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +48,8 @@ class AppearanceConfig:
   # each eq. 6 of the one before (update_mode "replace": Deep SORT's gallery); the most similar
   # entry counts
   gallery_size: int = 1
+  # both models, update_mode "occlusion": what occludes a detection in eq. 6's gamma (OCCLUDERS)
+  occluders: str = "detections"
   # model="mobilenet" only:
   mobilenet_weights: str = ""  # "" = mot_jax.appearance.mobilenet.default_weights_path()
   crop_height: int = 128  # crops cut at crop_height x crop_width (Deep SORT's 128 x 64)
@@ -61,6 +66,9 @@ class AppearanceConfig:
                        f"{self.model!r}")
     if not 0.0 <= self.iou_weight <= 1.0:
       raise ValueError(f"appearance.iou_weight must be in [0, 1], got {self.iou_weight!r}")
+    if self.occluders not in OCCLUDERS:
+      raise ValueError(f"appearance.occluders must be one of {OCCLUDERS}, got "
+                       f"{self.occluders!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -277,7 +285,8 @@ def build_appearance(cfg: AppearanceConfig):
   over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
                                        "fixed_gamma") if getattr(cfg, k) is not None}
   scfg = dataclasses.replace(scfg, **over)
-  return (parts.template_extras(params, scfg, cfg.gallery_size),
+  extras = parts.template_extras(params, scfg, cfg.gallery_size)
+  return (dataclasses.replace(extras, coasting_occlude=cfg.occluders == "detections+coasting"),
           parts.appearance_cost(scfg, cfg.iou_weight))
 
 

@@ -118,3 +118,49 @@ def test_template_update_modes_in_the_loop():
   want = np.asarray(siamese.embed(params, cfg, crops))
   templates = np.asarray(state.slots.extras)[np.flatnonzero(state.table.alive)]
   np.testing.assert_allclose(templates, want, atol=1e-5)
+
+
+@pytest.mark.parametrize("coasting_occlude", [False, True])
+def test_eq6_gamma_counts_coasting_tracks_as_occluders(coasting_occlude):
+  """Two tracks; in frame 4 only one detection, wider, covering part of the other track's
+  predicted box (the detector merged them). With appearance.occluders=detections+coasting the
+  matched track's template becomes gamma * old + (1 - gamma) * new with gamma = IOA(detection,
+  the coasting track's prediction); with the detections alone, gamma = 0 (no other detection)."""
+  from mot_jax import boxes as bx
+  cfg = dataclasses.replace(siamese.SiameseConfig(), max_cost=54.0)  # accepts all but sum f ~ -1
+  params = siamese.init_params(cfg, jax.random.key(0))
+  ex = dataclasses.replace(parts.template_extras(params, cfg), coasting_occlude=coasting_occlude)
+  tr = Tracker(make_kalman_motion_model(), TrackerConfig(n_init=1), extras=ex,
+               cost=parts.appearance_cost(cfg))
+  img = np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8)
+  a, b = [20.0, 20.0, 30.0, 60.0], [58.0, 20.0, 30.0, 60.0]
+  merged = np.array([[20.0, 20.0, 48.0, 60.0]])
+  state = tr.init(image_size=(320, 240))
+  for _ in range(3):
+    state, _ = tr.step(state, np.array([a, b]), np.full(2, 0.9), image=img)
+  state, _ = tr.step(state, merged, np.full(1, 0.9), image=img)
+  alive = np.flatnonzero(state.table.alive)
+  di = state.pending.det_index[alive]
+  (sa,), (sb,) = alive[di == 0], alive[di < 0]  # a's slot took the merged box, b's coasts
+  assert bool(state.pending.coasting[sb]) == coasting_occlude and not state.pending.coasting[sa]
+  old = np.asarray(state.slots.extras[sa])  # a's template after frame 3's update
+  pred_b = np.asarray(state.slots.pred[sb])  # b's prediction into frame 4 (cx, cy, w, h)
+  state, _ = tr.step(state, np.zeros((0, 4)), np.zeros(0), image=img)  # applies frame 4
+  new = np.asarray(siamese.embed(params, cfg, ex.prepare(img, merged)))[0]
+  gamma = 0.0
+  if coasting_occlude:
+    det = np.asarray(bx.xywh_to_cxcywh(jnp.asarray(merged)))
+    gamma = float(bx.ioa_matrix(det, pred_b[None], np)[0, 0])
+    assert 0.2 < gamma < 0.3  # about 10 of the box's 48 px width
+  np.testing.assert_allclose(np.asarray(state.slots.extras[sa]),
+                             gamma * old + (1.0 - gamma) * new, atol=1e-5)
+
+
+def test_occluders_setting_is_checked():
+  with pytest.raises(ValueError, match="appearance.occluders must be one of"):
+    load_config("kalman_appearance", ["appearance.occluders=tracks"])
+  tr = build_tracker(load_config("kalman_appearance",
+                                 ["appearance.occluders=detections+coasting"]))
+  assert tr.extras.coasting_occlude
+  assert not build_tracker(load_config("kalman_appearance",
+                                       ["appearance.occluders=detections"])).extras.coasting_occlude

@@ -36,6 +36,9 @@ class Geometry:
       in [-1, 1]); the gate.
     occlusion: device, jnp: (boxes [D, B], present [D] bool) -> [D] occluded fraction of each box
       by the others (eq. 6's gamma), or None where the geometry has no such notion.
+    occlusion_by: device, jnp: (boxes [N, B], occluders [M, B], mask [N, M] bool) -> [N] the
+      occluded fraction of each box by the occluders its mask row selects (eq. 6's gamma with
+      the coasting tracks' predicted boxes as occluders), or None.
     class_aware: detections match only tracks of their own class (KITTI), or any track (MOT).
   """
   name: str
@@ -46,6 +49,7 @@ class Geometry:
   to_user: Callable
   overlap: Callable
   occlusion: Callable | None = None
+  occlusion_by: Callable | None = None
   class_aware: bool = False
   max_distance: float = 1.0  # the largest association distance 1 - overlap (GIoU: 2)
 
@@ -76,7 +80,7 @@ def box2d(class_aware: bool = False) -> Geometry:
                   user_fields=("x", "y", "w", "h"), dummy_box=(16.0, 16.0, 8.0, 16.0),
                   to_internal=_xywh_to_cxcywh_host, to_user=_cxcywh_to_xywh_host,
                   overlap=bx.iou_matrix, occlusion=bx.occluded_fraction,
-                  class_aware=class_aware)
+                  occlusion_by=bx.occluded_fraction_by, class_aware=class_aware)
 
 
 OVERLAPS_3D = ("iou3d", "bev_iou", "giou3d")

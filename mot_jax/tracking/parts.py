@@ -25,7 +25,8 @@ class Observation(NamedTuple):
 
   ``features`` is the row of the frame's detection features (a pytree); ``occlusion`` is the
   detection's occluded fraction by the frame's other detections (eq. 6's gamma; 0 where the
-  geometry has none).
+  geometry has none), and with ``SlotExtras.coasting_occlude`` also by the predicted boxes of
+  the live tracks that took no detection in that frame.
   """
   box: Any  # [B]
   score: Any  # []
@@ -68,6 +69,9 @@ class SlotExtras:
     needs_image: ``prepare`` reads the frame's pixels (the frame source decodes it lazily).
     needs_occluders: below-threshold detections are passed along as occluders (eq. 6's gamma
       counts them), though they are never matched.
+    coasting_occlude: the predicted boxes of live tracks that took no detection in a frame
+      also occlude that frame's detections (eq. 6's gamma): a person the detector merged into
+      another's box, or missed, still hides part of it.
   """
   name: str
   params: Any
@@ -78,3 +82,4 @@ class SlotExtras:
   embed: Callable | None = None
   needs_image: bool = False
   needs_occluders: bool = False
+  coasting_occlude: bool = False

@@ -137,7 +137,7 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
   trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
   params = unravel(flat_params)
   layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
-  det_index, birth = Association.unpack(assoc)
+  det_index, birth, coasting = Association.unpack(assoc)
   d = Detections.unpack(dets, geometry.box_dim)
   take = det_index >= 0
   idx = jnp.maximum(det_index, 0)
@@ -151,8 +151,14 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
   ext = slots.extras
   if extras is not None:
     feats = jax.tree.map(lambda f: f[idx], slots.last_features)
-    obs = Observation(box=obs_box, score=obs_score, features=feats,
-                      occlusion=slots.last_occlusion[idx])
+    occluded = slots.last_occlusion[idx]
+    if extras.coasting_occlude:
+      # Eq. 6's gamma also counts the predicted boxes (into frame k-1, still in slots.pred) of
+      # the live tracks that took no detection in frame k-1: a detection that covers such a
+      # track's box (e.g. two people the detector merged into one box) is partly someone else.
+      occluded = jnp.maximum(occluded, geometry.occlusion_by(
+          obs_box, slots.pred, jnp.broadcast_to(coasting[None, :], (len(coasting),) * 2)))
+    obs = Observation(box=obs_box, score=obs_score, features=feats, occlusion=occluded)
     ext = jax.vmap(extras.update, in_axes=(None, 0, 0, 0, 0))(params["extras"], ext, obs,
                                                              matched, birth)
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
@@ -258,6 +264,10 @@ class Tracker:
     self._mahalanobis = cfg.gate == "mahalanobis"
     self._layout_flags = (cfg.gate_spread_scale > 0 or self._mahalanobis,
                           cost is not None, report)
+    self._coasting_occlude = extras is not None and extras.coasting_occlude
+    if self._coasting_occlude and self.geometry.occlusion_by is None:
+      raise ValueError(f"appearance.occluders='detections+coasting' needs a geometry with an "
+                       f"occluded fraction; {self.geometry.name} has none")
     self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
     self._pad_row = Detections.pad_row(self._dummy)
     self._traces = [0]
@@ -395,7 +405,6 @@ class Tracker:
       free = np.concatenate([free, np.arange(cap, new_cap)])
       cap = new_cap
     born_slots = free[:len(unmatched)]
-    assoc = Association.build(cap, matches, born_slots, unmatched)
     next_id = state.next_id + len(unmatched)
     table, emit = lifecycle.advance(table, matches[:, 0], born_slots,
                                     np.arange(state.next_id, next_id),
@@ -403,6 +412,8 @@ class Tracker:
                                     max_age=cfg.max_age,
                                     output_max_misses=cfg.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss)
+    assoc = Association.build(cap, matches, born_slots, unmatched,
+                              table.alive if self._coasting_occlude else None)
     tracks = self._report(out, emit, assoc, dets, table)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,

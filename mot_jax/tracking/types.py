@@ -83,9 +83,11 @@ class Association(NamedTuple):
 
   Held packed (the host builds it in place, the step takes it as is): row 0 ``det_index[i]``,
   the detection (row of the previous frame's :class:`Detections`) slot i was matched to or
-  born from, or -1; row 1 ``birth[i]`` = 1 where slot i starts a new track on it.
+  born from, or -1; row 1 ``birth[i]`` = 1 where slot i starts a new track on it; row 2
+  ``coasting[i]`` = 1 where slot i holds a live track that took no detection (filled only when
+  an extras part counts such tracks as occluders, ``SlotExtras.coasting_occlude``).
   """
-  packed: np.ndarray  # [2, T] int32
+  packed: np.ndarray  # [3, T] int32
 
   @property
   def det_index(self) -> np.ndarray:
@@ -95,25 +97,34 @@ class Association(NamedTuple):
   def birth(self) -> np.ndarray:
     return self.packed[1] > 0
 
+  @property
+  def coasting(self) -> np.ndarray:
+    return self.packed[2] > 0
+
   @classmethod
   def none(cls, capacity: int) -> Association:
-    return cls(np.stack([np.full(capacity, -1, np.int32), np.zeros(capacity, np.int32)]))
+    packed = np.zeros((3, capacity), np.int32)
+    packed[0] = -1
+    return cls(packed)
 
   @classmethod
   def build(cls, capacity: int, matches: np.ndarray, born_slots: np.ndarray,
-            born_dets: np.ndarray) -> Association:
-    """From (slot, det) matches [M, 2] and births (slots, the detections they start from)."""
-    packed = np.zeros((2, capacity), np.int32)
+            born_dets: np.ndarray, alive: np.ndarray | None = None) -> Association:
+    """From (slot, det) matches [M, 2] and births (slots, the detections they start from);
+    ``alive`` [T] bool (the track table after this frame) fills the coasting row."""
+    packed = np.zeros((3, capacity), np.int32)
     packed[0] = -1
     packed[0, matches[:, 0]] = matches[:, 1]
     packed[0, born_slots] = born_dets
     packed[1, born_slots] = 1
+    if alive is not None:
+      packed[2] = alive & (packed[0] < 0)
     return cls(packed)
 
   @staticmethod
-  def unpack(packed: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Device: (det_index [T] int32, birth [T] bool)."""
-    return packed[0], packed[1] > 0
+  def unpack(packed: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Device: (det_index [T] int32, birth [T] bool, coasting [T] bool)."""
+    return packed[0], packed[1] > 0, packed[2] > 0
 
 
 class StepLayout(NamedTuple):
