@@ -15,11 +15,12 @@ added. Expected: about 20 minutes on 2 cores (``--select``: about 35 more).
 MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet MobileNetV2
 features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
 is reported: ``--select`` runs :data:`GRID` (``appearance.iou_weight`` x
-``appearance.max_cosine_distance`` x ``appearance.gallery_size``) with ``kalman_mobilenet``,
-:data:`GRID_SIAMESE` (stage 1's gate x gallery size x lambda x stage 2's age x eq. 6's
-occluders) with ``kalman_appearance`` and :data:`GRID_DEEPSORT` (the cosine threshold) with ``kalman_deepsort`` on PETS09-S2L1, TUD-Campus and
-the selection scenes (synthetic seeds :data:`SELECT_SEEDS`, never reported) and writes
-``OUT/select.json``: the named configs' defaults are the grid's best on the selection scenes
+``appearance.max_cosine_distance`` x ``appearance.gallery_size``, x the crop cut of
+:data:`MOBILENET_CROPS`) with ``kalman_mobilenet``, :data:`GRID_SIAMESE` (stage 1's gate x
+gallery size x lambda x stage 2's age x eq. 6's occluders) with ``kalman_appearance`` and
+:data:`GRID_DEEPSORT` (the cosine threshold) with ``kalman_deepsort`` on PETS09-S2L1,
+TUD-Campus and the selection scenes (synthetic seeds :data:`SELECT_SEEDS`, never reported) and
+writes ``OUT/select.json``: the named configs' defaults are the grid's best on the selection scenes
 (IDF1), and the table adds 2-fold rows by sequence (the setting that won on PETS09-S2L1
 reported on TUD-Campus and the other way round).
 """
@@ -44,7 +45,8 @@ VARIANTS = [
     ("kalman", "kalman", []),
     ("lstm", "lstm", []),
     ("kalman_appearance", "kalman_appearance", []),
-    ("lstm_appearance (eq. 6: gamma = occluded fraction)", "lstm_appearance", []),
+    ("lstm_appearance (eq. 6: gamma = occluded fraction, by detections and coasting tracks)",
+     "lstm_appearance", []),
     ("lstm_appearance, gamma = 0 (replace)", "lstm_appearance",
      ["appearance.update_mode=replace"]),
     ("lstm_appearance, gamma = 0.5 (running average)", "lstm_appearance",
@@ -52,9 +54,17 @@ VARIANTS = [
     # The paper's eq. 5-6 as written (one template per track; Deep SORT's stage 2), the named
     # configs of earlier rounds.
     ("kalman_appearance, one eq. 6 template, Deep SORT's stage 2", "kalman_appearance",
-     ["appearance.gallery_size=1", "tracker.stage2_max_age=1"]),
+     ["appearance.gallery_size=1", "tracker.stage2_max_age=1",
+      "appearance.occluders=detections"]),
     ("lstm_appearance, one eq. 6 template, Deep SORT's stage 2", "lstm_appearance",
-     ["appearance.gallery_size=1", "tracker.stage2_max_age=1"]),
+     ["appearance.gallery_size=1", "tracker.stage2_max_age=1",
+      "appearance.occluders=detections"]),
+    # Eq. 6's gamma from the other detections only (the paper's occluded fraction), the rest as
+    # the named configs.
+    ("kalman_appearance, eq. 6 occluders: the detections only", "kalman_appearance",
+     ["appearance.occluders=detections"]),
+    ("lstm_appearance, eq. 6 occluders: the detections only", "lstm_appearance",
+     ["appearance.occluders=detections"]),
     ("kalman_mobilenet", "kalman_mobilenet", []),
     ("lstm_mobilenet", "lstm_mobilenet", []),
     ("kalman_deepsort (Deep SORT's rule and settings: Mahalanobis gate, 100-feature gallery)",
