@@ -8,6 +8,7 @@
   mot-jax track3d --kitti-root ROOT [--seqs ...] --out OUT_DIR [--config kalman3d|bev_lstm]
   mot-jax eval3d --kitti-root ROOT [--seqs ...] --results OUT_DIR [--json FILE]
   mot-jax render SEQ_DIR --results OUT_DIR_OR_FILE --out FILE.mp4|FILE.jpg [--max-frames N]
+                 [--first-frame K]
   mot-jax demo [--out DIR] [--seed N]
   mot-jax config show [NAME_OR_FILE] [--set k=v ...]
   mot-jax --version
@@ -91,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
                  help=".mp4 (H.264, plays in browsers) or .jpg/.png (contact sheet)")
   r.add_argument("--max-frames", type=int, default=None, metavar="N",
                  help="draw only the first N frames")
+  r.add_argument("--first-frame", type=int, default=1, metavar="K",
+                 help="start at frame K (default 1)")
   r.add_argument("--no-progress", action="store_true", help="no progress bar")
   r.set_defaults(run=_render)
 
@@ -164,7 +167,7 @@ def _eval3d(args) -> None:
 def _render(args) -> None:
   from mot_jax import runner
   runner.render_command(args.seq, args.results, args.out, max_frames=args.max_frames,
-                        progress=not args.no_progress)
+                        first_frame=args.first_frame, progress=not args.no_progress)
 
 
 def _demo(args) -> None:

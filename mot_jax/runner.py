@@ -474,7 +474,7 @@ def result_file(results: str | os.PathLike, seq_dir: str | os.PathLike,
 
 
 def render_command(seq_dir, results, out_path, *, max_frames: int | None = None,
-                   progress: bool = True) -> Path:
+                   first_frame: int = 1, progress: bool = True) -> Path:
   """Draws a result file's tracks on a sequence's frames: an H.264 .mp4 or a contact sheet."""
   from mot_jax import visualize
   if max_frames is not None and max_frames < 1:
@@ -491,7 +491,7 @@ def render_command(seq_dir, results, out_path, *, max_frames: int | None = None,
     bar = tqdm(desc=f"{info.name} [render]", unit="frame", leave=True, dynamic_ncols=True)
   try:
     out = visualize.render_tracks(seq_dir, tracks, out_path, max_frames=max_frames,
-                                  progress=_bar_progress(bar))
+                                  first_frame=first_frame, progress=_bar_progress(bar))
   finally:
     if bar is not None:
       bar.close()

@@ -79,12 +79,13 @@ def draw_tracks(image: np.ndarray, rows: np.ndarray, thickness: int = 2) -> np.n
 
 
 def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str | os.PathLike,
-                  max_frames: int | None = None, every: int = 1, *, sheet_tiles: int = 12,
-                  sheet_width: int = 1600, progress=None) -> Path:
+                  max_frames: int | None = None, every: int = 1, *, first_frame: int = 1,
+                  sheet_tiles: int = 12, sheet_width: int = 1600, progress=None) -> Path:
   """Draws tracks on a sequence and writes a video or a contact sheet.
 
   Frames come from the sequence's ``img1/`` or its video file (``FrameSource``). The candidate
-  frames are 1..seqLength, thinned to every ``every``-th and cut to the first ``max_frames``;
+  frames are first_frame..seqLength, thinned to every ``every``-th and cut to the first
+  ``max_frames``;
   missing images are skipped (MOT17 ships only its first frames); an image that exists but
   cannot be read, or a video shorter than seqLength, is an error.
 
@@ -96,6 +97,7 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
       ``sheet_tiles`` evenly spaced frames scaled to fit ``sheet_width`` pixels.
     max_frames: keep at most this many candidate frames (None: all).
     every: take every ``every``-th frame.
+    first_frame: the first candidate frame (1 = the sequence's first).
     sheet_tiles: number of frames on a contact sheet.
     sheet_width: contact sheet width in pixels (at most).
     progress: called as ``progress(done, total)`` with the frames drawn so far.
@@ -106,7 +108,8 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   Raises:
     FileNotFoundError: none of the selected frames exists.
     DataFormatError: a frame that exists cannot be read.
-    ValueError: bad ``tracks`` shape, ``every`` < 1 or an unknown output extension.
+    ValueError: bad ``tracks`` shape, ``every`` < 1, ``first_frame`` outside the sequence or an
+      unknown output extension.
     RunError: the video encoder failed.
   """
   seq_dir, out_path = Path(seq_dir), Path(out_path)
@@ -122,7 +125,10 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   info = read_seqinfo(seq_dir)
   source = FrameSource(seq_dir, info)  # img1/ or the sequence's video file
   rate = info.frame_rate
-  frames = list(range(1, info.seq_length + 1))[::every]
+  if not 1 <= first_frame <= info.seq_length:
+    raise ValueError(f"first frame: expected 1..{info.seq_length} (seqLength of {seq_dir}), got "
+                     f"{first_frame}")
+  frames = list(range(first_frame, info.seq_length + 1))[::every]
   if max_frames is not None:
     frames = frames[:max_frames]
   frames = [k for k in frames if source.has_frame(k)]

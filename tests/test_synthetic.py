@@ -204,6 +204,14 @@ def test_render_tracks_sheet_and_video(default_seq, tmp_path):
   assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
   cap.release()
   assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet.jpg", "tracks.mp4"]
+  # A window: frames first_frame.. (here 3 of them), reported through progress(done, total).
+  seen = []
+  n = int(np.max(rows[:, 0]))
+  render_tracks(default_seq, rows, tmp_path / "late.mp4", first_frame=n - 2,
+                progress=lambda done, total: seen.append(total))
+  assert seen and set(seen) == {3}
+  with pytest.raises(ValueError, match="first frame: expected 1.."):
+    render_tracks(default_seq, rows, tmp_path / "bad.jpg", first_frame=n + 5)
 
 
 def test_render_tracks_without_frames(tmp_path):
