@@ -10,7 +10,7 @@ paper's eq. 5-6 as written). Scored by ``mot_jax.eval.metrics`` (follows TrackEv
 Siamese weights never saw PETS09-S2L1, TUD-Campus or these synthetic seeds (README,
 "Appearance"). When
 ``runs/deepsort/<seq>.txt`` exist (``experiments/deepsort_baseline.py``), Deep SORT's rows are
-added. Expected: about 20 minutes on 2 cores (``--select --workers 2``: about 80 more).
+added. Expected: about 20 minutes on 2 cores (``--select --workers 2``: about 60 more).
 
 MobileNetV2 rows (``kalman_mobilenet``, ``lstm_mobilenet``: Deep SORT's ImageNet MobileNetV2
 features, ``data_prep/convert_mobilenetv2.py`` first). Their settings are never chosen on what
