@@ -275,19 +275,22 @@ def build_motion_model(cfg: Config):
 
 
 def build_appearance(cfg: AppearanceConfig):
-  """(SlotExtras, CostTerm) of the Siamese appearance part, or (None, None) when off."""
+  """(SlotExtras, CostTerm) of the appearance part (Siamese or MobileNetV2), or (None, None)
+  when off. ``appearance.occluders`` applies to either part that reads occluders (eq. 6)."""
   if not cfg.enabled:
     return None, None
   from mot_jax.appearance import parts, siamese
   if cfg.model == "mobilenet":
-    return parts.mobilenet_parts(cfg)
-  params, scfg = siamese.load_default(cfg.weights or None)
-  over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
-                                       "fixed_gamma") if getattr(cfg, k) is not None}
-  scfg = dataclasses.replace(scfg, **over)
-  extras = parts.template_extras(params, scfg, cfg.gallery_size)
-  return (dataclasses.replace(extras, coasting_occlude=cfg.occluders == "detections+coasting"),
-          parts.appearance_cost(scfg, cfg.iou_weight))
+    extras, cost = parts.mobilenet_parts(cfg)
+  else:
+    params, scfg = siamese.load_default(cfg.weights or None)
+    over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
+                                         "fixed_gamma") if getattr(cfg, k) is not None}
+    scfg = dataclasses.replace(scfg, **over)
+    extras = parts.template_extras(params, scfg, cfg.gallery_size)
+    cost = parts.appearance_cost(scfg, cfg.iou_weight)
+  coasting = cfg.occluders == "detections+coasting" and extras.needs_occluders
+  return dataclasses.replace(extras, coasting_occlude=coasting), cost
 
 
 def build_geometry(cfg: Config):

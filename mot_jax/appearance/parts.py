@@ -262,6 +262,4 @@ def mobilenet_parts(app) -> tuple[SlotExtras, CostTerm]:
   defaults."""
   net, cfg = _mobilenet_configs(app)
   params = mobilenet.load_params(net, app.mobilenet_weights or None)
-  extras = feature_gallery_extras(params, net, cfg)
-  coasting = app.occluders == "detections+coasting" and extras.needs_occluders
-  return dataclasses.replace(extras, coasting_occlude=coasting), feature_cost(cfg)
+  return feature_gallery_extras(params, net, cfg), feature_cost(cfg)
