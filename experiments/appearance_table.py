@@ -174,6 +174,10 @@ def select(args) -> None:
   """The grids on PETS09-S2L1, TUD-Campus and the selection scenes; the best entry of each
   config on each of them (by IDF1, ties: fewer IDsw, then the earlier entry)."""
   import dataclasses
+  known = list(dict.fromkeys(c for c, _, _ in grid_entries()))
+  unknown = sorted(set(args.configs or ()) - set(known))
+  if unknown:
+    raise ValueError(f"--configs: no grid for {', '.join(unknown)} (grids: {', '.join(known)})")
   root = resolve_data_root(args.data_root)
   out = Path(args.out)
   real = [root / "MOT15" / "train" / "PETS09-S2L1", root / "MOT15" / "train" / "TUD-Campus"]
