@@ -20,9 +20,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-
-class ConfigError(ValueError):
-  """A bad override: unknown key, malformed ``key=value``, or a value of the wrong type."""
+from mot_jax.errors import ConfigError  # noqa: F401  (re-exported: its old home)
 
 
 def config_keys(cfg: Any, prefix: str = "") -> list[str]:

@@ -26,7 +26,22 @@ EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130
 
 
-class DataFormatError(ValueError):
+class MotJaxError(Exception):
+  """Base of the project's own user-facing errors (bad input, bad config, a run that could not
+  finish). Only these (and OSError from the file system) are reported as one line by
+  :func:`run_reported`; any other exception is a bug and keeps its traceback."""
+
+
+class InputError(MotJaxError, ValueError):
+  """A bad argument or input value (an API call's arrays, a command-line option)."""
+
+
+class ConfigError(MotJaxError, ValueError):
+  """A bad config: unknown key, malformed ``key=value``, a value of the wrong type or out of its
+  range, a key the chosen parts do not read, or settings that contradict each other."""
+
+
+class DataFormatError(MotJaxError, ValueError):
   """A data file is missing or malformed.
 
   The message always names the file, the line (1-based, when the problem is on a line) and
@@ -51,7 +66,7 @@ class DataFormatError(ValueError):
     return (type(self), (self.path, self.line, self.expected), self.__dict__)
 
 
-class RunError(RuntimeError):
+class RunError(MotJaxError, RuntimeError):
   """A run could not finish for a reason outside the input files (message says what to do)."""
 
 
