@@ -199,10 +199,11 @@ def _timed_appearance_run(config, frames, size, overrides=()):
   """Runs an appearance config over decoded frames; returns (seconds per part, total)."""
   import dataclasses
   tracker = build_tracker(load_config(config, list(overrides)))
-  crop = _Timer(tracker.extras.prepare)
-  tracker.extras = dataclasses.replace(tracker.extras, prepare=crop)
-  embed, step = _Timer(tracker._embed), _Timer(tracker._step)
-  tracker._embed, tracker._step = embed, step
+  (name, ex), = tracker.extras.items()  # one appearance term
+  crop = _Timer(ex.prepare)
+  tracker.extras[name] = dataclasses.replace(ex, prepare=crop)
+  embed, step = _Timer(tracker._embed[name]), _Timer(tracker._step)
+  tracker._embed[name], tracker._step = embed, step
   tracker.run(frames[:3], size)  # compile the buckets the first frames need
   for t in (crop, embed, step):
     t.seconds = 0.0
@@ -346,14 +347,15 @@ def latency_table(config_names, track_counts, dets: int = 32, calls: int = 200):
     tracker = build_tracker(load_config(name))
     size = jax.numpy.asarray([1920.0, 1080.0])
     for n in track_counts:
-      slots = empty_slots(tracker.model, None, n, dets, tracker.geometry.dummy_box, size)
+      slots = empty_slots(tracker.model, {}, n, dets, tracker.geometry.dummy_box, size)
       det = Detections.empty(dets, tracker.geometry.dummy_box)
       det.boxes[:] = [500.0, 400.0, 40.0, 100.0]
       det.scores[:], det.valid[:], det.present[:] = 0.9, True, True
       packed = det.pack()
       slot_det = np.arange(n, dtype=np.int32) % dets
-      born = np.stack([slot_det, np.ones(n, np.int32)])  # Association.packed: every slot born
-      every = np.stack([slot_det, np.zeros(n, np.int32)])  # then matched, every frame
+      zero = np.zeros(n, np.int32)
+      born = np.stack([slot_det, zero + 1, zero])  # Association.packed: every slot born
+      every = np.stack([slot_det, zero, zero])  # then matched, every frame
       slots, out = tracker._step(tracker.step_params, slots, born, packed, None, size)
       ts = []
       for i in range(calls + 1):

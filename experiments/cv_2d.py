@@ -33,7 +33,7 @@ rerun skips what is done and any change of settings trains and tracks anew.
 
 Design choices of the LSTM tracker are compared on these pooled numbers: ``--train-set``
 overrides the training config (``--train-set model.point_estimate=argmax``), ``--lstm-set`` the
-LSTM tracker (``--lstm-set tracker.output_box=detection``), ``--kalman-set`` the Kalman one,
+LSTM tracker (``--lstm-set output=detection``), ``--kalman-set`` the Kalman one,
 ``--lstm-model-set`` the fold models' own config at tracking time (``--lstm-model-set
 coast_mode=velocity``: a tracking-time key of ``LSTMConfig``; the trained weights are reused,
 copied with the changed config under ``workdir/variants``).
@@ -74,7 +74,7 @@ A Kalman filter beside the LSTM (issue 10, this round; box-normalised models):
   posterior; the models trained on raw boxes): -0.5 [-1.3, -0.2], -0.1 [-0.6, +0.4], -3;
   PETS09-S2L1 +0.2 IDF1 (from -10.8), MOT17 -0.7 HOTA.
 * trained that way (``--train-set model.observe=filtered``), coast_mode kalman 1: -0.1
-  [-0.6, +0.3], -0.1 [-0.7, +0.5], +11; with ``--lstm-set tracker.output_box=filtered``: +0.0
+  [-0.6, +0.3], -0.1 [-0.7, +0.5], +11; with ``--lstm-set output=posterior``: +0.0
   [-0.3, +0.5], -0.0 [-0.6, +0.5], +20; with ``tracker.matching=deepsort`` as well (the
   committed design): +0.1 [-0.3, +0.6], +0.1 [-0.5, +0.7], +21 (6 / 13 folds better).
 * the committed design at ``--steps 1000``: -0.0 [-0.5, +0.4], -0.1 [-0.9, +0.4], +33.
@@ -264,7 +264,8 @@ def track_and_score(seq: MotSequence, config_name: str, overrides: Sequence[str]
   from mot_jax.config import load_config
   from mot_jax.eval import metrics
   cfg = config_utils.to_dict(load_config(config_name, list(overrides)))
-  cfg["lstm_weights"] = model_key  # the model's cache key, not where its file lies
+  if "lstm" in cfg["parts"]:
+    cfg["parts"]["lstm"]["weights"] = model_key  # the model's cache key, not its file's path
   out = workdir / "track" / hash_of({"tracker": cfg, "sequence": str(seq.path.resolve())})
   scored = out / "metrics.json"
   if scored.is_file():
@@ -365,7 +366,7 @@ def run_cv(data_root, workdir, *, steps: int, config_spec: str = DEFAULT_CONFIG,
     weights, model_key = model_variant(weights, key, lstm_model_overrides, workdir)
     lstm_res, kalman_res = [], []
     for s in fold.held_out:
-      lstm_res.append(track_and_score(s, "lstm", [f"lstm_weights={weights}",
+      lstm_res.append(track_and_score(s, "lstm", [f"lstm.weights={weights}",
                                                   *lstm_overrides], workdir, model_key))
       kalman_res.append(track_and_score(s, "kalman", list(kalman_overrides), workdir, None))
     done = json.loads((workdir / "train" / key / "done.json").read_text())
@@ -467,7 +468,7 @@ def main(argv=None) -> int:
   parser.add_argument("--train-set", action="append", default=[], metavar="KEY=VALUE",
                       help="training config override (repeatable)")
   parser.add_argument("--lstm-set", action="append", default=[], metavar="KEY=VALUE",
-                      help="LSTM tracker config override, e.g. tracker.output_box=detection")
+                      help="LSTM tracker config override, e.g. output=detection")
   parser.add_argument("--kalman-set", action="append", default=[], metavar="KEY=VALUE",
                       help="Kalman tracker config override")
   parser.add_argument("--lstm-model-set", action="append", default=[], metavar="KEY=VALUE",

@@ -10,7 +10,7 @@ On PETS09-S2L1 and TUD-Campus (MOT15 train, the SORT paper's detections scored >
    weights, :class:`deepsort_baseline.MobileNetV2Embedder`) on every detection, cropped as the
    package crops (integer box, clipped to the image, ``cv2.resize`` to 224 x 224), cached in
    ``OUT/features_<seq>.npz``. Then the median cosine between these and our Flax port's
-   features of the same boxes cut by :func:`mot_jax.appearance.crops.crop_and_resize` with each
+   features of the same boxes cut by :func:`mot_jax.crops.crop_and_resize` with each
    interpolation.
 2. **Deep SORT's variants** on the cached features (the package's tracker, its defaults
    otherwise): as published; no appearance (``max_cosine_distance`` 1e-6: no pair passes, so
@@ -97,7 +97,7 @@ def package_features(seq, dets, cache: Path) -> list[np.ndarray]:
 def feature_agreement(seq, dets, feats, frames=range(1, 60, 3)) -> dict[str, float]:
   """Median cosine of our Flax MobileNetV2 (224 x 224) to the package's, per crop method."""
   import jax
-  from mot_jax.appearance import crops as crops_mod
+  from mot_jax import crops as crops_mod
   from mot_jax.appearance import mobilenet
   net = mobilenet.MobileNetConfig(crop_height=224, crop_width=224)
   params = mobilenet.load_params(net)
@@ -159,11 +159,9 @@ def run_package(dets, feats, original_gallery: bool = False, **overrides) -> np.
 
 def run_ours(seq, dets, feats, overrides=()) -> np.ndarray:
   """``kalman_deepsort`` with the cached features in place of its embedder (same rows)."""
-  from mot_jax.config import (build_appearance, build_geometry, build_motion_model,
-                              load_config)
-  from mot_jax.tracking.tracker import Tracker
+  from mot_jax.config import build_tracker, load_config
   cfg = load_config("kalman_deepsort", list(overrides))
-  extras, cost = build_appearance(cfg.appearance)
+  term = build_tracker(cfg).costs["mobilenet"]
   current = {}
 
   def prepare(image, boxes):
@@ -173,9 +171,9 @@ def run_ours(seq, dets, feats, overrides=()) -> np.ndarray:
       raise ValueError(f"frame {current['k'] + 1}: {len(f)} cached features, {len(boxes)} boxes")
     return f / np.linalg.norm(f, axis=1, keepdims=True)
 
-  extras = dataclasses.replace(extras, prepare=prepare, embed=lambda p, x: x, needs_image=False)
-  tracker = Tracker(build_motion_model(cfg), cfg.tracker, geometry=build_geometry(cfg),
-                    cost=cost, extras=extras)
+  extras = dataclasses.replace(term.extras, prepare=prepare, embed=lambda p, x: x,
+                               needs_image=False)
+  tracker = build_tracker(cfg, costs={"mobilenet": dataclasses.replace(term, extras=extras)})
   state = tracker.init((seq.info.im_width, seq.info.im_height))
   rows = []
   for k, (boxes, scores) in enumerate(dets):

@@ -16,7 +16,7 @@ scored by ``mot_jax.eval.metrics.evaluate_folders`` (follows TrackEval 1.3.0).
   max_iou_distance=0.7, max_cosine_distance=0.2, nn_budget=None, no NMS), half=False, CPU.
 * Reported rows: confirmed tracks updated in the frame (``is_confirmed()`` and
   ``time_since_update == 0``), box ``to_ltwh()`` = the Kalman filter's posterior mean after
-  the update (what our trackers report with ``output_box="filtered"``), score = the matched
+  the update (what our trackers report with ``output="posterior"``), score = the matched
   detection's score, id = Deep SORT's track id.
 * FPS = frames / tracker-only seconds: each frame is decoded (untimed) before the clock starts;
   the clock covers ``update_tracks`` (crop, embed, Kalman predict, matching cascade, update),

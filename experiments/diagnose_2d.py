@@ -1,7 +1,7 @@
 """Where one tracker loses IDF1 to another on a sequence: identities, events, predictions.
 
     python experiments/diagnose_2d.py ../shared/data/MOT17/train/MOT17-10-FRCNN \\
-        --a-config lstm --a-set lstm_weights=runs/cv_2d/train/KEY/lstm_2d --a-name LSTM \\
+        --a-config lstm --a-set lstm.weights=runs/cv_2d/train/KEY/lstm_2d --a-name LSTM \\
         --b-config kalman --b-name Kalman --out out/diagnose_2d/MOT17-10
 
 Both trackers run on the sequence through their own frame loop (``Tracker.step``, the loop

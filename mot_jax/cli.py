@@ -176,8 +176,12 @@ def _demo(args) -> None:
 
 
 def _config(args) -> None:
-  from mot_jax.config import config_lines, load_config
-  print("\n".join(config_lines(load_config(args.name, args.set))))
+  from mot_jax.config import config_lines, load_config, stage_summary
+  cfg = load_config(args.name, args.set)
+  print(f"# config {cfg.name}: every key it reads (set one with --set KEY=VALUE)")
+  print("\n".join(config_lines(cfg)))
+  print("# stages, in order")
+  print("\n".join(f"# {line}" for line in stage_summary(cfg)))
 
 
 def main(argv: list[str] | None = None) -> int:

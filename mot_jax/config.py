@@ -1,129 +1,331 @@
-"""The tracker's configuration: frozen dataclasses, named configs, overrides.
+"""The tracker's configuration: parts chosen by name, a declared list of stages, overrides that
+take effect or are refused.
+
+A :class:`Config` names its parts (``geometry``, ``motion``, ``output``, and through its
+stages' ``cost`` and ``gates`` the cost terms and through ``matcher`` the matchers), holds the
+frame loop's own settings (``tracker.*``), its association stages (``stages.NAME.*``), and the
+settings of each part it uses (``PART.*``, owned by that part: :mod:`mot_jax.registry`). A 3D
+config may also hold per-class overrides (``per_class.CLASS.KEY``), one tracker per class as
+AB3DMOT runs them.
 
 ``--config`` takes a name (a module ``mot_jax/configs/<name>.py`` with ``get_config()``) or a
 file: a ``.py`` file with ``get_config()`` or a ``.json`` file of nested overrides applied to
-the default config. ``--set key=value`` overrides any field; an unknown key is an error.
+the default config. ``--set key=value`` overrides any key that the chosen parts read; a key that
+no chosen part reads is refused with the part that would read it (an ablation row equal to
+its baseline because a key did nothing is a wrong result). ``mot-jax config show NAME`` lists
+exactly the keys the config reads, each with its value.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import importlib
-import importlib.util
 import json
 from pathlib import Path
+from typing import Any
 
-from mot_jax.config_utils import apply_overrides, config_keys, exec_config_module
-from mot_jax.errors import DataFormatError
-from mot_jax.motion.kalman import KalmanConfig
-from mot_jax.tracking.geometry import box2d, box3d
+from mot_jax import registry
+from mot_jax.config_utils import coerce, exec_config_module, parse_value
+from mot_jax.errors import ConfigError, DataFormatError
+from mot_jax.tracking.stages import Stage, deepsort_stages, parse_cost
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
                  "bev_lstm", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
-MOTIONS_2D = ("kalman", "lstm")
-MOTIONS_3D = ("kalman3d", "bev_lstm")
-APPEARANCE_MODELS = ("siamese", "mobilenet")
-# What occludes a matched detection in eq. 6's gamma: the frame's other detections (the paper's
-# occluded fraction), or also the predicted boxes of live tracks that took no detection.
-OCCLUDERS = ("detections", "detections+coasting")
-
-
-@dataclasses.dataclass(frozen=True)
-class AppearanceConfig:
-  """The appearance part (eq. 4-6): the Siamese embedding (``model="siamese"``, ``None`` = the
-  value stored with the weights) or MobileNetV2 ImageNet features (``model="mobilenet"``,
-  mot_jax/appearance/parts.py, ``FeatureCostConfig``; ``None`` = its default)."""
-  enabled: bool = False
-  model: str = "siamese"  # "siamese" (eq. 4 cross-correlation) or "mobilenet" (cosine)
-  weights: str = ""  # "" = the default weights committed in mot_jax/weights/siamese.*
-  amplitude: float | None = None  # eq. 4's A
-  rate: float | None = None  # eq. 4's k
-  max_cost: float | None = None  # accept a pair when its (eq. 4 or mixed) cost is at most this
-  update_mode: str | None = None  # eq. 6's gamma: "occlusion", "replace" or "fixed"
-  fixed_gamma: float | None = None  # gamma of update_mode "fixed"
-  # both models: lambda of the mixed cost lambda (1 - IoU) + (1 - lambda) appearance cost
-  iou_weight: float = 0.0
-  # both models: 1 = one eq. 6 template per track; K > 1 = the last K matched frames' entries,
-  # each eq. 6 of the one before (update_mode "replace": Deep SORT's gallery); the most similar
-  # entry counts
-  gallery_size: int = 1
-  # both models, update_mode "occlusion": what occludes a detection in eq. 6's gamma (OCCLUDERS)
-  occluders: str = "detections"
-  # model="mobilenet" only:
-  mobilenet_weights: str = ""  # "" = mot_jax.appearance.mobilenet.default_weights_path()
-  crop_height: int = 128  # crops cut at crop_height x crop_width (Deep SORT's 128 x 64)
-  crop_width: int = 64
-  num_blocks: int = 19  # MobileNetV2 blocks run (19 = the 1280-d bottleneck)
-  stripes: int = 1  # horizontal bands pooled separately
-  crop_interpolation: str = "area"  # box -> crop resize: "area" or "linear" (Deep SORT's)
-  crop_window: str = "pad"  # "pad" (rounded box, outside padded) or "clip" (Deep SORT's crop_bb)
-  max_cosine_distance: float = 0.2  # Deep SORT's: pairs farther apart are rejected
-
-  def __post_init__(self):
-    if self.model not in APPEARANCE_MODELS:
-      raise ValueError(f"appearance.model must be one of {APPEARANCE_MODELS}, got "
-                       f"{self.model!r}")
-    if not 0.0 <= self.iou_weight <= 1.0:
-      raise ValueError(f"appearance.iou_weight must be in [0, 1], got {self.iou_weight!r}")
-    if self.occluders not in OCCLUDERS:
-      raise ValueError(f"appearance.occluders must be one of {OCCLUDERS}, got "
-                       f"{self.occluders!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class ClassSettings:
-  """One class's overrides of the 3D tracker settings; None = the shared value.
-
-  ``mot-jax track3d`` runs one tracker per class (as AB3DMOT does), each built from
-  :func:`class_config`: ``tracker.*`` and ``overlap3d`` with these fields replaced. Set them with
-  ``--set per_class.pedestrian.max_age=3``.
-  """
-  overlap3d: str | None = None  # "iou3d", "bev_iou" or "giou3d"
-  iou_gate: float | None = None  # tracker.iou_gate: admit pairs with 1 - overlap below this
-  n_init: int | None = None  # tracker.n_init
-  max_age: int | None = None  # tracker.max_age
-  output_max_misses: int | None = None  # tracker.output_max_misses
-
-  def __post_init__(self):
-    kinds = {"overlap3d": (str, "a string"), "iou_gate": ((int, float), "a number")}
-    for f in dataclasses.fields(self):
-      value = getattr(self, f.name)
-      kind, text = kinds.get(f.name, (int, "an int"))
-      if value is not None and (isinstance(value, bool) or not isinstance(value, kind)):
-        raise ValueError(f"{f.name} must be None or {text}, got {value!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class PerClass:
-  """Per-class overrides of the 3D tracker (KITTI's PointRCNN classes)."""
-  car: ClassSettings = ClassSettings()
-  pedestrian: ClassSettings = ClassSettings()
-  cyclist: ClassSettings = ClassSettings()
+SELECTIONS = ("geometry", "motion", "output")
+# The classes a 3D config may override (KITTI's PointRCNN classes; mot-jax track3d).
+PER_CLASS_NAMES = ("car", "pedestrian", "cyclist")
+# The matchers that read tracker.matching (and with "max_matches" tracker.gating_constant).
+_OPTIMAL = ("hungarian", "cascade")
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-  """Everything `mot-jax track` / `track3d` needs to build a tracker."""
-  name: str = "kalman"
-  motion: str = "kalman"  # 2D: "kalman" or "lstm"; 3D: "kalman3d" or "bev_lstm"
-  geometry: str = "box2d"  # "box2d" (image boxes) or "box3d" (KITTI camera coordinates)
-  overlap3d: str = "iou3d"  # box3d's gating overlap: "iou3d" or "bev_iou"
-  kalman: KalmanConfig = KalmanConfig()
-  tracker: TrackerConfig = TrackerConfig()
-  appearance: AppearanceConfig = AppearanceConfig()
-  lstm_weights: str = ""  # "" = the default weights committed in mot_jax/weights/
-  per_class: PerClass = PerClass()  # 3D only: one tracker per class with these overrides
+  """Everything `mot-jax track` / `track3d` needs to build a tracker.
 
-  def __post_init__(self):
-    if self.geometry not in ("box2d", "box3d"):
-      raise ValueError(f"geometry must be 'box2d' or 'box3d', got {self.geometry!r}")
-    motions = MOTIONS_2D if self.geometry == "box2d" else MOTIONS_3D
-    if self.motion not in motions:
-      raise ValueError(f"motion must be one of {motions} for geometry {self.geometry!r}, got "
-                       f"{self.motion!r}")
-    if self.appearance.enabled and self.geometry != "box2d":
-      raise ValueError("appearance.enabled needs geometry 'box2d' (image crops)")
+  Attributes:
+    name: the config's name (a label; not a key).
+    geometry, motion, output: the parts chosen by name (``box2d`` / ``box3d``; ``kalman``,
+      ``lstm``, ``kalman3d``, ``bev_lstm``; ``posterior``, ``detection``, ``fused``).
+    tracker: the frame loop's own settings (capacities, score thresholds, lifecycle).
+    stages: the association stages, in order (:class:`~mot_jax.tracking.stages.Stage`).
+    parts: part name -> its settings, for the parts this config uses that have settings
+      (filled with defaults by :func:`resolve`).
+    per_class: 3D only: ((class, ("key=value", ...)), ...) applied to the shared settings to
+      make each class's tracker (:func:`class_config`).
+  """
+  name: str = "kalman"
+  geometry: str = "box2d"
+  motion: str = "kalman"
+  output: str = "posterior"
+  tracker: TrackerConfig = TrackerConfig()
+  stages: tuple[Stage, ...] = deepsort_stages()
+  parts: dict = dataclasses.field(default_factory=dict)
+  per_class: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+  def settings(self, part: str):
+    """The settings of ``part`` (its defaults where the config holds none)."""
+    if part in self.parts:
+      return self.parts[part]
+    return _spec_of(part).default_settings()
+
+
+# ------------------------------------------------------------------------------ parts used
+
+def _spec_of(part: str) -> registry.PartSpec:
+  spec = registry.owner(part)
+  if spec is None:
+    raise ConfigError(f"no part named {part!r} has settings")
+  return spec
+
+
+def _used_specs(cfg: Config) -> list[registry.PartSpec]:
+  """The registered parts a config uses: geometry, motion, output, then every enabled stage's
+  cost terms and matchers (first use first)."""
+  specs = [registry.get("geometry", cfg.geometry), registry.get("motion", cfg.motion),
+           registry.get("output", cfg.output)]
+  for st in cfg.stages:
+    if st.enabled:
+      specs += [registry.get("cost", t) for t in st.terms]
+      specs.append(registry.get("matcher", st.matcher))
+  return list(dict.fromkeys(specs))
+
+
+def _with_reads(cfg: Config, specs) -> list[registry.PartSpec]:
+  """``specs``, each followed by the parts whose settings it also reads (the LSTM's filter:
+  kalman)."""
+  out = []
+  for spec in specs:
+    out.append(spec)
+    if spec.reads is not None:
+      out += [_spec_of(name) for name in spec.reads(cfg.settings(spec.name))]
+  return list(dict.fromkeys(out))
+
+
+def _check_parts(cfg: Config, specs) -> None:
+  names = [s.name for s in cfg.stages]
+  if len(set(names)) != len(names):
+    raise ConfigError(f"stages: two stages share a name in {names}")
+  if not any(s.enabled for s in cfg.stages):
+    raise ConfigError("stages: every stage is disabled; the association needs one")
+  for spec in specs:
+    if spec.geometries and cfg.geometry not in spec.geometries:
+      raise ConfigError(f"the {spec.kind} part {spec.name!r} works with geometry "
+                        f"{' or '.join(spec.geometries)}, not {cfg.geometry!r}")
+  if cfg.per_class and cfg.geometry != "box3d":
+    raise ConfigError("per_class is set but geometry is 'box2d': per-class trackers are a 3D "
+                      "setting (mot-jax track3d)")
+
+
+def resolve(cfg: Config, *, strict: bool = True) -> Config:
+  """The config with exactly the settings of the parts it uses, filled in.
+
+  Settings of a part the config does not use are dropped when they are the part's defaults;
+  otherwise (``strict``) they are an error naming the part, since they would be ignored.
+
+  Raises:
+    ConfigError: an unknown part, a part that does not fit the geometry, settings that no
+      chosen part reads, a stage list without an enabled stage.
+  """
+  specs = _with_reads(cfg, _used_specs(cfg))
+  _check_parts(cfg, specs)
+  used = [s for s in specs if s.settings is not None]
+  names = {s.name for s in used}
+  for name, settings in cfg.parts.items():
+    if name not in names and strict and settings != _spec_of(name).default_settings():
+      spec = _spec_of(name)
+      raise ConfigError(f"{name}.* is set but no part config {cfg.name!r} uses reads it (it "
+                        f"belongs to the {spec.kind} part {name!r})")
+  parts = {}
+  for spec in used:
+    settings = cfg.settings(spec.name)
+    parts[spec.name] = spec.resolve(settings) if spec.resolve is not None else settings
+  return dataclasses.replace(cfg, parts=parts)
+
+
+# ------------------------------------------------------------------------------ keys
+
+def _tracker_unread(cfg: Config) -> dict[str, str]:
+  """tracker.* keys this config's parts do not read, with why."""
+  enabled = [s for s in cfg.stages if s.enabled]
+  out = {}
+  if not any(s.matcher in _OPTIMAL for s in enabled):
+    out["matching"] = "read only by the hungarian and cascade matchers"
+  if "matching" in out or cfg.tracker.matching != "max_matches":
+    out["gating_constant"] = "read only with tracker.matching='max_matches'"
+  if all(s.detections == "high" for s in enabled):
+    out["low_score_threshold"] = "read only by stages with detections 'low' or 'all'"
+  if cfg.geometry == "box3d":
+    out["class_aware"] = "not read in 3D: mot-jax track3d runs one tracker per class"
+  return out
+
+
+def _fields(obj) -> list[str]:
+  return [f.name for f in dataclasses.fields(obj)]
+
+
+def active_keys(cfg: Config) -> dict[str, Any]:
+  """Every key a (resolved) config reads, in display order, with its value."""
+  keys = {k: getattr(cfg, k) for k in SELECTIONS}
+  skip = _tracker_unread(cfg)
+  keys.update({f"tracker.{f}": getattr(cfg.tracker, f) for f in _fields(cfg.tracker)
+               if f not in skip})
+  for st in cfg.stages:
+    fields = _fields(st)[1:] if st.enabled else ["enabled"]
+    keys.update({f"stages.{st.name}.{f}": getattr(st, f) for f in fields})
+  for name, settings in cfg.parts.items():
+    spec = _spec_of(name)
+    unread = spec.unread(settings) if spec.unread is not None else {}
+    keys.update({f"{name}.{f}": getattr(settings, f) for f in _fields(settings)
+                 if f not in unread})
+  for cls, overrides in cfg.per_class:
+    for item in overrides:
+      key, _, text = item.partition("=")
+      keys[f"per_class.{cls}.{key}"] = parse_value(text)
+  return keys
+
+
+def config_lines(cfg: Config) -> list[str]:
+  """Every key a config reads with its value, as ``--set`` takes them (``tracker.max_age=30``)."""
+  return [f"{k}={v!r}" for k, v in active_keys(cfg).items()]
+
+
+def _why_unread(cfg: Config, key: str) -> str:
+  """Why a resolved config does not read ``key`` (the part that would read it)."""
+  head, _, rest = key.partition(".")
+  if head == "tracker":
+    why = _tracker_unread(cfg).get(rest)
+    return f"{key} is {why}" if why else f"{key} is not read"
+  if head == "stages":
+    stage = rest.partition(".")[0]
+    return f"{key} is not read: stage {stage!r} is disabled (stages.{stage}.enabled=false)"
+  if head == "per_class":
+    return f"{key} is not read"
+  spec = registry.owner(head)
+  field = rest.partition(".")[0]
+  if spec is not None and head in cfg.parts and spec.unread is not None:
+    why = spec.unread(cfg.parts[head]).get(field)
+    if why:
+      return f"{key} is {why}"
+  use = {"motion": f"motion={head}", "geometry": f"geometry={head}", "output": f"output={head}",
+         "cost": f"a stage's cost or gates naming {head}"}.get(spec.kind if spec else "", "")
+  return (f"{key} is read by the {spec.kind} part {head!r}, which config {cfg.name!r} does not "
+          f"use" + (f" ({use})" if use else ""))
+
+
+def _all_keys(cfg: Config) -> list[str]:
+  """Every key that could be set (for 'did you mean'): this config's and every part's."""
+  keys = list(active_keys(cfg))
+  for spec in registry.all_parts():
+    if spec.settings is not None:
+      keys += [f"{spec.name}.{f.name}" for f in dataclasses.fields(spec.settings)]
+  keys += [f"tracker.{f}" for f in _fields(cfg.tracker)]
+  return list(dict.fromkeys(keys))
+
+
+def _unknown(cfg: Config, key: str) -> ConfigError:
+  close = difflib.get_close_matches(key, _all_keys(cfg), n=3, cutoff=0.6)
+  hint = f"did you mean {' or '.join(repr(c) for c in close)}? " if close else ""
+  groups = sorted({k.split(".")[0] for k in active_keys(cfg)})
+  return ConfigError(f"unknown config key {key!r}; {hint}config {cfg.name!r} reads keys of "
+                     f"{', '.join(groups)} (`mot-jax config show {cfg.name}` lists them)")
+
+
+# ------------------------------------------------------------------------------ overrides
+
+def _set_field(obj, field: str, text_value, key: str):
+  """``obj`` (a frozen dataclass) with ``field`` set from a parsed value (type-checked against
+  its current value; a range check in ``__post_init__`` names the key)."""
+  current = getattr(obj, field)
+  if isinstance(current, tuple) and isinstance(text_value, str):
+    text_value = tuple(v.strip() for v in text_value.split(",") if v.strip())
+  value = coerce(key, current, text_value)
+  try:
+    return dataclasses.replace(obj, **{field: value})
+  except (TypeError, ValueError) as e:
+    if isinstance(e, ConfigError):
+      raise
+    text = str(e)
+    raise ConfigError(text if key in text else f"{key}: {text}") from None
+
+
+def _set(cfg: Config, key: str, text: str) -> Config:
+  """``cfg`` with one override applied (not resolved)."""
+  value = parse_value(text)
+  parts = key.split(".")
+  head = parts[0]
+  if head in SELECTIONS and len(parts) == 1:
+    if not isinstance(value, str):
+      raise ConfigError(f"{key}: expected a part name, got {value!r}")
+    registry.get(head, value)  # an unknown part name fails here, listing the known ones
+    return dataclasses.replace(cfg, **{head: value})
+  if head == "tracker" and len(parts) == 2:
+    if parts[1] not in _fields(cfg.tracker):
+      raise _unknown(cfg, key)
+    return dataclasses.replace(cfg, tracker=_set_field(cfg.tracker, parts[1], value, key))
+  if head == "stages" and len(parts) == 3:
+    names = [s.name for s in cfg.stages]
+    if parts[1] not in names:
+      raise ConfigError(f"{key}: config {cfg.name!r} has no stage {parts[1]!r}; its stages: "
+                        f"{', '.join(names)}")
+    if parts[2] not in _fields(Stage) or parts[2] == "name":
+      raise _unknown(cfg, key)
+    stages = tuple(_set_field(s, parts[2], value, key) if s.name == parts[1] else s
+                   for s in cfg.stages)
+    return dataclasses.replace(cfg, stages=stages)
+  if head == "per_class" and len(parts) >= 3:
+    cls, sub = parts[1], ".".join(parts[2:])
+    if cls not in PER_CLASS_NAMES:
+      raise ConfigError(f"{key}: per_class takes the classes {', '.join(PER_CLASS_NAMES)}, got "
+                        f"{cls!r}")
+    table = dict(cfg.per_class)
+    mine = [o for o in table.get(cls, ()) if o.partition("=")[0] != sub]
+    table[cls] = tuple(mine) + (f"{sub}={text}",)
+    return dataclasses.replace(cfg, per_class=tuple((c, table[c]) for c in PER_CLASS_NAMES
+                                                    if c in table))
+  if len(parts) == 2:
+    spec = registry.owner(head)
+    if spec is not None:
+      settings = cfg.settings(head)
+      if parts[1] not in _fields(settings):
+        raise _unknown(cfg, key)
+      return dataclasses.replace(cfg, parts={**cfg.parts,
+                                             head: _set_field(settings, parts[1], value, key)})
+  raise _unknown(cfg, key)
+
+
+def split_override(item: str) -> tuple[str, str]:
+  key, sep, text = item.partition("=")
+  key = key.strip()
+  if not sep or not key:
+    raise ConfigError(f"override {item!r} is not of the form key=value")
+  return key, text.strip()
+
+
+def apply_overrides(cfg: Config, overrides) -> tuple[Config, list[str]]:
+  """``cfg`` with every ``key=value`` applied left to right (not resolved), and the keys."""
+  keys = []
+  for item in overrides:
+    key, text = split_override(item)
+    cfg = _set(cfg, key, text)
+    keys.append(key)
+  return cfg, keys
+
+
+def _check_read(cfg: Config, keys, where: str = "") -> None:
+  """Every key in ``keys`` is read by the (resolved) config, or a ConfigError says who would."""
+  active = active_keys(cfg)
+  for key in keys:
+    if key not in active and not key.startswith("per_class."):
+      raise ConfigError(f"{where}{_why_unread(cfg, key)}")
+
+
+# ------------------------------------------------------------------------------ loading
+
+def _named(name: str) -> Config:
+  module = importlib.import_module(f"mot_jax.configs.{name}")
+  return module.get_config()
 
 
 def _flatten(d: dict, prefix: str = "") -> list[str]:
@@ -136,30 +338,23 @@ def _flatten(d: dict, prefix: str = "") -> list[str]:
   return out
 
 
-def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Config:
-  """Returns a named or file config with ``key=value`` overrides applied.
-
-  Raises:
-    ValueError: (config_utils.ConfigError, errors.DataFormatError) an unknown name or key, a
-      value of the wrong type or out of its range (the message names the key and the range),
-      a malformed config file, or settings that contradict each other (:func:`check_config`).
-  """
+def _base(name_or_file: str) -> Config:
   path = Path(name_or_file)
   if name_or_file in NAMED_CONFIGS:
-    if importlib.util.find_spec(f"mot_jax.configs.{name_or_file}") is None:
-      raise ValueError(f"--config {name_or_file!r} is reserved for a part that is not built "
-                       f"yet (see README.md, 'What works now')")
-    module = importlib.import_module(f"mot_jax.configs.{name_or_file}")
-    cfg = module.get_config()
-  elif path.suffix == ".py" and path.is_file():
+    return _named(name_or_file)
+  if path.suffix == ".py" and path.is_file():
     module = exec_config_module(path)
     if not hasattr(module, "get_config"):
-      raise ValueError(f"{path}: a config file must define get_config()")
-    cfg = module.get_config()
+      raise ConfigError(f"{path}: a config file must define get_config()")
+    try:
+      cfg = module.get_config()
+    except Exception as e:  # noqa: BLE001  (a user's file: report it in one line)
+      raise ConfigError(f"{path}: get_config() raised {type(e).__name__}: {e}") from e
     if not isinstance(cfg, Config):
-      raise ValueError(f"{path}: get_config() must return a mot_jax.config.Config, got "
-                       f"{type(cfg).__name__} (a dict of overrides belongs in a .json file)")
-  elif path.suffix == ".json" and path.is_file():
+      raise ConfigError(f"{path}: get_config() must return a mot_jax.config.Config, got "
+                        f"{type(cfg).__name__} (a dict of overrides belongs in a .json file)")
+    return cfg
+  if path.suffix == ".json" and path.is_file():
     try:
       data = json.loads(path.read_text())
     except json.JSONDecodeError as e:
@@ -169,77 +364,65 @@ def load_config(name_or_file: str = "kalman", overrides: list[str] = ()) -> Conf
     if not isinstance(data, dict):
       raise DataFormatError(path, None, "expected a JSON object of nested overrides, e.g. "
                             f'{{"tracker": {{"max_age": 50}}}}, got a {type(data).__name__}')
-    cfg = apply_overrides(Config(), _flatten(data))
-  else:
-    raise ValueError(f"--config {name_or_file!r}: expected one of {NAMED_CONFIGS} or an "
-                     f"existing .py/.json file")
-  cfg = apply_overrides(cfg, list(overrides))
-  check_config(cfg)
+    try:
+      return load_config("kalman", _flatten(data))
+    except ConfigError as e:
+      raise ConfigError(f"{path}: {e}") from None
+  raise ConfigError(f"--config {name_or_file!r}: expected one of {', '.join(NAMED_CONFIGS)} or "
+                    f"an existing .py/.json file")
+
+
+def _non_default_keys(cfg: Config) -> list[str]:
+  """The part settings a config sets away from their defaults (``kalman.min_height``)."""
+  keys = []
+  for name, settings in cfg.parts.items():
+    default = _spec_of(name).default_settings()
+    keys += [f"{name}.{f}" for f in _fields(settings)
+             if getattr(settings, f) != getattr(default, f)]
+  return keys
+
+
+def load_config(name_or_file: str = "kalman", overrides=()) -> Config:
+  """A named or file config with ``key=value`` overrides applied, resolved and checked.
+
+  Raises:
+    ConfigError, DataFormatError: an unknown name or key, a value of the wrong type or out of
+      its range (the message names the key and the range), a key that no chosen part reads
+      (naming the part that would), a malformed config file.
+  """
+  base = _base(name_or_file)
+  cfg, keys = apply_overrides(base, list(overrides))
+  keys = _non_default_keys(base) + keys
+  cfg = resolve(cfg, strict=False)
+  if not cfg.per_class:
+    _check_read(cfg, keys)
+    return cfg
+  # 3D: a shared key must be read by the shared config or by a class's; each class's own
+  # overrides by that class's config (class_config checks them).
+  classes = [class_config(cfg, c) for c in PER_CLASS_NAMES]
+  for key in keys:
+    if key.startswith("per_class.") or key in active_keys(cfg):
+      continue
+    if not any(key in active_keys(c) for c in classes):
+      _check_read(cfg, [key])
   return cfg
 
 
-def check_config(cfg: Config) -> None:
-  """Checks settings that depend on each other (each field checks its own range).
-
-  Run after all overrides, so that their order does not matter.
-  """
-  # The Kalman filter's ranges (noise levels, height floor) are checked where they are
-  # declared (KalmanConfig.__post_init__); rebuilding runs them on the final values.
-  KalmanConfig(**dataclasses.asdict(cfg.kalman))
-  if cfg.appearance.enabled and cfg.appearance.model == "mobilenet":
-    from mot_jax.appearance import mobilenet, parts
-    app = cfg.appearance
-    parts.check_mobilenet_config(app)  # ranges of the mobilenet keys, before any work
-    path = Path(app.mobilenet_weights) if app.mobilenet_weights else \
-        mobilenet.default_weights_path()
-    if not path.is_file():
-      raise ValueError(f"appearance.mobilenet_weights: MobileNetV2 weights not found at "
-                       f"{path}; run the set-up step `{mobilenet.SETUP_COMMAND}` first")
-  if cfg.geometry == "box3d":
-    from mot_jax.tracking.geometry import OVERLAP3D_MAX_DISTANCE, OVERLAPS_3D
-    for f in dataclasses.fields(cfg.per_class):
-      one = class_config(cfg, f.name)
-      where = (f"{f.name}, per_class.{f.name}" if getattr(cfg.per_class, f.name)
-               != ClassSettings() else f"{f.name}, the shared settings")
-      if one.overlap3d not in OVERLAPS_3D:
-        raise ValueError(f"overlap3d ({where}) must be one of {OVERLAPS_3D}, got "
-                         f"{one.overlap3d!r}")
-      top = OVERLAP3D_MAX_DISTANCE[one.overlap3d]
-      if one.tracker.iou_gate > top:
-        raise ValueError(f"tracker.iou_gate ({where}) must be in (0, {top}] for overlap3d "
-                         f"{one.overlap3d!r} (its distance 1 - overlap reaches {top}), got "
-                         f"{one.tracker.iou_gate!r}")
-  elif cfg.tracker.iou_gate > 1.0:
-    raise ValueError(f"tracker.iou_gate must be in (0, 1] for 2D boxes (an IoU distance), got "
-                     f"{cfg.tracker.iou_gate!r}")
-  elif cfg.per_class != PerClass():
-    raise ValueError("per_class is set but geometry is 'box2d': per-class trackers are a 3D "
-                     "setting (mot-jax track3d); it would be ignored")
-  if cfg.lstm_weights:
-    if cfg.motion not in ("lstm", "bev_lstm"):
-      raise ValueError(f"lstm_weights is set ({cfg.lstm_weights!r}) but motion is "
-                       f"{cfg.motion!r}: it would be ignored (set motion=lstm or drop it)")
-    base = Path(cfg.lstm_weights).with_suffix("")
-    missing = [str(p) for p in (base.with_suffix(".msgpack"), base.with_suffix(".json"))
-               if not p.is_file()]
-    if missing:
-      raise ValueError(f"lstm_weights={cfg.lstm_weights!r}: expected the weights files "
-                       f"PATH.msgpack and PATH.json, missing {', '.join(missing)}")
-
-
 def class_config(cfg: Config, cls: str) -> Config:
-  """The single-class config of class ``cls`` ("Car", ...): ``cfg`` with that class's
-  :class:`ClassSettings` applied to ``tracker`` and ``overlap3d``, and no per-class part."""
-  over = getattr(cfg.per_class, cls.lower())
-  fields = {f.name: getattr(over, f.name) for f in dataclasses.fields(over)
-            if f.name != "overlap3d" and getattr(over, f.name) is not None}
-  key = f"per_class.{cls.lower()}"
+  """The single-class config of class ``cls`` ("Car", "car", ...): the shared settings with
+  that class's ``per_class`` overrides applied, resolved, without a per-class part."""
+  cls = cls.lower()
+  overrides = dict(cfg.per_class).get(cls, ())
+  base = dataclasses.replace(cfg, per_class=())
+  where = f"per_class.{cls}: "
   try:
-    tracker = dataclasses.replace(cfg.tracker, **fields)
-  except ValueError as e:  # the range check names tracker.<field>; name the override
-    raise ValueError(f"{key}: {e}") from None
-  return dataclasses.replace(cfg, tracker=tracker, overlap3d=over.overlap3d or cfg.overlap3d,
-                             per_class=PerClass())
+    one, keys = apply_overrides(base, overrides)
+    one = resolve(one, strict=False)  # shared settings another class reads are not an error
+    _check_read(one, keys, where)
+  except ConfigError as e:
+    text = str(e)
+    raise ConfigError(text if text.startswith(where) else where + text) from None
+  return one
 
 
 def describe(cfg: Config) -> str:
@@ -248,59 +431,55 @@ def describe(cfg: Config) -> str:
   return cfg.name if cfg.motion == cfg.name else f"{cfg.name}, motion={cfg.motion}"
 
 
-def config_lines(cfg: Config) -> list[str]:
-  """Every key of a config with its value, as ``--set`` takes them (``tracker.max_age=30``)."""
+def stage_summary(cfg: Config) -> list[str]:
+  """One line per enabled stage: ``NAME: TRACKS x DETECTIONS, cost C, gates G, <= M, MATCHER``
+  (the stage list `mot-jax config show` prints and the README's design section shows)."""
   lines = []
-  for key in config_keys(cfg):
-    value = cfg
-    for part in key.split("."):
-      value = getattr(value, part)
-    lines.append(f"{key}={value!r}")
+  for st in cfg.stages:
+    if not st.enabled:
+      lines.append(f"{st.name}: disabled")
+      continue
+    tracks = []
+    if st.confirmed:
+      tracks.append("confirmed" + (f" (matched <= {st.max_since_update} frames ago)"
+                                   if st.max_since_update else ""))
+    if st.tentative:
+      tracks.append("tentative")
+    bound = "its bound" if st.max_cost is None else f"{st.max_cost:g}"
+    cost = " + ".join(n if w == 1 else f"{w:g} {n}" for n, w in parse_cost(st.cost))
+    lines.append(f"{st.name}: {' + '.join(tracks)} tracks x {st.detections}-score "
+                 f"detections, cost {cost}, gates {', '.join(st.gates) or 'none'}, accept <= "
+                 f"{bound}, {st.matcher}")
   return lines
 
 
-def build_motion_model(cfg: Config):
-  """The motion model a config names."""
-  if cfg.motion == "kalman":
-    from mot_jax.motion.kalman import make_kalman_motion_model
-    return make_kalman_motion_model(cfg.kalman)
-  if cfg.motion == "kalman3d":
-    from mot_jax.motion.kalman3d import make_kalman3d_motion_model
-    return make_kalman3d_motion_model()
-  if cfg.motion == "bev_lstm":
-    from mot_jax.motion import bev_lstm
-    return bev_lstm.load_default(cfg.lstm_weights or None)
-  from mot_jax.motion import lstm
-  return lstm.load_default_lstm(cfg.lstm_weights or None)
+# ------------------------------------------------------------------------------ building
 
+def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
+  """The tracker a config describes, its parts built by their registered builders.
 
-def build_appearance(cfg: AppearanceConfig):
-  """(SlotExtras, CostTerm) of the appearance part (Siamese or MobileNetV2), or (None, None)
-  when off. ``appearance.occluders`` applies to either part that reads occluders (eq. 6)."""
-  if not cfg.enabled:
-    return None, None
-  from mot_jax.appearance import parts, siamese
-  if cfg.model == "mobilenet":
-    extras, cost = parts.mobilenet_parts(cfg)
-  else:
-    params, scfg = siamese.load_default(cfg.weights or None)
-    over = {k: getattr(cfg, k) for k in ("amplitude", "rate", "max_cost", "update_mode",
-                                         "fixed_gamma") if getattr(cfg, k) is not None}
-    scfg = dataclasses.replace(scfg, **over)
-    extras = parts.template_extras(params, scfg, cfg.gallery_size)
-    cost = parts.appearance_cost(scfg, cfg.iou_weight)
-  coasting = cfg.occluders == "detections+coasting" and extras.needs_occluders
-  return dataclasses.replace(extras, coasting_occlude=coasting), cost
+  Args:
+    cfg: a config (resolved here).
+    motion: a :class:`~mot_jax.contracts.MotionModel` to use instead of the one ``cfg.motion``
+      names (e.g. a model just trained, not saved).
+    costs: {term name: :class:`~mot_jax.contracts.CostTerm`} to use instead of the terms the
+      stages name (e.g. an appearance term on untrained weights, in tests).
+  """
+  cfg = resolve(cfg)
+  ctx = registry.BuildContext(settings=dict(cfg.parts), tracker=cfg.tracker)
 
+  def build(kind, name):
+    return registry.get(kind, name).build(cfg.parts.get(name), ctx)
 
-def build_geometry(cfg: Config):
-  if cfg.geometry == "box3d":
-    return box3d(cfg.overlap3d, cfg.tracker.class_aware)
-  return box2d(cfg.tracker.class_aware)
-
-
-def build_tracker(cfg: Config) -> Tracker:
-  """The tracker a config describes: its geometry, motion model, cost term and extras."""
-  extras, cost = build_appearance(cfg.appearance)
-  return Tracker(build_motion_model(cfg), cfg.tracker, geometry=build_geometry(cfg), cost=cost,
-                 extras=extras)
+  geometry = build("geometry", cfg.geometry)
+  ctx = dataclasses.replace(ctx, geometry=geometry)
+  motion = motion if motion is not None else build("motion", cfg.motion)
+  ctx = dataclasses.replace(ctx, motion=motion)
+  enabled = [s for s in cfg.stages if s.enabled]
+  terms = dict.fromkeys(t for s in enabled for t in s.terms)
+  matchers = dict.fromkeys(s.matcher for s in enabled)
+  given = dict(costs or {})
+  return Tracker(geometry, motion, build("output", cfg.output),
+                 costs={t: given[t] if t in given else build("cost", t) for t in terms},
+                 stages=cfg.stages,
+                 matchers={m: build("matcher", m) for m in matchers}, cfg=cfg.tracker)

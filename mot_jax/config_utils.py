@@ -35,6 +35,16 @@ def config_keys(cfg: Any, prefix: str = "") -> list[str]:
   return keys
 
 
+def parse_value(text: str) -> Any:
+  """``ast.literal_eval`` of an override's value; a bare word stays a string."""
+  return _parse(text)
+
+
+def coerce(key: str, current: Any, value: Any) -> Any:
+  """``value`` checked against the type of the field's ``current`` value (module docstring)."""
+  return _coerce(key, current, value)
+
+
 def _parse(text: str) -> Any:
   try:
     return ast.literal_eval(text)
@@ -54,7 +64,7 @@ def _coerce(key: str, current: Any, value: Any) -> Any:
     return value
   if isinstance(current, bool):
     if isinstance(value, str) and value.lower() in _BOOL_WORDS:
-      return _BOOL_WORDS[value.lower()]  # --set tracker.cascade=false, as JSON writes it
+      return _BOOL_WORDS[value.lower()]  # --set tracker.class_aware=false, as JSON writes it
     if not isinstance(value, bool):
       fail("a bool (true/false)")
     return value
@@ -191,7 +201,14 @@ def load_config_file(spec: str) -> Any:
 
 
 def exec_config_module(file: str | os.PathLike):
-  """Imports a ``.py`` config file as a module; a syntax error names the file and line."""
+  """Imports a ``.py`` config file as a module.
+
+  Raises:
+    DataFormatError: a syntax error (the file and line).
+    ConfigError: the file raised while it was imported (a missing module, a bug in it): one
+      line naming the file, the line in it and the exception.
+  """
+  import traceback
   from mot_jax.errors import DataFormatError
   file = Path(file)
   module_spec = importlib.util.spec_from_file_location(f"_config_{file.stem}", file)
@@ -200,4 +217,9 @@ def exec_config_module(file: str | os.PathLike):
     module_spec.loader.exec_module(module)
   except SyntaxError as e:
     raise DataFormatError(file, e.lineno, f"expected valid Python ({e.msg})") from None
+  except Exception as e:  # noqa: BLE001  (a user's file: report it in one line, exit 2)
+    frames = [f for f in traceback.extract_tb(e.__traceback__)
+              if Path(f.filename).resolve() == file.resolve()]
+    where = f"{file}:{frames[-1].lineno}" if frames else str(file)
+    raise ConfigError(f"{where}: importing the config raised {type(e).__name__}: {e}") from e
   return module

@@ -113,7 +113,7 @@ def _run_classes(tracker, frames, seq: KittiSequence):
   The detection files are read whole anyway; listing the frames lets the warm-up compile every
   detection capacity the sequence grows through, so the timing measures tracking.
   """
-  top = max([int(np.sum(f[1] >= tracker.cfg.det_score_threshold)) for f in frames] + [1])
+  top = max([int(np.sum(f[1] >= tracker.min_score)) for f in frames] + [1])
   d = tracker.cfg.min_det_bucket
   while True:
     tracker.warmup(image_size=seq.image_size, det_capacity=d)
@@ -214,12 +214,12 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
   names = parse_seqs(root, seqs)
   if len(set(names)) != len(names):
     raise ValueError(f"--seqs: a sequence is given twice in {names}")
-  # 2D on KITTI is class-aware (Car and Pedestrian tracks never exchange detections).
-  cfg = load_config(config_name, ([] if three_d else ["tracker.class_aware=True"])
-                    + list(overrides))
+  cfg = load_config(config_name, overrides)
   if (cfg.geometry == "box3d") != three_d:
     want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
     raise ValueError(f"--config {config_name}: expected {want} for this command")
+  if not three_d:  # 2D on KITTI is class-aware (Car and Pedestrian never exchange detections)
+    cfg = load_config(config_name, ["tracker.class_aware=True"] + list(overrides))
   classes = CLASSES_3D if three_d else CLASSES_2D
   for s in names:  # check before work
     load_sequence(root, s)

@@ -90,8 +90,7 @@ def warm_up(tracker, seq) -> None:
   """Compiles the step for every detection capacity this sequence will grow through, so that
   the tracker-only time measures tracking, not compilation (results do not depend on it)."""
   size = (seq.info.im_width, seq.info.im_height)
-  frame = seq.det.frame if tracker.needs_occluders else seq.det.frame[
-      seq.det.scores >= tracker.cfg.det_score_threshold]
+  frame = seq.det.frame[seq.det.scores >= tracker.min_score]
   counts = np.bincount(frame) if len(frame) else np.zeros(1, int)
   d = tracker.cfg.min_det_bucket
   top = max(d, int(counts.max()))

@@ -61,3 +61,19 @@ def load(path: str | os.PathLike, parse_config: Callable[[dict], Any],
   """(params, config) from ``<path>.{msgpack,json}``; ``parse_config(doc) -> config``."""
   config = parse_config(read_doc(path))
   return load_params(path, functools.partial(init_params, config)), config
+
+
+def weights_files(path: str | os.PathLike, key: str) -> Path:
+  """``path`` without its suffix, after checking that PATH.msgpack and PATH.json exist.
+
+  Raises:
+    ConfigError: naming the config ``key`` that gave the path and the missing files.
+  """
+  from mot_jax.errors import ConfigError
+  base = Path(path).with_suffix("")
+  missing = [str(p) for p in (base.with_suffix(".msgpack"), base.with_suffix(".json"))
+             if not p.is_file()]
+  if missing:
+    raise ConfigError(f"{key}={str(path)!r}: expected the weights files PATH.msgpack and "
+                      f"PATH.json, missing {', '.join(missing)}")
+  return base

@@ -59,6 +59,23 @@ def synthetic_seq(tmp_path_factory):
                                      name="synthetic-03")
 
 
+_made_cache = [None]
+
+
+def pytest_configure(config):
+  """JAX's persistent compilation cache for the session: trackers rebuilt with the same compiled
+  step (most config changes are host-side or parameter values) skip XLA's compilation, which
+  is most of a small test's time (a Kalman tracker's rebuild: 2.1 s CPU -> 0.2 s)."""
+  import tempfile
+  import jax
+  cache = os.environ.get("MOT_JAX_TEST_JAX_CACHE")
+  if not cache:
+    cache = _made_cache[0] = tempfile.mkdtemp(prefix="mot_jax_jit_")
+  jax.config.update("jax_compilation_cache_dir", cache)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+  jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
 def pytest_runtest_logreport(report):
   if report.skipped and isinstance(report.longrepr, tuple):
     reason = str(report.longrepr[2])
@@ -67,6 +84,9 @@ def pytest_runtest_logreport(report):
 
 
 def pytest_sessionfinish(session, exitstatus):
+  if _made_cache[0]:
+    import shutil
+    shutil.rmtree(_made_cache[0], ignore_errors=True)
   if REQUIRE and _skipped_for_data:
     print(f"\nMOT_JAX_REQUIRE_DATA=1 but {len(_skipped_for_data)} test(s) skipped for missing "
           f"data:\n  " + "\n  ".join(_skipped_for_data))

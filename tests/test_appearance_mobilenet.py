@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from mot_jax import boxes as bx
-from mot_jax.appearance import crops, parts
+from mot_jax import crops
+from mot_jax.appearance import parts
+from mot_jax.contracts import PairInputs
 from mot_jax.tracking.parts import Observation
 from occlusion_scene import scene as _scene
 
@@ -45,15 +47,17 @@ def test_mixed_cost_hand_values():
   e = np.eye(4, dtype=np.float32)
   track_feat = e[0]
   det_feats = np.stack([_unit([1, 1, 0, 0]), e[0], _unit([1, 3, 0, 0])])  # cos 0.707, 1, 0.316
-  slots = types.SimpleNamespace(pred=jnp.asarray(pred), extras={
-      "gallery": jnp.asarray(track_feat[None, None]), "valid": jnp.ones((1, 1), bool)})
-  dets = types.SimpleNamespace(boxes=jnp.asarray(det_boxes))
-  got = np.asarray(term.fn(None, slots, dets, jnp.asarray(det_feats), None))[0]
+  inputs = PairInputs(pred=jnp.asarray(pred), spread=None, motion=None, motion_params=None,
+                      extras={"gallery": jnp.asarray(track_feat[None, None]),
+                              "valid": jnp.ones((1, 1), bool)},
+                      dets=types.SimpleNamespace(boxes=jnp.asarray(det_boxes)),
+                      det_features=jnp.asarray(det_feats), ctx=None)
+  got = np.asarray(term.fn(None, inputs))[0]
   iou_shift = 10 * 40 / (2 * 20 * 40 - 10 * 40)  # 1/3
   np.testing.assert_allclose(got[0], 0.5 * 0.0 + 0.5 * (1 - 1 / np.sqrt(2)), atol=1e-6)
   np.testing.assert_allclose(got[1], 0.5 * (1 - iou_shift) + 0.5 * 0.0, atol=1e-6)
   assert got[2] == pytest.approx(2.0)  # d_cos = 0.684 > 0.3: max_cost + 1
-  assert term.max_cost == 1.0
+  assert term.accept == 1.0
   np.testing.assert_allclose(np.asarray(bx.iou_matrix(pred, det_boxes[1:2]))[0, 0], iou_shift,
                              atol=1e-6)
 
@@ -146,26 +150,27 @@ def test_non_square_crops():
 
 
 def test_siamese_cost_mixed_with_iou():
-  """appearance.iou_weight on the Siamese eq. 4 cost: lambda (1 - IoU) + (1 - lambda) c where
+  """siamese.iou_weight on the Siamese eq. 4 cost: lambda (1 - IoU) + (1 - lambda) c where
   eq. 4 accepts (c <= max_cost), rejected elsewhere, threshold lambda + (1 - lambda) max_cost."""
   from mot_jax.appearance import siamese
   cfg = siamese.SiameseConfig(max_cost=0.5, xcorr_radius=0)  # sum f = cosine
   base, mixed = parts.appearance_cost(cfg), parts.appearance_cost(cfg, iou_weight=0.25)
-  assert base.max_cost == 0.5 and mixed.max_cost == pytest.approx(0.25 + 0.75 * 0.5)
+  assert base.accept == 0.5 and mixed.accept == pytest.approx(0.25 + 0.75 * 0.5)
   rng = np.random.default_rng(2)
   tt = rng.normal(size=(2,) + cfg.template_shape).astype(np.float32)
   dt = np.stack([tt[0], -tt[0], tt[1]])  # sim 1-ish (cost low), sim -1 (cost high), other
   pred = np.array([[50, 50, 20, 40], [100, 50, 20, 40]], np.float32)
   boxes = np.array([[55, 50, 20, 40], [50, 50, 20, 40], [100, 50, 20, 40]], np.float32)
-  slots = types.SimpleNamespace(pred=jnp.asarray(pred), extras=jnp.asarray(tt))
-  dets = types.SimpleNamespace(boxes=jnp.asarray(boxes))
-  c = np.asarray(base.fn(None, slots, dets, jnp.asarray(dt), None))
-  m = np.asarray(mixed.fn(None, slots, dets, jnp.asarray(dt), None))
+  inputs = PairInputs(pred=jnp.asarray(pred), spread=None, motion=None, motion_params=None,
+                      extras=jnp.asarray(tt), dets=types.SimpleNamespace(boxes=jnp.asarray(boxes)),
+                      det_features=jnp.asarray(dt), ctx=None)
+  c = np.asarray(base.fn(None, inputs))
+  m = np.asarray(mixed.fn(None, inputs))
   iou = np.asarray(bx.iou_matrix(pred, boxes))
-  want = np.where(c <= 0.5, 0.25 * (1 - iou) + 0.75 * c, mixed.max_cost + 1.0)
+  want = np.where(c <= 0.5, 0.25 * (1 - iou) + 0.75 * c, mixed.accept + 1.0)
   np.testing.assert_allclose(m, want, rtol=1e-6)
   assert c[0, 0] <= 0.5 < c[0, 1]  # one accepted and one rejected pair in the matrix
-  assert m[0, 1] > mixed.max_cost
+  assert m[0, 1] > mixed.accept
   with pytest.raises(ValueError, match="iou_weight"):
     parts.appearance_cost(cfg, iou_weight=-0.1)
 
@@ -197,8 +202,8 @@ def small_net(tmp_path_factory):
     spec.loader.exec_module(mod)
     path = tmp_path_factory.mktemp("mobilenet") / mn.WEIGHTS_NAME
     assert mod.main(["--out", str(path)]) == 0
-  return ["appearance.crop_height=64", "appearance.crop_width=32", "appearance.num_blocks=17",
-          f"appearance.mobilenet_weights={path}"]
+  return ["mobilenet.crop_height=64", "mobilenet.crop_width=32", "mobilenet.num_blocks=17",
+          f"mobilenet.weights={path}"]
 
 
 @pytest.mark.parametrize("lam", [0.0, 0.5])
@@ -208,7 +213,7 @@ def test_mobilenet_reidentifies_after_a_20_frame_occlusion(small_net, lam):
   before, after = _ids(build_tracker(load_config("kalman")), frames)
   assert before != after  # motion alone: a is a new track after the gap
   tr = build_tracker(load_config("kalman_mobilenet", small_net + [
-      f"appearance.iou_weight={lam}", "appearance.max_cosine_distance=0.3"]))
+      f"mobilenet.iou_weight={lam}", "mobilenet.max_cosine_distance=0.3"]))
   before, after = _ids(tr, frames)
   assert before == after
   assert tr.embed_compile_count <= 2  # crop buckets of 1 and 2 detections
@@ -240,12 +245,12 @@ def test_iou_weight_1_without_veto_is_the_kalman_tracker(small_net, synthetic_se
   name = f"{synthetic_seq.name}.txt"
   runner.track_many([synthetic_seq], tmp_path / "k", "kalman", [], progress=False)
   runner.track_many([synthetic_seq], tmp_path / "m", "kalman_mobilenet", small_net + [
-      "appearance.iou_weight=1.0", "appearance.max_cosine_distance=2.0"], progress=False)
+      "mobilenet.iou_weight=1.0", "mobilenet.max_cosine_distance=2.0"], progress=False)
   kalman = (tmp_path / "k" / name).read_text()
   assert kalman.count("\n") > 100
   assert (tmp_path / "m" / name).read_text() == kalman
   runner.track_many([synthetic_seq], tmp_path / "v", "kalman_mobilenet", small_net + [
-      "appearance.iou_weight=1.0", "appearance.max_cosine_distance=0.01"], progress=False)
+      "mobilenet.iou_weight=1.0", "mobilenet.max_cosine_distance=0.01"], progress=False)
   assert (tmp_path / "v" / name).read_text() != kalman
 
 
@@ -255,9 +260,9 @@ def test_deepsort_config_reidentifies_beyond_the_iou_gate(small_net):
   from mot_jax.config import build_tracker, load_config
   frames = _scene(offset=45, newcomer=False)
   cfg = load_config("kalman_deepsort", small_net)
-  assert cfg.tracker.gate == "mahalanobis" and cfg.appearance.gallery_size == 100
+  assert cfg.stages[0].gates == ("mahalanobis",) and cfg.settings("mobilenet").gallery_size == 100
   before, after = _ids(build_tracker(cfg), frames)
   assert before == after
-  iou_gated = load_config("kalman_deepsort", small_net + ["tracker.gate=iou"])
+  iou_gated = load_config("kalman_deepsort", small_net + ["stages.cascade.gates=iou"])
   before, after = _ids(build_tracker(iou_gated), frames)
   assert before != after

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import types
 
 import jax
 import jax.numpy as jnp
@@ -12,10 +11,21 @@ import pytest
 
 from mot_jax.appearance import parts, siamese
 from mot_jax.config import build_tracker, load_config
-from mot_jax.tracking.parts import Observation
-from mot_jax.tracking.tracker import Tracker, TrackerConfig
-from mot_jax.motion.kalman import make_kalman_motion_model
+from mot_jax.contracts import Observation, PairInputs
+from mot_jax.errors import ConfigError
 from occlusion_scene import scene as _scene
+
+
+def _siamese_tracker(cfg, params, *overrides, gallery_size=1, coasting=False):
+  """kalman_appearance's tracker on a Siamese term of these (untrained) weights."""
+  ex = parts.template_extras(params, cfg, gallery_size, coasting_occlude=coasting)
+  return build_tracker(load_config("kalman_appearance", list(overrides)),
+                       costs={"siamese": parts.appearance_cost(cfg, extras=ex)})
+
+
+def _pairs(extras, det_features):
+  return PairInputs(pred=None, spread=None, motion=None, motion_params=None, extras=extras,
+                    dets=None, det_features=det_features, ctx=None)
 
 
 def test_fast_pairwise_similarity_equals_xcorr():
@@ -49,11 +59,9 @@ def test_siamese_gallery_costs_the_most_similar_entry_and_follows_eq6():
   s = ex.update(None, s, obs(t[1], 0.25), jnp.bool_(True), jnp.bool_(False))
   np.testing.assert_allclose(np.asarray(s["gallery"][1]), 0.25 * t[0] + 0.75 * t[1], atol=1e-6)
   np.testing.assert_array_equal(np.asarray(s["valid"]), [True, True, False])
-  slots = types.SimpleNamespace(extras=jax.tree.map(lambda x: x[None], s))
   dets = jnp.stack([t[0], t[2], t[3]])
-  got = np.asarray(cost.fn(None, slots, None, dets, None))[0]
-  each = np.asarray(parts.appearance_cost(cfg).fn(
-      None, types.SimpleNamespace(extras=s["gallery"][:2]), None, dets, None))
+  got = np.asarray(cost.fn(None, _pairs(jax.tree.map(lambda x: x[None], s), dets)))[0]
+  each = np.asarray(parts.appearance_cost(cfg).fn(None, _pairs(s["gallery"][:2], dets)))
   np.testing.assert_allclose(got, each.min(axis=0), rtol=1e-6)
 
 
@@ -69,11 +77,11 @@ def test_reidentification_after_a_20_frame_occlusion():
 def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
   """a comes back 45 px below its prediction after 20 hidden frames: outside eq. 5's IoU gate
   (IoU < 0.1), inside Deep SORT's Mahalanobis gate (the coasting covariance has grown), so only
-  tracker.gate=mahalanobis gives it its old identity back."""
+  stages.cascade.gates=mahalanobis gives it its old identity back."""
   frames = _scene(offset=45, newcomer=False)
   before, after = _ids(build_tracker(load_config("kalman_appearance")), frames)
   assert before != after
-  cfg = load_config("kalman_appearance", ["tracker.gate=mahalanobis"])
+  cfg = load_config("kalman_appearance", ["stages.cascade.gates=mahalanobis"])
   before, after = _ids(build_tracker(cfg), frames)
   assert before == after
 
@@ -82,9 +90,7 @@ def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
 def test_no_recompilation_as_detection_counts_vary_within_a_bucket(gallery_size):
   cfg = siamese.SiameseConfig()
   params = siamese.init_params(cfg, jax.random.key(0))
-  tr = Tracker(make_kalman_motion_model(), TrackerConfig(min_det_bucket=8),
-               extras=parts.template_extras(params, cfg, gallery_size),
-               cost=parts.appearance_cost(cfg))
+  tr = _siamese_tracker(cfg, params, "tracker.min_det_bucket=8", gallery_size=gallery_size)
   rng = np.random.default_rng(1)
   img = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
   traces = []
@@ -105,9 +111,8 @@ def test_template_update_modes_in_the_loop():
   """Eq. 6 through the tracker: 'replace' makes the template the last detection's."""
   cfg = dataclasses.replace(siamese.SiameseConfig(), update_mode="replace")
   params = siamese.init_params(cfg, jax.random.key(0))
-  ex = parts.template_extras(params, cfg)
-  tr = Tracker(make_kalman_motion_model(), TrackerConfig(n_init=1), extras=ex,
-               cost=parts.appearance_cost(cfg))
+  tr = _siamese_tracker(cfg, params, "tracker.n_init=1")
+  ex = tr.extras["siamese"]
   frames = _scene(reappear=False, n_frames=3)
   state = tr.init(image_size=(320, 240))
   for b, s, _, img in frames:
@@ -116,22 +121,21 @@ def test_template_update_modes_in_the_loop():
   state, _ = tr.step(state, np.zeros((0, 4)), np.zeros(0), image=frames[-1][3])
   crops = ex.prepare(frames[-1][3], frames[-1][0])
   want = np.asarray(siamese.embed(params, cfg, crops))
-  templates = np.asarray(state.slots.extras)[np.flatnonzero(state.table.alive)]
+  templates = np.asarray(state.slots.extras["siamese"])[np.flatnonzero(state.table.alive)]
   np.testing.assert_allclose(templates, want, atol=1e-5)
 
 
 @pytest.mark.parametrize("coasting_occlude", [False, True])
 def test_eq6_gamma_counts_coasting_tracks_as_occluders(coasting_occlude):
   """Two tracks; in frame 4 only one detection, wider, covering part of the other track's
-  predicted box (the detector merged them). With appearance.occluders=detections+coasting the
+  predicted box (the detector merged them). With siamese.occluders=detections+coasting the
   matched track's template becomes gamma * old + (1 - gamma) * new with gamma = IOA(detection,
   the coasting track's prediction); with the detections alone, gamma = 0 (no other detection)."""
   from mot_jax import boxes as bx
   cfg = dataclasses.replace(siamese.SiameseConfig(), max_cost=54.0)  # accepts all but sum f ~ -1
   params = siamese.init_params(cfg, jax.random.key(0))
-  ex = dataclasses.replace(parts.template_extras(params, cfg), coasting_occlude=coasting_occlude)
-  tr = Tracker(make_kalman_motion_model(), TrackerConfig(n_init=1), extras=ex,
-               cost=parts.appearance_cost(cfg))
+  tr = _siamese_tracker(cfg, params, "tracker.n_init=1", coasting=coasting_occlude)
+  ex = tr.extras["siamese"]
   img = np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8)
   a, b = [20.0, 20.0, 30.0, 60.0], [58.0, 20.0, 30.0, 60.0]
   merged = np.array([[20.0, 20.0, 48.0, 60.0]])
@@ -143,7 +147,7 @@ def test_eq6_gamma_counts_coasting_tracks_as_occluders(coasting_occlude):
   di = state.pending.det_index[alive]
   (sa,), (sb,) = alive[di == 0], alive[di < 0]  # a's slot took the merged box, b's coasts
   assert bool(state.pending.coasting[sb]) == coasting_occlude and not state.pending.coasting[sa]
-  old = np.asarray(state.slots.extras[sa])  # a's template after frame 3's update
+  old = np.asarray(state.slots.extras["siamese"][sa])  # a's template after frame 3's update
   pred_b = np.asarray(state.slots.pred[sb])  # b's prediction into frame 4 (cx, cy, w, h)
   state, _ = tr.step(state, np.zeros((0, 4)), np.zeros(0), image=img)  # applies frame 4
   new = np.asarray(siamese.embed(params, cfg, ex.prepare(img, merged)))[0]
@@ -152,15 +156,19 @@ def test_eq6_gamma_counts_coasting_tracks_as_occluders(coasting_occlude):
     det = np.asarray(bx.xywh_to_cxcywh(jnp.asarray(merged)))
     gamma = float(bx.ioa_matrix(det, pred_b[None], np)[0, 0])
     assert 0.2 < gamma < 0.3  # about 10 of the box's 48 px width
-  np.testing.assert_allclose(np.asarray(state.slots.extras[sa]),
+  np.testing.assert_allclose(np.asarray(state.slots.extras["siamese"][sa]),
                              gamma * old + (1.0 - gamma) * new, atol=1e-5)
 
 
 def test_occluders_setting_is_checked():
-  with pytest.raises(ValueError, match="appearance.occluders must be one of"):
-    load_config("kalman_appearance", ["appearance.occluders=tracks"])
+  with pytest.raises(ConfigError, match="siamese.occluders must be one of"):
+    load_config("kalman_appearance", ["siamese.occluders=tracks"])
   tr = build_tracker(load_config("kalman_appearance",
-                                 ["appearance.occluders=detections+coasting"]))
-  assert tr.extras.coasting_occlude
-  assert not build_tracker(load_config("kalman_appearance",
-                                       ["appearance.occluders=detections"])).extras.coasting_occlude
+                                 ["siamese.occluders=detections+coasting"]))
+  assert tr.extras["siamese"].coasting_occlude
+  assert not build_tracker(load_config(
+      "kalman_appearance", ["siamese.occluders=detections"])).extras["siamese"].coasting_occlude
+  # Eq. 6's occluders are read only where gamma is the occluded fraction.
+  with pytest.raises(ConfigError, match="siamese.occluders is only read with siamese.update_mode"):
+    load_config("kalman_appearance", ["siamese.update_mode=replace",
+                                      "siamese.occluders=detections"])

@@ -32,8 +32,8 @@ def test_track_then_eval(synthetic_seq, tmp_path, capsys):
 
 
 def test_set_overrides_and_unknown_key(synthetic_seq, tmp_path, capsys):
-  cfg = load_config("kalman", ["tracker.max_age=50", "tracker.iou_gate=0.6"])
-  assert cfg.tracker.max_age == 50 and cfg.tracker.iou_gate == 0.6
+  cfg = load_config("kalman", ["tracker.max_age=50", "iou.gate=0.6"])
+  assert cfg.tracker.max_age == 50 and cfg.settings("iou").gate == 0.6
   rc = cli.main(["track", str(synthetic_seq), "--out", str(tmp_path), "--set",
                  "tracker.max_agee=3"])
   err = capsys.readouterr().err
@@ -42,9 +42,10 @@ def test_set_overrides_and_unknown_key(synthetic_seq, tmp_path, capsys):
 
 def test_config_files(tmp_path):
   p = tmp_path / "mine.json"
-  p.write_text(json.dumps({"tracker": {"n_init": 1, "cascade": False}}))
+  p.write_text(json.dumps({"tracker": {"n_init": 1},
+                          "stages": {"cascade": {"matcher": "hungarian"}}}))
   cfg = load_config(str(p))
-  assert cfg.tracker.n_init == 1 and cfg.tracker.cascade is False
+  assert cfg.tracker.n_init == 1 and cfg.stages[0].matcher == "hungarian"
   q = tmp_path / "mine.py"
   q.write_text("from mot_jax.config import Config\nimport dataclasses\n"
                "def get_config():\n  c = Config()\n"

@@ -331,10 +331,10 @@ def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
 
 
 def test_trace_records_which_detection_each_track_took(syn_seq):
-  # Reporting the detection itself (output_box=detection; the association is the same), each
+  # Reporting the detection itself (output=detection; the association is the same), each
   # reported row's box is the det.txt row its track took or was born from: the trace must name
   # that row for that track, and no row twice in a frame.
-  t = diagnose_2d.trace_tracker("K", "kalman", ["tracker.output_box=detection"], syn_seq)
+  t = diagnose_2d.trace_tracker("K", "kalman", ["output=detection"], syn_seq)
   frames, ids, rows = t.took
   assert len(frames) >= len(t.rows.frame)
   for f in np.unique(frames):

@@ -103,14 +103,16 @@ def test_case1_workers_give_the_one_process_message(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- case 2
 
-@pytest.mark.parametrize("override, key", [
-    ("tracker.det_noise=0", "tracker.det_noise"), ("tracker.max_age=-1", "tracker.max_age"),
-    ("tracker.iou_gate=-3", "tracker.iou_gate"),
-    ("tracker.det_score_threshold=1.5", "tracker.det_score_threshold"),
-    ("kalman.std_weight_position=0", "kalman.std_weight_position")])
-def test_case2_out_of_range_config_is_an_error(tmp_path, capsys, override, key):
+@pytest.mark.parametrize("overrides, key", [
+    (("output=fused", "fused.det_noise=0"), "fused.det_noise"),
+    (("tracker.max_age=-1",), "tracker.max_age"),
+    (("iou.gate=-3",), "iou.gate"),
+    (("tracker.det_score_threshold=1.5",), "tracker.det_score_threshold"),
+    (("kalman.std_weight_position=0",), "kalman.std_weight_position")])
+def test_case2_out_of_range_config_is_an_error(tmp_path, capsys, overrides, key):
   seq = make_seq(tmp_path, "s")
-  rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--set", override)
+  rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o",
+                       *[a for o in overrides for a in ("--set", o)])
   line = error_line(err, "track")
   assert rc == 2 and f"{key} must be" in line and ", got " in line
   assert not (tmp_path / "o").exists()
@@ -286,10 +288,11 @@ def test_case7_training_errors_are_one_line(tmp_path, capsys):
 # ----------------------------------------------------------------------------- case 8
 
 def test_case8_bool_words_in_set():
-  assert load_config("kalman", ["tracker.cascade=false"]).tracker.cascade is False
-  assert load_config("kalman", ["tracker.cascade=True"]).tracker.cascade is True
-  with pytest.raises(ConfigError, match="tracker.cascade: expected a bool"):
-    load_config("kalman", ["tracker.cascade=maybe"])
+  flag = "tracker.delete_tentative_on_miss"
+  assert load_config("kalman", [f"{flag}=false"]).tracker.delete_tentative_on_miss is False
+  assert load_config("kalman", [f"{flag}=True"]).tracker.delete_tentative_on_miss is True
+  with pytest.raises(ConfigError, match=f"{flag}: expected a bool"):
+    load_config("kalman", [f"{flag}=maybe"])
 
 
 def test_case8_config_files_of_the_wrong_shape(tmp_path, capsys):
@@ -373,13 +376,14 @@ def test_case8_progress_label_names_the_motion_model():
 
 
 def test_case8_lstm_weights_checked(tmp_path):
-  with pytest.raises(ValueError, match="lstm_weights is set .* but motion is 'kalman'"):
-    load_config("kalman", [f"lstm_weights={tmp_path / 'w'}"])
-  with pytest.raises(ValueError, match=r"lstm_weights=.*: expected the weights files"):
-    load_config("lstm", [f"lstm_weights={tmp_path / 'w'}"])
+  with pytest.raises(ConfigError, match="lstm.weights is read by the motion part 'lstm', which "
+                     "config 'kalman' does not use"):
+    load_config("kalman", [f"lstm.weights={tmp_path / 'w'}"])
+  with pytest.raises(ConfigError, match=r"lstm.weights=.*: expected the weights files"):
+    load_config("lstm", [f"lstm.weights={tmp_path / 'w'}"])
   # The order of the overrides does not matter.
-  with pytest.raises(ValueError, match="expected the weights files"):
-    load_config("kalman", [f"lstm_weights={tmp_path / 'w'}", "motion=lstm"])
+  with pytest.raises(ConfigError, match="expected the weights files"):
+    load_config("kalman", [f"lstm.weights={tmp_path / 'w'}", "motion=lstm"])
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o002])
@@ -461,13 +465,14 @@ def test_case8_error_line_not_glued_to_the_progress_bar(tmp_path, capsys, monkey
 
 def test_case9_version_and_config_show(capsys):
   from mot_jax import __version__
-  from mot_jax.config_utils import config_keys
+  from mot_jax.config import active_keys
   with pytest.raises(SystemExit) as e:
     cli.main(["--version"])
   assert e.value.code == 0 and capsys.readouterr().out.strip() == f"mot-jax {__version__}"
   rc, out, _ = run_cli(capsys, "config", "show", "lstm", "--set", "tracker.max_age=7")
   cfg = load_config("lstm")
-  assert rc == 0 and [l.split("=")[0] for l in out.splitlines()] == config_keys(cfg)
+  keys = [l.split("=")[0] for l in out.splitlines() if not l.startswith("#")]
+  assert rc == 0 and keys == list(active_keys(cfg))
   assert "tracker.max_age=7" in out.splitlines() and "motion='lstm'" in out.splitlines()
 
 

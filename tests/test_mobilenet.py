@@ -113,18 +113,18 @@ def test_missing_weights_name_the_setup_command(tmp_path):
   with pytest.raises(FileNotFoundError, match="data_prep/convert_mobilenetv2.py"):
     mn.load_state_dict(tmp_path / "none.npz")
   from mot_jax.config import load_config
-  with pytest.raises(ValueError, match="appearance.mobilenet_weights.*convert_mobilenetv2"):
-    load_config("kalman_mobilenet", [f"appearance.mobilenet_weights={tmp_path / 'none.npz'}"])
+  with pytest.raises(ValueError, match="mobilenet.weights.*convert_mobilenetv2"):
+    load_config("kalman_mobilenet", [f"mobilenet.weights={tmp_path / 'none.npz'}"])
 
 
 @pytest.mark.parametrize("override, key", [
-    ("appearance.num_blocks=0", "appearance.num_blocks"),
-    ("appearance.crop_width=60", "appearance.crop_width"),  # not a multiple of the stride 32
-    ("appearance.stripes=3", "appearance.stripes"),  # 128 / 32 = 4 rows: 3 does not divide
-    ("appearance.iou_weight=1.5", "appearance.iou_weight"),
-    ("appearance.max_cosine_distance=0", "appearance.max_cosine_distance"),
-    ("appearance.gallery_size=0", "appearance.gallery_size"),
-    ("appearance.model=resnet", "appearance.model"),
+    ("mobilenet.num_blocks=0", "mobilenet.num_blocks"),
+    ("mobilenet.crop_width=60", "mobilenet.crop_width"),  # not a multiple of the stride 32
+    ("mobilenet.stripes=3", "mobilenet.stripes"),  # 128 / 32 = 4 rows: 3 does not divide
+    ("mobilenet.iou_weight=1.5", "mobilenet.iou_weight"),
+    ("mobilenet.max_cosine_distance=0", "mobilenet.max_cosine_distance"),
+    ("mobilenet.gallery_size=0", "mobilenet.gallery_size"),
+    ("stages.cascade.cost=resnet", "no cost part named 'resnet'"),
 ])
 def test_bad_mobilenet_settings_name_the_key(override, key):
   from mot_jax.config import load_config

@@ -1,69 +1,74 @@
 """Per-class 3D tracker settings (config.per_class, kitti_runner.build_class_trackers) and the
-3D gate's range for GIoU."""
+3D gates' ranges."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mot_jax import boxes3d
 from mot_jax import kitti_runner as kr
-from mot_jax.config import ClassSettings, class_config, load_config
+from mot_jax.config import class_config, load_config
+from mot_jax.errors import ConfigError
 
 
 def test_per_class_override_reaches_that_class_tracker():
-  cfg = load_config("kalman3d", ["per_class.pedestrian.max_age=7",
-                                 "per_class.cyclist.overlap3d=giou3d",
-                                 "per_class.cyclist.iou_gate=1.5"])
+  cfg = load_config("kalman3d", ["per_class.pedestrian.tracker.max_age=7",
+                                 "per_class.cyclist.giou3d.gate=1.5"])
   trackers = kr.build_class_trackers(cfg)
   assert set(trackers) == {"Car", "Pedestrian", "Cyclist"}
   base = load_config("kalman3d")
+  cyclist = class_config(base, "cyclist")
   assert trackers["Pedestrian"].cfg.max_age == 7
   assert trackers["Car"].cfg.max_age == base.tracker.max_age != 7  # the shared value
-  assert trackers["Cyclist"].cfg.max_age == base.per_class.cyclist.max_age != 7
-  assert trackers["Cyclist"].cfg.iou_gate == 1.5
-  assert trackers["Cyclist"].geometry.overlap is boxes3d.giou3d_matrix
-  assert trackers["Car"].geometry.overlap is {"iou3d": boxes3d.iou3d_matrix,
-                                              "giou3d": boxes3d.giou3d_matrix}[base.overlap3d]
-  # Fields not overridden on the command line keep the config's per-class or shared value.
-  assert trackers["Pedestrian"].cfg.iou_gate == (base.per_class.pedestrian.iou_gate
-                                                 or base.tracker.iou_gate)
-  assert trackers["Pedestrian"].cfg.n_init == (base.per_class.pedestrian.n_init
-                                               or base.tracker.n_init)
+  assert trackers["Cyclist"].cfg.max_age == cyclist.tracker.max_age != 7
+  assert trackers["Cyclist"].costs["giou3d"].gate == 1.5
+  assert set(trackers["Cyclist"].costs) == {"giou3d"}
+  assert set(trackers["Car"].costs) == {"iou3d"}  # the shared metric
+  # Keys not overridden on the command line keep the config's per-class or shared value.
+  pedestrian = class_config(base, "pedestrian")
+  assert trackers["Pedestrian"].costs["giou3d"].gate == pedestrian.settings("giou3d").gate
+  assert trackers["Pedestrian"].cfg.n_init == pedestrian.tracker.n_init != base.tracker.n_init
   assert trackers["Car"].cfg.n_init == base.tracker.n_init
-  assert trackers["Car"].cfg.cascade == trackers["Pedestrian"].cfg.cascade == base.tracker.cascade
   one = class_config(cfg, "Pedestrian")
-  assert one.per_class == type(cfg.per_class)() and one.tracker.max_age == 7
+  assert one.per_class == () and one.tracker.max_age == 7
 
 
 def test_per_class_errors_name_the_key():
-  with pytest.raises(ValueError, match="per_class.car"):
-    load_config("kalman3d", ["per_class.car.max_age=-1"])
-  with pytest.raises(ValueError, match="n_init must be None or an int"):
-    load_config("kalman3d", ["per_class.car.n_init=x"])
-  with pytest.raises(ValueError, match="overlap3d"):
-    load_config("kalman3d", ["per_class.cyclist.overlap3d=giou"])
-  with pytest.raises(ValueError, match="unknown config key"):
-    load_config("kalman3d", ["per_class.van.max_age=3"])
-  with pytest.raises(ValueError, match="per-class trackers are a 3D"):
-    load_config("kalman", ["per_class.car.max_age=3"])
-  with pytest.raises(ValueError):
-    ClassSettings(iou_gate=True)
+  with pytest.raises(ConfigError, match="per_class.car: tracker.max_age must be >= 0"):
+    load_config("kalman3d", ["per_class.car.tracker.max_age=-1"])
+  with pytest.raises(ConfigError, match="per_class.car: tracker.n_init: expected an int"):
+    load_config("kalman3d", ["per_class.car.tracker.n_init=x"])
+  with pytest.raises(ConfigError, match="per_class.cyclist: no cost part named 'giou'"):
+    load_config("kalman3d", ["per_class.cyclist.stages.main.cost=giou"])
+  with pytest.raises(ConfigError, match="per_class takes the classes car, pedestrian, cyclist"):
+    load_config("kalman3d", ["per_class.van.tracker.max_age=3"])
+  with pytest.raises(ConfigError, match="per-class trackers are a 3D"):
+    load_config("kalman", ["per_class.car.tracker.max_age=3"])
+  # A key no part of that class reads: the car tracker gates on iou3d, not giou3d.
+  with pytest.raises(ConfigError, match="per_class.car: giou3d.gate is read by the cost part"):
+    load_config("kalman3d", ["per_class.car.giou3d.gate=1.5"])
+  # A shared key read by no class at all.
+  with pytest.raises(ConfigError, match="giou3d.gate is read by the cost part 'giou3d'"):
+    load_config("bev_lstm", ["per_class.pedestrian.stages.main.cost=iou3d",
+                             "per_class.pedestrian.stages.main.gates=iou3d",
+                             "per_class.pedestrian.stages.recent.cost=iou3d",
+                             "per_class.pedestrian.stages.recent.gates=iou3d",
+                             "per_class.cyclist.stages.main.cost=iou3d",
+                             "per_class.cyclist.stages.main.gates=iou3d",
+                             "per_class.cyclist.stages.recent.cost=iou3d",
+                             "per_class.cyclist.stages.recent.gates=iou3d", "giou3d.gate=1.0"])
 
 
 def test_gate_above_one_only_for_giou():
   # IoU distances stop at 1: a gate above it would admit every disjoint pair.
-  with pytest.raises(ValueError, match=r"iou_gate .*\(0, 1.0\] for overlap3d 'iou3d'"):
-    load_config("kalman3d", ["overlap3d=iou3d", "tracker.iou_gate=1.2"])
-  with pytest.raises(ValueError, match="per_class.pedestrian"):
-    load_config("kalman3d", ["overlap3d=giou3d", "tracker.iou_gate=1.2",
-                             "per_class.pedestrian.overlap3d=iou3d"])
-  with pytest.raises(ValueError, match="2D boxes"):
-    load_config("kalman", ["tracker.iou_gate=1.5"])
-  with pytest.raises(ValueError, match=r"\(0, 2\]"):
-    load_config("kalman3d", ["overlap3d=giou3d", "tracker.iou_gate=2.5"])
-  cfg = load_config("kalman3d", ["overlap3d=giou3d", "tracker.iou_gate=1.2"])
-  assert cfg.tracker.iou_gate == 1.2
+  with pytest.raises(ConfigError, match=r"iou3d.gate must be in \(0, 1\]"):
+    load_config("kalman3d", ["iou3d.gate=1.2"])
+  with pytest.raises(ConfigError, match=r"iou.gate must be in \(0, 1\]"):
+    load_config("kalman", ["iou.gate=1.5"])
+  with pytest.raises(ConfigError, match=r"per_class.pedestrian: giou3d.gate must be in \(0, 2\]"):
+    load_config("kalman3d", ["per_class.pedestrian.giou3d.gate=2.5"])
+  cfg = load_config("kalman3d", ["per_class.pedestrian.giou3d.gate=1.9"])
+  assert class_config(cfg, "pedestrian").settings("giou3d").gate == 1.9
 
 
 def test_giou_gate_admits_a_near_miss_that_iou_cannot():
@@ -78,8 +83,10 @@ def test_giou_gate_admits_a_near_miss_that_iou_cannot():
     tracker = kr.build_class_trackers(cfg, ("Car",))["Car"]
     return tracker.run(frames, image_size=(1242, 375)).ids
 
-  assert len(np.unique(ids(["per_class.car.overlap3d=iou3d", "per_class.car.iou_gate=0.99"]))) == 2
-  assert len(np.unique(ids(["per_class.car.overlap3d=giou3d", "per_class.car.iou_gate=1.4"]))) == 1
+  giou = [f"per_class.car.stages.{s}.{f}=giou3d" for s in ("main", "recent")
+          for f in ("cost", "gates")] + ["per_class.car.giou3d.gate=1.4"]
+  assert len(np.unique(ids(["per_class.car.iou3d.gate=0.99"]))) == 2
+  assert len(np.unique(ids(giou))) == 1
 
 
 def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
@@ -87,7 +94,7 @@ def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
   out_a, out_b = tmp_path / "a", tmp_path / "b"
   kr.track_command(root, "0012", out_a, "kalman3d", three_d=True, pin=False)
   n_init = load_config("kalman3d").tracker.n_init  # the Car tracker's
-  kr.track_command(root, "0012", out_b, "kalman3d", [f"per_class.car.n_init={n_init + 2}"],
+  kr.track_command(root, "0012", out_b, "kalman3d", [f"per_class.car.tracker.n_init={n_init + 2}"],
                    three_d=True, pin=False)
   from mot_jax.eval.kitti import read_kitti_results
   a, b = read_kitti_results(out_a / "0012.txt"), read_kitti_results(out_b / "0012.txt")

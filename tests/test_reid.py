@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from mot_jax import synthetic
-from mot_jax.appearance import crops as crop_ops
+from mot_jax import crops as crop_ops
 from mot_jax.appearance import siamese
 from mot_jax.data import reid
 from mot_jax.training import train_motion, train_siamese

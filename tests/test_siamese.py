@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from mot_jax import boxes as box_ops
-from mot_jax.appearance import crops, siamese
+from mot_jax import crops
+from mot_jax.appearance import siamese
 
 TINY = siamese.SiameseConfig(crop_size=16, channels=(4, 6), strides=(2, 2), xcorr_radius=1)
 

@@ -12,11 +12,44 @@ import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
 from mot_jax import boxes as bx
+from mot_jax import registry
+from mot_jax.config import build_tracker, load_config
+from mot_jax.contracts import CostTerm
+from mot_jax.errors import ConfigError
 from mot_jax.motion import kalman
 from mot_jax.tracking import association
 from mot_jax.tracking.lifecycle import TrackTable
+from mot_jax.tracking.stages import Stage, compile_stages, deepsort_stages
 from mot_jax.tracking.state import empty_slots, grow_slots
-from mot_jax.tracking.tracker import Tracker, TrackerConfig, det_bucket
+from mot_jax.tracking.tracker import TrackerConfig, det_bucket
+
+
+def _kalman(*overrides, motion=None):
+  """The kalman config's tracker with ``key=value`` overrides."""
+  return build_tracker(load_config("kalman", list(overrides)), motion=motion)
+
+
+def _term(name, gate=0.7, strict=True, accept=None):
+  """A host-only cost term record: the association reads its block, never calls fn."""
+  return CostTerm(name, None, fn=None, accept=gate if accept is None else accept, gate=gate,
+                  strict=strict)
+
+
+def _plan(stages, terms, **tracker):
+  """(StagePlan, block order) of ``stages`` over host-only ``terms`` (name -> CostTerm)."""
+  cfg = TrackerConfig(**tracker)
+  ctx = registry.BuildContext(settings={}, tracker=cfg)
+  names = {s.matcher for s in stages}
+  matchers = {m: registry.get("matcher", m).build(None, ctx) for m in names}
+  plan, blocks = compile_stages(tuple(stages), terms, matchers, cfg)
+  return plan, [(n, g) for n, _, g in blocks]
+
+
+def _assoc(plan, order, values, alive, confirmed, tsu, num_high, **kw):
+  """plan.associate with blocks given by name ({name or (name, "gate"): [T, D]})."""
+  blocks = [values[(n, "gate")] if g else values[n] for n, g in order]
+  return plan.associate(blocks, np.asarray(alive), np.asarray(confirmed), np.asarray(tsu),
+                        num_high, **kw)
 
 
 # ---------------------------------------------------------------- boxes
@@ -196,11 +229,9 @@ def test_cascade_prefers_recent_tracks():
 
 def test_associate_stage2_tentative():
   iou = np.array([[0.9, 0.0], [0.0, 0.8], [0.0, 0.0]])
-  alive = np.array([True, True, False])
-  confirmed = np.array([True, False, False])
-  tsu = np.array([1, 1, 0])
-  m, ud = association.associate(iou, alive, confirmed, tsu, 2, iou_gate=0.7, cascade=True,
-                                max_age=30)
+  plan, order = _plan(deepsort_stages(), {"iou": _term("iou")})
+  m, ud = _assoc(plan, order, {"iou": 1 - iou}, [True, True, False], [True, False, False],
+                 [1, 1, 0], 2)
   assert sorted(m.tolist()) == [[0, 0], [1, 1]] and ud.tolist() == []
 
 
@@ -215,8 +246,8 @@ def _line_frames(n_frames, n_obj=3, miss=()):
 
 
 def test_lifecycle_confirm_coast_delete():
-  cfg = TrackerConfig(n_init=3, max_age=4, capacity=8)
-  tr = Tracker(kalman.make_kalman_motion_model(), cfg)
+  cfg = ("tracker.n_init=3", "tracker.max_age=4", "tracker.capacity=8")
+  tr = _kalman(*cfg)
   # Object 0 disappears after frame 10 (k=9); objects 1 and 2 stay.
   frames = _line_frames(20, miss={(k, 0) for k in range(10, 20)})
   rows = tr.run(frames, (640, 480)).rows()
@@ -228,25 +259,24 @@ def test_lifecycle_confirm_coast_delete():
   assert ids_by_frame[20] == {2, 3}  # stable ids, no switches
   # The track of object 0 is deleted after max_age misses: a new object there gets a new id.
   frames2 = _line_frames(20, miss={(k, 0) for k in range(10, 16)})
-  rows2 = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames2, (640, 480)).rows()
+  rows2 = _kalman(*cfg).run(frames2, (640, 480)).rows()
   late = set(rows2[rows2[:, 0] >= 19, 1].astype(int))
   assert 1 not in late and len(late) == 3
 
 
 def test_reidentify_within_max_age():
-  cfg = TrackerConfig(n_init=3, max_age=30, capacity=8)
   frames = _line_frames(30, miss={(k, 0) for k in range(10, 15)})
-  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (640, 480)).rows()
+  rows = _kalman("tracker.max_age=30", "tracker.capacity=8").run(frames, (640, 480)).rows()
   assert set(rows[rows[:, 0] == 30, 1].astype(int)) == {1, 2, 3}
 
 
 def test_capacity_grows_never_drops():
-  cfg = TrackerConfig(n_init=1, capacity=4, min_det_bucket=4)
+  cfg = ("tracker.n_init=1", "tracker.capacity=4", "tracker.min_det_bucket=4")
   rng = np.random.default_rng(0)
   xy = rng.uniform(0, 2000, (40, 2))
   frames = [(np.column_stack([xy + k, np.full((40, 2), 20.0)]), np.full(40, 0.9))
             for k in range(5)]
-  rows = Tracker(kalman.make_kalman_motion_model(), cfg).run(frames, (2100, 2100)).rows()
+  rows = _kalman(*cfg).run(frames, (2100, 2100)).rows()
   for k in range(1, 6):
     assert (rows[:, 0] == k).sum() == 40
   assert len(np.unique(rows[:, 1])) == 40
@@ -260,10 +290,7 @@ def test_det_bucket():
 def test_no_recompilation_in_steady_state(motion):
   """Frames with 0, 1, 17 and 300 detections: one compile per (slot capacity, detection
   capacity) reached, no more, however many tracks are live (counted by tracing)."""
-  from mot_jax.motion import lstm
-  model = kalman.make_kalman_motion_model() if motion == "kalman" else lstm.load_default_lstm()
-  cfg = TrackerConfig(capacity=512, n_init=2)
-  tr = Tracker(model, cfg)
+  tr = build_tracker(load_config(motion, ["tracker.capacity=512", "tracker.n_init=2"]))
   rng = np.random.default_rng(0)
 
   def frame(n):
@@ -284,7 +311,7 @@ def test_no_implicit_device_to_host_transfers():
   jit's argument path is about 70 us per frame cheaper than a separate device_put, see
   tracker.py.)
   """
-  tr = Tracker(kalman.make_kalman_motion_model(), TrackerConfig(capacity=8))
+  tr = _kalman("tracker.capacity=8")
   frames = _line_frames(6)
   tr.run(frames, (640, 480))
   with jax.transfer_guard_device_to_host("disallow"):
@@ -295,9 +322,9 @@ def test_no_implicit_device_to_host_transfers():
 def test_grow_keeps_slots():
   model = kalman.make_kalman_motion_model()
   size = jnp.array([100., 100.])
-  st = empty_slots(model, None, 4, 8, (16., 16., 8., 16.), size)
+  st = empty_slots(model, {}, 4, 8, (16., 16., 8., 16.), size)
   st = st.replace(pred=st.pred.at[1].set(jnp.array([1., 2., 3., 4.])))
-  g = grow_slots(st, model, None, 8, (16., 16., 8., 16.), size)
+  g = grow_slots(st, model, {}, 8, (16., 16., 8., 16.), size)
   assert g.capacity == 8 and g.det_capacity == 8
   np.testing.assert_array_equal(np.asarray(g.pred[1]), [1, 2, 3, 4])
   for leaf in jax.tree.leaves((g.motion, g.pred)):
@@ -313,8 +340,7 @@ def test_tracker_on_synthetic_scene(synthetic_seq):
   from mot_jax.eval import metrics
   from mot_jax.data import motchallenge as mc
   seq = mc.load_sequence(synthetic_seq, need_gt=True)
-  res = Tracker(kalman.make_kalman_motion_model()).run(
-      seq.iter_frames(), (seq.info.im_width, seq.info.im_height))
+  res = _kalman().run(seq.iter_frames(), (seq.info.im_width, seq.info.im_height))
   hyp = mc.TrackRows(frame=res.frame, ids=res.ids, boxes=res.boxes, scores=res.scores)
   res = metrics.evaluate_sequence(seq.gt, hyp, seq.info.seq_length)
   # The simulated detector misses occluded people, so MOTA is bounded well below 100; a broken
@@ -341,13 +367,21 @@ def test_iou_within_reach():
 
 
 def test_spread_gate_admits_more():
+  """iou.spread_scale > 0: the gate reads the IoU with the prediction moved by its spread (a
+  block of its own), and the IoU distance is accepted up to 1."""
   iou = np.array([[0.2]])
-  kw = dict(alive=np.array([True]), confirmed=np.array([True]), time_since_update=np.array([1]),
-            num_dets=1, iou_gate=0.7, cascade=True, max_age=30)
-  m, _ = association.associate(iou, **kw)
+  args = ([True], [True], [1], 1)
+  plan, order = _plan(deepsort_stages(), {"iou": _term("iou")})
+  assert order == [("iou", False)]
+  m, _ = _assoc(plan, order, {"iou": 1 - iou}, *args)
   assert len(m) == 0
-  m, _ = association.associate(iou, gate_iou=np.array([[0.5]]), **kw)
+  reach = dataclasses.replace(_term("iou", accept=1.0), gate_fn=lambda *a: None)
+  plan, order = _plan(deepsort_stages(), {"iou": reach})
+  assert order == [("iou", False), ("iou", True)]
+  m, _ = _assoc(plan, order, {"iou": 1 - iou, ("iou", "gate"): 1 - np.array([[0.5]])}, *args)
   assert m.tolist() == [[0, 0]]
+  # Built from the config: the spread gate is one more block of the step.
+  assert _kalman("iou.spread_scale=2")._num_blocks == 2 and _kalman()._num_blocks == 1
 
 
 def test_fused_output_box():
@@ -355,12 +389,10 @@ def test_fused_output_box():
   sharp."""
   frames = [(np.array([[100.0, 100, 20, 40]]), np.array([0.9])),
             (np.array([[110.0, 100, 20, 40]]), np.array([0.9]))]
-  model = kalman.make_kalman_motion_model()
-  cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e-4)
-  rows = Tracker(model, cfg).run(frames, (640, 480)).rows()
+  fused = ("tracker.n_init=1", "output=fused")
+  rows = _kalman(*fused, "fused.det_noise=1e-4").run(frames, (640, 480)).rows()
   np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[110, 100, 20, 40]], atol=1e-2)
-  cfg = TrackerConfig(n_init=1, output_box="fused", det_noise=1e4)
-  rows = Tracker(model, cfg).run(frames, (640, 480)).rows()
+  rows = _kalman(*fused, "fused.det_noise=1e4").run(frames, (640, 480)).rows()
   np.testing.assert_allclose(rows[rows[:, 0] == 2, 2:6], [[100, 100, 20, 40]], atol=1e-2)
 
 
@@ -429,93 +461,102 @@ def test_matching_rules_on_the_issue_example():
   """IoU [[0.9, 0.4], [0.4, 0]], gate 0.7: Deep SORT takes one good match, max_matches two
   poor ones."""
   iou = np.array([[0.9, 0.4], [0.4, 0.0]])
-  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
-            time_since_update=np.array([1, 1]), num_dets=2, iou_gate=0.7, cascade=True,
-            max_age=30)
-  m, ud = association.associate(iou, rule="deepsort", **kw)
+  args = ({"iou": 1 - iou}, [True, True], [True, True], [1, 1], 2)
+  plan, order = _plan(deepsort_stages(), {"iou": _term("iou")}, matching="deepsort")
+  m, ud = _assoc(plan, order, *args)
   assert m.tolist() == [[0, 0]] and ud.tolist() == [1]
-  m, ud = association.associate(iou, rule="max_matches", **kw)
+  plan, order = _plan(deepsort_stages(), {"iou": _term("iou")}, matching="max_matches")
+  m, ud = _assoc(plan, order, *args)
   assert sorted(m.tolist()) == [[0, 1], [1, 0]] and ud.tolist() == []
 
 
 def test_class_aware_association():
   iou = np.array([[0.9, 0.8], [0.8, 0.9]])
-  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
-            time_since_update=np.array([1, 1]), num_dets=2, iou_gate=0.7, cascade=False,
-            max_age=30)
-  m, _ = association.associate(iou, track_classes=np.array([1, 2]),
-                               det_classes=np.array([2, 1]), **kw)
+  plan, order = _plan(deepsort_stages(matcher="hungarian"), {"iou": _term("iou")})
+  args = ({"iou": 1 - iou}, [True, True], [True, True], [1, 1], 2)
+  m, _ = _assoc(plan, order, *args, track_classes=np.array([1, 2]),
+                det_classes=np.array([2, 1]))
   assert sorted(m.tolist()) == [[0, 1], [1, 0]]  # each takes the worse box of its own class
-  m, _ = association.associate(iou, **kw)
+  m, _ = _assoc(plan, order, *args)
   assert sorted(m.tolist()) == [[0, 0], [1, 1]]
 
 
-def test_stage1_gate_replaces_the_iou_gate_for_the_appearance_stage():
+def test_mahalanobis_gate_replaces_the_iou_gate_for_the_appearance_stage():
   """Deep SORT: stage 1 matches on appearance wherever the Mahalanobis gate admits the pair,
   whatever the IoU; stage 2 (tentative and once-missed tracks) keeps the IoU gate."""
   iou = np.array([[0.1, 0.0], [0.0, 0.9]])  # track 0 drifted off its detection
   app = np.array([[0.1, 0.9], [0.9, 0.1]])
-  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
-            time_since_update=np.array([5, 1]), num_dets=2, iou_gate=0.7, cascade=True,
-            max_age=30, appearance_cost=app, appearance_max_cost=0.2)
-  m, ud = association.associate(iou, **kw)  # eq. 5: the IoU gate blocks pair (0, 0)
+  terms = {"iou": _term("iou"), "app": _term("app", gate=0.2, strict=False),
+           "maha": _term("maha", gate=9.0, strict=False)}
+  args = ([True, True], [True, True], [5, 1], 2)
+  plan, order = _plan(deepsort_stages("app", ("iou",)), terms)
+  m, ud = _assoc(plan, order, {"iou": 1 - iou, "app": app}, *args)  # eq. 5 blocks (0, 0)
   assert m.tolist() == [[1, 1]] and ud.tolist() == [0]
-  gate = np.array([[True, False], [False, True]])
-  m, ud = association.associate(iou, stage1_gate=gate, **kw)
+  plan, order = _plan(deepsort_stages("app", ("maha",)), terms)
+  inside = np.array([[1.0, 20.0], [20.0, 1.0]])
+  m, ud = _assoc(plan, order, {"iou": 1 - iou, "app": app, "maha": inside}, *args)
   assert sorted(m.tolist()) == [[0, 0], [1, 1]] and ud.tolist() == []
   # Outside the Mahalanobis gate stage 1 cannot match; a once-missed track still matches on
   # IoU in stage 2, a track missed for longer does not.
-  m, ud = association.associate(iou, stage1_gate=~gate, **kw)
+  m, ud = _assoc(plan, order, {"iou": 1 - iou, "app": app, "maha": 21 - inside}, *args)
   assert m.tolist() == [[1, 1]] and ud.tolist() == [0]
-  with pytest.raises(ValueError, match="appearance_cost"):
-    association.associate(iou, **{**kw, "appearance_cost": None}, stage1_gate=gate)
 
 
-def test_stage2_max_age_lets_iou_match_tracks_the_appearance_cost_rejects():
+def test_stage2_age_lets_iou_match_tracks_the_appearance_cost_rejects():
   """A confirmed track last matched 4 frames ago sits on a detection (IoU 0.9) that its
   appearance cost rejects: Deep SORT's stage 2 (tracks matched in the previous frame) leaves it
-  unmatched; stage2_max_age 4 matches it on IoU. A track unmatched for longer still does not."""
+  unmatched; stages.iou.max_since_update 4 matches it on IoU. A track unmatched for longer
+  still does not."""
   iou = np.array([[0.9, 0.0], [0.0, 0.85]])
   app = np.array([[0.9, 0.9], [0.9, 0.9]])  # every pair rejected (max cost 0.5)
-  kw = dict(alive=np.array([True, True]), confirmed=np.array([True, True]),
-            time_since_update=np.array([4, 5]), num_dets=2, iou_gate=0.7, cascade=True,
-            max_age=30, appearance_cost=app, appearance_max_cost=0.5)
-  m, ud = association.associate(iou, **kw)
+  terms = {"iou": _term("iou"), "app": _term("app", gate=0.5, strict=False)}
+  args = ({"iou": 1 - iou, "app": app}, [True, True], [True, True], [4, 5], 2)
+  plan, order = _plan(deepsort_stages("app", ("iou",), recent=1), terms)
+  m, ud = _assoc(plan, order, *args)
   assert m.tolist() == [] and ud.tolist() == [0, 1]
-  m, ud = association.associate(iou, stage2_max_age=4, **kw)
+  plan, order = _plan(deepsort_stages("app", ("iou",), recent=4), terms)
+  m, ud = _assoc(plan, order, *args)
   assert m.tolist() == [[0, 0]] and ud.tolist() == [1]
-  with pytest.raises(ValueError, match="stage2_max_age"):
-    TrackerConfig(stage2_max_age=0)
+  with pytest.raises(ConfigError, match="max_since_update"):
+    Stage("iou", max_since_update=-1)
 
 
-def test_mahalanobis_gate_config_errors():
-  from mot_jax.tracking.parts import CostTerm
-  cost = CostTerm("appearance", None, lambda *a: None, max_cost=0.2)
-  cfg = TrackerConfig(gate="mahalanobis")
-  with pytest.raises(ValueError, match="appearance part"):
-    Tracker(kalman.make_kalman_motion_model(), cfg)
-  from mot_jax.config import build_motion_model, load_config
-  from mot_jax.motion import lstm as lstm_mod
-  committed = build_motion_model(load_config("lstm"))  # fed its Kalman filter: has the gate
-  Tracker(committed, cfg, cost=cost)
-  no_filter = dataclasses.replace(lstm_mod.LSTMConfig(hidden_size=8, head_hidden=4),
-                                  coast_mode="velocity", observe="detection")
-  assert not no_filter.uses_filter
-  bare = lstm_mod.make_lstm_motion_model(lstm_mod.init_params(no_filter, jax.random.key(0)),
-                                         no_filter)
-  with pytest.raises(ValueError, match="Mahalanobis distance"):
-    Tracker(bare, cfg, cost=cost)
-  with pytest.raises(ValueError, match="tracker.gate must be one of"):
-    TrackerConfig(gate="cosine")
-  with pytest.raises(ValueError, match="gate_spread_scale"):
-    TrackerConfig(gate="mahalanobis", gate_spread_scale=1.0)
+def test_low_score_stage_matches_only_what_the_high_stages_left_and_never_births():
+  """A third stage on the low band: a track whose detection scored low keeps it; a low
+  detection nobody takes starts no track."""
+  iou = np.array([[0.9, 0.0, 0.0], [0.0, 0.0, 0.8]])
+  stages = deepsort_stages() + (Stage("low", detections="low", matcher="hungarian"),)
+  plan, order = _plan(stages, {"iou": _term("iou")}, low_score_threshold=0.1)
+  # columns: 0 high, 1 and 2 low (the loop puts high rows first)
+  m, ud = _assoc(plan, order, {"iou": 1 - iou}, [True, True], [True, True], [1, 1], 1,
+                 num_low=2)
+  assert sorted(m.tolist()) == [[0, 0], [1, 2]] and ud.tolist() == []
+  plan, order = _plan(deepsort_stages(), {"iou": _term("iou")})
+  m, ud = _assoc(plan, order, {"iou": 1 - iou}, [True, True], [True, True], [1, 1], 1,
+                 num_low=2)
+  assert m.tolist() == [[0, 0]] and ud.tolist() == []
 
 
-def test_gating_constant_must_exceed_the_cost_threshold():
-  from mot_jax.tracking.parts import CostTerm
-  big = CostTerm("appearance", None, lambda *a: None, max_cost=2e5)
-  with pytest.raises(ValueError, match="gating_constant"):
-    Tracker(kalman.make_kalman_motion_model(), TrackerConfig(), cost=big)
+def test_stage_config_errors():
+  with pytest.raises(ConfigError, match="Mahalanobis distance"):
+    from mot_jax.motion import lstm as lstm_mod
+    no_filter = dataclasses.replace(lstm_mod.LSTMConfig(hidden_size=8, head_hidden=4),
+                                    coast_mode="velocity", observe="detection")
+    bare = lstm_mod.make_lstm_motion_model(lstm_mod.init_params(no_filter, jax.random.key(0)),
+                                           no_filter)
+    _kalman("stages.cascade.gates=mahalanobis", "output=detection", motion=bare)
+  # The committed LSTM carries its filter: it has the distance.
+  build_tracker(load_config("lstm", ["stages.cascade.gates=mahalanobis"]))
+  with pytest.raises(ConfigError, match="no cost part named 'cosine'"):
+    load_config("kalman", ["stages.cascade.cost=cosine"])
+  with pytest.raises(ConfigError, match="gating_constant"):
+    _kalman("stages.cascade.max_cost=2e5")
+  with pytest.raises(ConfigError, match="has no stage 'second'"):
+    load_config("kalman", ["stages.second.cost=iou"])
+  with pytest.raises(ConfigError, match="every stage is disabled"):
+    load_config("kalman", ["stages.cascade.enabled=false", "stages.iou.enabled=false"])
+  with pytest.raises(ConfigError, match="expected terms like"):
+    load_config("kalman", ["stages.cascade.cost=iou*2"])
 
 
 def test_lifecycle_function():
@@ -544,46 +585,62 @@ def test_lifecycle_function():
   assert t.time_since_update[1] == 1 and t.age[1] == 1
 
 
-def test_association_fast_path_equals_the_full_rules():
-  """The shortcuts of associate() (pairs alone in their row and column matched directly, only
-  the competing rest sent to the cascade) give what the cascade and stage 2 give on the whole
-  matrix, for both rules, sparse and dense matrices, with and without the cascade."""
+STAGE_LISTS = {
+    "deepsort": deepsort_stages(),
+    "deepsort, hungarian": deepsort_stages(matcher="hungarian"),
+    "appearance": deepsort_stages("app", ("iou",), recent=2),
+    "mixed + low": deepsort_stages("0.5*iou+0.5*app", ("iou", "app"))
+    + (Stage("low", detections="low", cost="iou", gates=("iou",)),),
+    "three": (Stage("a", cost="app", gates=("maha",), matcher="cascade"),
+              Stage("b", tentative=True, max_since_update=1, cost="iou", gates=("iou",)),
+              Stage("c", confirmed=False, tentative=True, detections="all", cost="app",
+                    gates=("app",), max_cost=0.3)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STAGE_LISTS))
+def test_association_shortcuts_equal_the_full_rules(name):
+  """The exact shortcuts of StagePlan.associate (pairs alone in their row and column of the
+  union of the stages' admissible cells matched directly, one detection wanted by several
+  single-candidate tracks given to the first stage's cheapest, only the competing rest sent
+  through the matchers) give what every stage's matcher gives on the whole matrix, for both
+  rules, sparse and dense matrices, several stage lists and cost terms."""
   rng = np.random.default_rng(11)
+  terms = {"iou": _term("iou"), "app": _term("app", gate=0.4, strict=False),
+           "maha": _term("maha", gate=0.6, strict=False)}
   shortcut_only = 0
-  for trial in range(1500):
+  for trial in range(400):
     t, d = rng.integers(1, 12), rng.integers(0, 12)
+    low = int(rng.integers(0, d + 1))
     density = rng.choice([0.15, 0.3, 0.6])
     iou = rng.uniform(0, 1, (t, d)) * (rng.uniform(size=(t, d)) < density)
-    kw = dict(alive=rng.uniform(size=t) < 0.8, confirmed=rng.uniform(size=t) < 0.6,
-              time_since_update=rng.integers(1, 5, t), num_dets=d, iou_gate=0.7,
-              cascade=bool(rng.integers(2)), max_age=int(rng.integers(0, 4)),
-              rule=str(rng.choice(["deepsort", "max_matches"])))
-    fast = association.associate(iou, **kw)
-    # The same call forced down the full path: an appearance cost equal to the IoU distance
-    # with the IoU acceptance threshold reproduces the IoU-only stage 1 exactly.
-    full = association.associate(iou, appearance_cost=1.0 - iou, appearance_max_cost=0.7, **kw)
+    values = {"iou": 1 - iou, "app": rng.uniform(0, 1, (t, d)),
+              "maha": rng.uniform(0, 1, (t, d))}
+    plan, order = _plan(STAGE_LISTS[name], terms, max_age=int(rng.integers(0, 4)),
+                        matching=str(rng.choice(["deepsort", "max_matches"])))
+    args = (values, rng.uniform(size=t) < 0.8, rng.uniform(size=t) < 0.6,
+            rng.integers(1, 5, t), d - low)
+    fast = _assoc(plan, order, *args, num_low=low)
+    full = _assoc(plan, order, *args, num_low=low, shortcuts=False)
     assert sorted(map(tuple, fast[0].tolist())) == sorted(map(tuple, full[0].tolist())), trial
     assert fast[1].tolist() == full[1].tolist(), trial  # births take ids in this order
     shortcut_only += len(fast[0]) > 0
-  assert shortcut_only > 500
+  assert shortcut_only > 100
 
 
-def test_gate_above_one_only_for_geometries_whose_distance_reaches_it():
-  from mot_jax.tracking.geometry import box3d
-  from mot_jax.motion.kalman3d import make_kalman3d_motion_model
-  with pytest.raises(ValueError, match="iou_gate"):
-    Tracker(kalman.make_kalman_motion_model(), TrackerConfig(iou_gate=1.5))
-  with pytest.raises(ValueError, match="iou_gate"):
-    Tracker(make_kalman3d_motion_model(), TrackerConfig(iou_gate=1.5, class_aware=True),
-            geometry=box3d("iou3d"))
-  Tracker(make_kalman3d_motion_model(), TrackerConfig(iou_gate=1.5, class_aware=True),
-          geometry=box3d("giou3d"))  # 1 - GIoU reaches 2
+def test_gate_above_one_only_for_terms_whose_distance_reaches_it():
+  with pytest.raises(ConfigError, match="iou.gate"):
+    load_config("kalman", ["iou.gate=1.5"])
+  with pytest.raises(ConfigError, match="iou3d.gate"):
+    load_config("kalman3d", ["iou3d.gate=1.5"])
+  load_config("kalman3d", ["per_class.car.stages.main.cost=giou3d",
+                           "per_class.car.giou3d.gate=1.5"])  # 1 - GIoU reaches 2
 
 
 def test_infinite_float_overrides_round_trip():
   """`mot-jax config show kalman_deepsort` prints kalman.min_height=-inf; --set takes it back."""
-  from mot_jax.config import load_config
-  assert load_config("kalman", ["kalman.min_height=-inf"]).kalman.min_height == float("-inf")
-  assert load_config("kalman_deepsort").kalman.min_height == float("-inf")
-  with pytest.raises(ValueError, match="kalman.min_height"):
+  assert load_config("kalman", ["kalman.min_height=-inf"]).settings(
+      "kalman").min_height == float("-inf")
+  assert load_config("kalman_deepsort").settings("kalman").min_height == float("-inf")
+  with pytest.raises(ConfigError, match="kalman.min_height"):
     load_config("kalman", ["kalman.min_height=inf"])

@@ -9,7 +9,7 @@
   (tracks x detections) matrix in one vmapped call inside the tracker's jitted step (stage 2),
   accepted up to ``SiameseConfig.max_cost``; eq. 5 gates it with the IoU of the motion
   prediction in the association.
-* :func:`feature_gallery_extras` / :func:`feature_cost` (``appearance.model=mobilenet``): the
+* :func:`feature_gallery_extras` / :func:`feature_cost` (the ``mobilenet`` cost term): the
   same two stages with MobileNetV2 ImageNet features (:mod:`mot_jax.appearance.mobilenet`): a
   per-track feature gallery (one eq. 6 template, or Deep SORT's last-K budget) and the cosine
   distance, optionally mixed with the IoU distance, with Deep SORT's ``max_cosine_distance``.
@@ -23,8 +23,10 @@ import jax
 import jax.numpy as jnp
 
 from mot_jax import boxes as bx
-from mot_jax.appearance import crops, mobilenet, siamese
-from mot_jax.tracking.parts import CostTerm, SlotExtras
+from mot_jax import crops
+from mot_jax.errors import ConfigError
+from mot_jax.appearance import mobilenet, siamese
+from mot_jax.contracts import CostTerm, SlotExtras
 
 
 def _ring_gallery(k: int, shape: tuple[int, ...], write):
@@ -53,7 +55,8 @@ def _ring_gallery(k: int, shape: tuple[int, ...], write):
   return init, update
 
 
-def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1) -> SlotExtras:
+def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1,
+                    coasting_occlude: bool = False) -> SlotExtras:
   """Per-slot templates [h, w, c] with eq. 6's update (``config.update_mode``).
 
   ``gallery_size`` K > 1: a gallery {"gallery" [K, h, w, c], "valid" [K], "next" []} of the last
@@ -62,7 +65,7 @@ def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1
   shape = config.template_shape
   k = int(gallery_size)
   if k < 1:
-    raise ValueError(f"appearance.gallery_size must be an int >= 1, got {gallery_size!r}")
+    raise ConfigError(f"siamese.gallery_size must be an int >= 1, got {gallery_size!r}")
 
   def eq6(template, obs):
     return siamese.update_template(template, obs.features, obs.occlusion, config.update_mode,
@@ -88,7 +91,9 @@ def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1
                                                               config.crop_size),
       embed=lambda p, c: siamese.embed(p, config, c),
       needs_image=True,
-      needs_occluders=True)  # eq. 6's gamma counts below-threshold detections as occluders
+      # eq. 6's gamma counts below-threshold detections as occluders
+      needs_occluders=config.update_mode == "occlusion",
+      coasting_occlude=coasting_occlude)
 
 
 def pairwise_similarity(config: siamese.SiameseConfig, track_templates, det_templates):
@@ -105,7 +110,8 @@ def pairwise_similarity(config: siamese.SiameseConfig, track_templates, det_temp
   return raw / (jnp.maximum(norm_t[:, None] * norm_d[None, :], 1e-12) * n)
 
 
-def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> CostTerm:
+def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0,
+                    extras: SlotExtras | None = None) -> CostTerm:
   """Eq. 4, A * exp(-k * sum f), of every (slot template, detection template) pair.
 
   With ``iou_weight`` lambda > 0 the matching cost of a pair that eq. 4 accepts (cost <=
@@ -116,12 +122,12 @@ def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> C
   """
   lam = float(iou_weight)
   if not 0.0 <= lam <= 1.0:
-    raise ValueError(f"appearance.iou_weight must be in [0, 1], got {iou_weight!r}")
+    raise ConfigError(f"siamese.iou_weight must be in [0, 1], got {iou_weight!r}")
   threshold = lam + (1.0 - lam) * config.max_cost if lam > 0 else config.max_cost
 
-  def fn(params, slots, dets, det_features, ctx):
-    del params, ctx
-    ex = slots.extras
+  def fn(params, inputs):
+    del params
+    ex, det_features = inputs.extras, inputs.det_features
     if isinstance(ex, dict):  # a gallery (template_extras with gallery_size > 1)
       t, k = ex["valid"].shape
       sim = pairwise_similarity(config, ex["gallery"].reshape(t * k, *ex["gallery"].shape[2:]),
@@ -132,10 +138,11 @@ def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> C
     cost = siamese.cost_from_similarity(config, sim)
     if lam == 0:
       return cost
-    mixed = lam * (1.0 - bx.iou_matrix(slots.pred, dets.boxes)) + (1.0 - lam) * cost
+    mixed = lam * (1.0 - bx.iou_matrix(inputs.pred, inputs.dets.boxes)) + (1.0 - lam) * cost
     return jnp.where(cost <= config.max_cost, mixed, threshold + 1.0)
 
-  return CostTerm(name="appearance", params=None, fn=fn, max_cost=threshold)
+  return CostTerm(name="siamese", params=None, fn=fn, accept=threshold, gate=threshold,
+                  extras=extras)
 
 
 # --------------------------------------------------------------------------------------------
@@ -144,7 +151,7 @@ def appearance_cost(config: siamese.SiameseConfig, iou_weight: float = 0.0) -> C
 
 @dataclasses.dataclass(frozen=True)
 class FeatureCostConfig:
-  """How MobileNetV2 features enter eq. 5's matching cost (``appearance.*`` keys).
+  """How MobileNetV2 features enter eq. 5's matching cost (``mobilenet.*`` keys).
 
   The cost of a (track, detection) pair inside the IoU gate is
   ``iou_weight * (1 - IoU) + (1 - iou_weight) * d_cos`` with ``d_cos`` the smallest cosine
@@ -172,7 +179,7 @@ class FeatureCostConfig:
   def __post_init__(self):
     def need(ok, key, valid):
       if not ok:
-        raise ValueError(f"appearance.{key} must be {valid}, got {getattr(self, key)!r}")
+        raise ConfigError(f"mobilenet.{key} must be {valid}, got {getattr(self, key)!r}")
 
     need(isinstance(self.gallery_size, int) and self.gallery_size >= 1, "gallery_size",
          "an int >= 1")
@@ -184,8 +191,8 @@ class FeatureCostConfig:
     need(0.0 <= self.fixed_gamma <= 1.0, "fixed_gamma", "in [0, 1]")
 
 
-def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
-                           cfg: FeatureCostConfig) -> SlotExtras:
+def feature_gallery_extras(params, net: mobilenet.MobileNetConfig, cfg: FeatureCostConfig,
+                           coasting_occlude: bool = False) -> SlotExtras:
   """Per-slot gallery {"gallery" [K, d], "valid" [K] bool, "next" [] int32} of unit-norm
   MobileNetV2 features; the feature stage crops every detection at ``crop_height x crop_width``
   (OpenCV, host) and embeds them in one batched jitted call."""
@@ -211,7 +218,8 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig,
           image, boxes_xywh, size, interpolation=net.interpolation, window=net.window),
       embed=lambda p, c: mobilenet.embed(p, net, c),
       needs_image=True,
-      needs_occluders=cfg.update_mode == "occlusion")
+      needs_occluders=cfg.update_mode == "occlusion",
+      coasting_occlude=coasting_occlude)
 
 
 def cosine_distance(gallery, valid, det_features) -> jax.Array:
@@ -222,44 +230,20 @@ def cosine_distance(gallery, valid, det_features) -> jax.Array:
   return 1.0 - jnp.max(sim, axis=1)
 
 
-def feature_cost(cfg: FeatureCostConfig) -> CostTerm:
+def feature_cost(cfg: FeatureCostConfig, extras: SlotExtras | None = None) -> CostTerm:
   """``iou_weight * (1 - IoU(pred, det)) + (1 - iou_weight) * d_cos`` for all pairs, rejected
   (``max_cost + 1``) where ``d_cos > max_cosine_distance``; eq. 5 gates it by the IoU."""
   lam = float(cfg.iou_weight)
   reject = cfg.max_cost + 1.0
 
-  def fn(params, slots, dets, det_features, ctx):
-    del params, ctx
-    d_cos = cosine_distance(slots.extras["gallery"], slots.extras["valid"], det_features)
+  def fn(params, inputs):
+    del params
+    ex = inputs.extras
+    d_cos = cosine_distance(ex["gallery"], ex["valid"], inputs.det_features)
     cost = d_cos
     if lam > 0:
-      cost = lam * (1.0 - bx.iou_matrix(slots.pred, dets.boxes)) + (1.0 - lam) * d_cos
+      cost = lam * (1.0 - bx.iou_matrix(inputs.pred, inputs.dets.boxes)) + (1.0 - lam) * d_cos
     return jnp.where(d_cos <= cfg.max_cosine_distance, cost, reject)
 
-  return CostTerm(name="mobilenet appearance", params=None, fn=fn, max_cost=cfg.max_cost)
-
-
-def _mobilenet_configs(app) -> tuple[mobilenet.MobileNetConfig, FeatureCostConfig]:
-  net = mobilenet.MobileNetConfig(crop_height=app.crop_height, crop_width=app.crop_width,
-                                  num_blocks=app.num_blocks, stripes=app.stripes,
-                                  interpolation=app.crop_interpolation,
-                                  window=app.crop_window)
-  over = {k: getattr(app, k) for k in ("max_cost", "update_mode", "fixed_gamma")
-          if getattr(app, k) is not None}
-  cfg = FeatureCostConfig(gallery_size=app.gallery_size, iou_weight=app.iou_weight,
-                          max_cosine_distance=app.max_cosine_distance, **over)
-  return net, cfg
-
-
-def check_mobilenet_config(app) -> None:
-  """Raises ValueError (naming the ``appearance.*`` key and its range) for bad settings."""
-  _mobilenet_configs(app)
-
-
-def mobilenet_parts(app) -> tuple[SlotExtras, CostTerm]:
-  """(SlotExtras, CostTerm) of the MobileNetV2 appearance part from an ``AppearanceConfig``
-  (``appearance.model = "mobilenet"``); ``None`` fields take :class:`FeatureCostConfig`'s
-  defaults."""
-  net, cfg = _mobilenet_configs(app)
-  params = mobilenet.load_params(net, app.mobilenet_weights or None)
-  return feature_gallery_extras(params, net, cfg), feature_cost(cfg)
+  return CostTerm(name="mobilenet", params=None, fn=fn, accept=cfg.max_cost, gate=cfg.max_cost,
+                  extras=extras)

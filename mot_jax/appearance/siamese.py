@@ -162,7 +162,7 @@ def embed(params, config: SiameseConfig, crops) -> jax.Array:
   Args:
     params: network parameters (:func:`init_params`, :func:`load_default`).
     config: the model config (static under jit).
-    crops: [N, S, S, 3] uint8 BGR crops (:func:`mot_jax.appearance.crops.crop_and_resize`).
+    crops: [N, S, S, 3] uint8 BGR crops (:func:`mot_jax.crops.crop_and_resize`).
 
   Returns:
     [N, h, w, c] float32 templates, each of Frobenius norm 1 (0 for an all-zero output).

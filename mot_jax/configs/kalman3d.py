@@ -1,5 +1,5 @@
 """The 3D tracker with a constant-velocity 3D Kalman filter (the AB3DMOT-style baseline):
-KITTI camera-coordinate boxes, one tracker per class with per-class gating (3D IoU or GIoU) and
+KITTI camera-coordinate boxes, one tracker per class with its own stage metric (3D IoU or GIoU),
 Hungarian matching.
 
 Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/k3d
@@ -9,7 +9,9 @@ Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/k
 
 import dataclasses
 
-from mot_jax.config import ClassSettings, Config, PerClass
+from mot_jax.config import Config
+from mot_jax.costs.overlaps3d import settings_of
+from mot_jax.tracking.stages import Stage
 from mot_jax.tracking.tracker import TrackerConfig
 
 # The shared settings are the Car tracker's. In AB3DMOT's terms (its model.py, PointRCNN on
@@ -23,27 +25,46 @@ from mot_jax.tracking.tracker import TrackerConfig
 # Capacities: a KITTI frame holds up to ~20 detections of a class (PointRCNN Car on val: 5.2 on
 # average, 19 at most); both grow by doubling when needed (same results, one more compile). 16
 # slots instead of 32 quarters the pairwise 3D IoU work of every frame (`make bench`).
-TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16,
-                                 iou_gate=0.99, n_init=1, max_age=1,
-                                 output_max_misses=1, delete_tentative_on_miss=False,
-                                 det_score_threshold=0.0, class_aware=True, cascade=False)
+TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16, n_init=1,
+                                 max_age=1, output_max_misses=1, delete_tentative_on_miss=False,
+                                 det_score_threshold=0.0)
+
+
+def stages_3d(metric: str = "iou3d") -> tuple[Stage, Stage]:
+  """One optimal assignment of the confirmed tracks on ``metric`` behind its gate, then the
+  tentative tracks and those missed once on the same metric."""
+  return (Stage("main", cost=metric, gates=(metric,), matcher="hungarian"),
+          Stage("recent", tentative=True, max_since_update=1, cost=metric, gates=(metric,),
+                matcher="hungarian"))
+
+
+def use_metric(metric: str, gate: float) -> tuple[str, ...]:
+  """Overrides that put both stages on ``metric`` with its gate (a ``per_class`` entry)."""
+  return (f"stages.main.cost={metric}", f"stages.main.gates={metric}",
+          f"stages.recent.cost={metric}", f"stages.recent.gates={metric}",
+          f"{metric}.gate={gate}")
+
+
+def lifecycle(n_init: int, max_age: int, output_max_misses: int) -> tuple[str, ...]:
+  return (f"tracker.n_init={n_init}", f"tracker.max_age={max_age}",
+          f"tracker.output_max_misses={output_max_misses}")
+
 
 # Per-class differences (``--set per_class.<class>.<key>=...``), chosen on KITTI train.seqmap
 # starting from AB3DMOT's PointRCNN settings (Pedestrian greedy, giou_3d > -0.4, min_hits 1,
 # max_age 4; Cyclist hungarian, dist_3d < 2 m, min_hits 3, max_age 4; our Hungarian stands in
 # for its greedy matching, our GIoU for its centre distance). Train sAMOTA of the chosen
 # setting: Pedestrian 65.03 (shared setting 59.24), Cyclist 64.84 (52.39).
-PER_CLASS_3D = PerClass(
+PER_CLASS_3D = (
     # AB3DMOT's metric, its gate -0.4 tightened to GIoU > -0.2 and min_hits 1 raised to 2 and
     # max_age 4 (3 here) lowered to 2 on train.
-    pedestrian=ClassSettings(overlap3d="giou3d", iou_gate=1.2, n_init=2, max_age=2,
-                             output_max_misses=2),
+    ("pedestrian", use_metric("giou3d", 1.2) + lifecycle(2, 2, 2)),
     # GIoU > -0.6 in place of AB3DMOT's 2 m centre distance, its min_hits 3, max_age 2 (train).
-    cyclist=ClassSettings(overlap3d="giou3d", iou_gate=1.6, n_init=3, max_age=2,
-                          output_max_misses=2),
+    ("cyclist", use_metric("giou3d", 1.6) + lifecycle(3, 2, 2)),
 )
 
 
 def get_config() -> Config:
-  return Config(name="kalman3d", motion="kalman3d", geometry="box3d", overlap3d="iou3d",
-                tracker=TRACKER_3D, per_class=PER_CLASS_3D)
+  return Config(name="kalman3d", geometry="box3d", motion="kalman3d", output="posterior",
+                tracker=TRACKER_3D, stages=stages_3d("iou3d"),
+                parts={"iou3d": settings_of("iou3d", gate=0.99)}, per_class=PER_CLASS_3D)

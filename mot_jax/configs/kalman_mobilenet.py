@@ -9,19 +9,19 @@ Run: ``mot-jax track ../shared/data/MOT15/train/PETS09-S2L1 --out runs/km --conf
 kalman_mobilenet``.
 """
 
-import dataclasses
-
-from mot_jax.config import AppearanceConfig, Config
-from mot_jax.tracking.tracker import TrackerConfig
+from mot_jax.config import Config
+from mot_jax.costs.mobilenet import MobileNetSettings
+from mot_jax.tracking.stages import deepsort_stages
 
 # Chosen on the selection scenes (synthetic seeds 21, 22; `python experiments/
 # appearance_table.py --select`: the best IDF1 of its grid there, 65.9 vs the Kalman tracker's
 # 62.9), never on PETS09-S2L1 / TUD-Campus or the reported synthetic seeds: the mixed cost with
 # lambda 0.5, Deep SORT's veto at cosine distance 0.3, a gallery of the last 8 features.
-MOBILENET = AppearanceConfig(enabled=True, model="mobilenet", iou_weight=0.5,
-                             max_cosine_distance=0.3, gallery_size=8, update_mode="replace")
+MOBILENET = MobileNetSettings(iou_weight=0.5, max_cosine_distance=0.3, gallery_size=8,
+                              update_mode="replace")
+STAGES = deepsort_stages(cost="mobilenet", gates=("iou",))
 
 
 def get_config() -> Config:
-  return Config(name="kalman_mobilenet", motion="kalman", appearance=MOBILENET,
-                tracker=dataclasses.replace(TrackerConfig(), max_age=30))
+  return Config(name="kalman_mobilenet", motion="kalman", output="posterior", stages=STAGES,
+                parts={"mobilenet": MOBILENET})

@@ -1,4 +1,5 @@
-"""The LSTM tracker: the paper's anchor LSTM (Sec. III-A) as the motion model, IoU association.
+"""The LSTM tracker: the paper's anchor LSTM (Sec. III-A) as the motion model, IoU association
+with Deep SORT's two stages (as ``kalman``).
 
 Uses the default weights committed in ``mot_jax/weights/lstm_2d.{msgpack,json}``; reproduce
 them with ``python experiments/train_2d.py --workdir runs/lstm_2d --export
@@ -10,18 +11,14 @@ Expected result and run time: README.md, "Tracking results" (the "mot_jax lstm" 
 "LSTM motion model". ``mot-jax config show lstm`` lists every key with its value.
 """
 
-import dataclasses
-
 from mot_jax.config import Config
-from mot_jax.tracking.tracker import TrackerConfig
+from mot_jax.tracking.stages import deepsort_stages
 
 
 def get_config() -> Config:
   # The committed weights carry a Kalman filter beside the LSTM (observe "filtered", coast_mode
-  # "kalman" in lstm_2d.json): report its posterior ("filtered", as the kalman tracker does) and
-  # match with Deep SORT's rule. Both chosen on pooled leave-one-sequence-out CV
-  # (experiments/cv_2d.py; README, "Does it track better?"), over "fused" / "detection" output
-  # and "max_matches".
-  return Config(name="lstm", motion="lstm",
-                tracker=dataclasses.replace(TrackerConfig(), output_box="filtered",
-                                            matching="deepsort"))
+  # "kalman" in lstm_2d.json), which reads kalman.*: report its posterior (as the kalman
+  # tracker does) and match with Deep SORT's rule. Both chosen on pooled leave-one-sequence-out
+  # CV (experiments/cv_2d.py; README, "Does it track better?"), over "fused" / "detection"
+  # output and "max_matches".
+  return Config(name="lstm", motion="lstm", output="posterior", stages=deepsort_stages())

@@ -10,4 +10,5 @@ from mot_jax.configs import kalman_mobilenet, lstm
 
 def get_config():
   return dataclasses.replace(lstm.get_config(), name="lstm_mobilenet",
-                             appearance=kalman_mobilenet.MOBILENET)
+                             stages=kalman_mobilenet.STAGES,
+                             parts={"mobilenet": kalman_mobilenet.MOBILENET})

@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 
 from mot_jax import synthetic
-from mot_jax.appearance.crops import crop_and_resize
+from mot_jax.crops import crop_and_resize
 from mot_jax.data import kitti, motchallenge, resolve_data_root
 from mot_jax.errors import DataFormatError
 

@@ -41,8 +41,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax import config_utils, weights_io
-from mot_jax.motion.base import MotionModel
+from mot_jax import config_utils, registry, weights_io
+from mot_jax.contracts import MotionModel
 
 PARAM_NAMES = ("x", "y", "z", "h", "w", "l", "ry")
 FEATURES = ("delta", "conf", "missed", "size", "position")
@@ -441,3 +441,20 @@ def load_default(path: str | os.PathLike | None = None) -> MotionModel:
   """The committed default weights (``mot_jax/weights/bev_lstm``), or ``path``, as a model."""
   params, config = load_weights(DEFAULT_WEIGHTS if path is None else path)
   return make_bev_lstm_motion_model(params, config)
+
+
+@dataclasses.dataclass(frozen=True)
+class BEVLSTMSettings:
+  """The ``bev_lstm.*`` settings of the ``bev_lstm`` motion part."""
+  weights: str = ""  # PATH of PATH.msgpack + PATH.json; "" = the committed mot_jax/weights/bev_lstm
+
+
+def _settings_path(settings: BEVLSTMSettings) -> Path:
+  return weights_io.weights_files(settings.weights or DEFAULT_WEIGHTS, "bev_lstm.weights")
+
+
+registry.register(registry.PartSpec(
+    kind="motion", name="bev_lstm", settings=BEVLSTMSettings, geometries=("box3d",),
+    build=lambda settings, ctx: load_default(_settings_path(settings)),
+    resolve=lambda s: (_settings_path(s), s)[1],
+    doc="the paper's BEV LSTM over 3D box deltas (Sec. III-E/F); weights bev_lstm.weights"))

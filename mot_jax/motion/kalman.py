@@ -20,7 +20,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax.motion.base import MotionModel
+from mot_jax import registry
+from mot_jax.contracts import MotionModel
+from mot_jax.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,11 +43,11 @@ class KalmanConfig:
     for name, value in dataclasses.asdict(self).items():
       if name == "min_height":
         if value != value or value == float("inf"):
-          raise ValueError(f"kalman.min_height must be a number or -inf, got {value!r}")
+          raise ConfigError(f"kalman.min_height must be a number or -inf, got {value!r}")
         continue
       positive = name in ("std_weight_position", "std_aspect_measurement")
       if not (value > 0 if positive else value >= 0):
-        raise ValueError(f"kalman.{name} must be {'> 0' if positive else '>= 0'} (a noise "
+        raise ConfigError(f"kalman.{name} must be {'> 0' if positive else '>= 0'} (a noise "
                          f"standard deviation), got {value!r}")
 
 
@@ -57,7 +59,8 @@ def _cxcywh(z):
   return jnp.stack([z[0], z[1], z[2] * z[3], z[3]])
 
 
-def _params(cfg: KalmanConfig):
+def filter_params(cfg: KalmanConfig) -> dict:
+  """The filter's parameters (every ``kalman.*`` setting as a float32 scalar)."""
   return {k: jnp.float32(v) for k, v in dataclasses.asdict(cfg).items()}
 
 
@@ -181,6 +184,12 @@ def squared_mahalanobis(z, s, boxes):
 
 
 def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:
-  return MotionModel(name="kalman", params=_params(config), init=init, predict=predict,
+  return MotionModel(name="kalman", params=filter_params(config), init=init, predict=predict,
                      update=update, output=output, report=report, output_host=output_host,
                      mahalanobis=mahalanobis)
+
+
+registry.register(registry.PartSpec(
+    kind="motion", name="kalman", settings=KalmanConfig, geometries=("box2d",),
+    build=lambda settings, ctx: make_kalman_motion_model(settings),
+    doc="Deep SORT's constant-velocity Kalman filter (the paper's Kalman baseline)"))

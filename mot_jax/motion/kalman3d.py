@@ -28,7 +28,9 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax.motion.base import MotionModel
+from mot_jax import registry
+from mot_jax.contracts import MotionModel
+from mot_jax.errors import ConfigError
 
 HAS_VELOCITY = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)  # x, y, z move; h, w, l, ry are constant
 RY = 6  # column of the heading
@@ -48,7 +50,7 @@ class Kalman3DConfig:
       v = getattr(self, f.name)
       positive = f.name == "measurement_var"  # R > 0 keeps the innovation invertible
       if not (v > 0 if positive else v >= 0):
-        raise ValueError(f"kalman3d.{f.name} must be {'> 0' if positive else '>= 0'} (a "
+        raise ConfigError(f"kalman3d.{f.name} must be {'> 0' if positive else '>= 0'} (a "
                          f"variance), got {v!r}")
 
 
@@ -151,3 +153,9 @@ def make_kalman3d_motion_model(config: Kalman3DConfig = Kalman3DConfig()) -> Mot
   """The AB3DMOT filter as a :class:`MotionModel` on B = 7 boxes."""
   return MotionModel(name="kalman3d", params=_params(config), init=init, predict=predict,
                      update=update, output=output, report=report, output_host=output_host)
+
+
+registry.register(registry.PartSpec(
+    kind="motion", name="kalman3d", settings=Kalman3DConfig, geometries=("box3d",),
+    build=lambda settings, ctx: make_kalman3d_motion_model(settings),
+    doc="AB3DMOT's constant-velocity 3D Kalman filter"))

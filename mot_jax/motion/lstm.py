@@ -61,9 +61,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mot_jax import config_utils, weights_io
+from mot_jax import config_utils, registry, weights_io
+from mot_jax.contracts import MotionModel
 from mot_jax.motion import kalman
-from mot_jax.motion.base import MotionModel
 
 PARAM_NAMES = ("cx", "cy", "w", "h")
 FEATURES = ("delta", "conf", "missed", "size", "position")
@@ -72,8 +72,15 @@ DELTA_NORMS = ("image", "box")
 OBSERVATIONS = ("detection", "filtered")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "lstm_2d.msgpack"
 # The filter of coast_mode "kalman" / observe "filtered": Deep SORT's noise (KalmanConfig's
-# defaults) as NumPy constants (no JAX arrays at import: the CPU dispatch mode is set later).
+# defaults) as NumPy constants (no JAX arrays at import: the CPU dispatch mode is set later),
+# used where the packed weights carry no "kalman" entry (training's rollout); the tracker's model
+# carries the config's ``kalman.*`` settings there (:func:`make_lstm_motion_model`).
 _KALMAN = {k: np.float32(v) for k, v in dataclasses.asdict(kalman.KalmanConfig()).items()}
+
+
+def _kf(weights) -> dict:
+  """The filter's noise parameters: the packed weights' ``kalman`` entry, or the defaults."""
+  return weights.get("kalman", _KALMAN)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -437,16 +444,16 @@ def init(config: LSTMConfig, weights, box, score, image_size) -> MotionState:
   x = features(config, jnp.zeros(4, jnp.float32), score, False, box, image_size, last_box=box)
   carry, logits, reg = packed_cell_step(config, weights, zero_carry(config), x)
   return MotionState(carry=carry, last_box=box, logits=logits, reg=reg,
-                     **_fresh_coast(config, box, score))
+                     **_fresh_coast(config, weights, box, score))
 
 
-def _fresh_coast(config: LSTMConfig, box, score) -> dict[str, Any]:
+def _fresh_coast(config: LSTMConfig, weights, box, score) -> dict[str, Any]:
   """The coasting-fallback and filter fields of a track born on ``box`` (none by default)."""
   fields = {}
   if config.coast_mode in ("velocity", "freeze"):
     fields["hold"] = jnp.zeros((5,), jnp.float32)
   if config.uses_filter:
-    kf, _, _ = kalman.predict(_KALMAN, kalman.init(_KALMAN, box, score, None), None)
+    kf, _, _ = kalman.predict(_kf(weights), kalman.init(_kf(weights), box, score, None), None)
     fields["kf"] = jnp.concatenate([kf, jnp.zeros((1, 4), jnp.float32)])
   return fields
 
@@ -462,13 +469,13 @@ def predict(config: LSTMConfig, weights, mstate: MotionState, image_size):
   or more frames in a row predicts ``last_box + hold`` / ``last_box`` / the Kalman filter's
   predicted box instead of the LSTM's box.
   """
-  del weights  # the pending prediction was computed by the last init/update
+  # The pending prediction was computed by the last init/update: only the filter reads weights.
   image_size = jnp.asarray(image_size, jnp.float32)
   out = decode(config, mstate.logits, mstate.reg)
   px = delta_unit(config, mstate.last_box, image_size) / config.target_scale
   delta = out["point"] * px
   if config.coast_mode == "kalman":
-    kf_box = kalman.output(_KALMAN, mstate.kf[:5])  # the filter's predicted box
+    kf_box = kalman.output(_kf(weights), mstate.kf[:5])  # the filter's predicted box
     delta = jnp.where(mstate.misses >= config.coast_after, kf_box - mstate.last_box, delta)
   elif config.coast_mode != "model":
     fallback = mstate.hold[:4] if config.coast_mode == "velocity" else jnp.zeros_like(delta)
@@ -504,10 +511,10 @@ def update(config: LSTMConfig, weights, mstate: MotionState, box, score, matched
   box = jnp.asarray(box, jnp.float32)
   coast = {}
   if config.uses_filter:
-    post = kalman.update(_KALMAN, mstate.kf[:5], box, score, matched, None)
+    post = kalman.update(_kf(weights), mstate.kf[:5], box, score, matched, None)
     if config.observe == "filtered":
-      box = kalman.output(_KALMAN, post)
-    kf_next, _, _ = kalman.predict(_KALMAN, post, None)
+      box = kalman.output(_kf(weights), post)
+    kf_next, _, _ = kalman.predict(_kf(weights), post, None)
   obs = jnp.where(matched, box, jax.lax.stop_gradient(pred_box))
   conf = jnp.where(matched, jnp.asarray(score, jnp.float32), 0.0)
   x = features(config, obs - mstate.last_box, conf, ~matched, obs, image_size,
@@ -537,7 +544,7 @@ def update_or_init(config: LSTMConfig, weights, mstate: MotionState, box, score,
   birth = jnp.asarray(birth, bool)
   box = jnp.asarray(box, jnp.float32)
   fresh = mstate.replace(carry=zero_carry(config), last_box=box,
-                         **_fresh_coast(config, box, score))
+                         **_fresh_coast(config, weights, box, score))
   start = jax.tree.map(lambda f, s: jnp.where(birth, f, s), fresh, mstate)
   new = update(config, weights, start, box, score, jnp.asarray(matched, bool) | birth,
                image_size)
@@ -629,32 +636,37 @@ def output(weights, mstate: MotionState):
 def report(weights, mstate: MotionState, image_size):
   """The Kalman filter's :func:`mot_jax.motion.kalman.report` on its prediction into this
   frame (``observe="filtered"`` only), from which the host computes :func:`output`."""
-  del weights, image_size
-  return kalman.report(_KALMAN, mstate.kf[:5], None)
+  del image_size
+  return kalman.report(_kf(weights), mstate.kf[:5], None)
 
 
 def mahalanobis(config: LSTMConfig, weights, mstate: MotionState, boxes, image_size):
   """[D] squared Mahalanobis distances of boxes [D, 4] to this frame's predicted box (the
   LSTM's, or the filter's while coasting: :func:`predict`) under the Kalman filter's innovation
   covariance (``uses_filter`` only): Deep SORT's gating distance about the LSTM's prediction,
-  for ``tracker.gate="mahalanobis"``."""
+  for the ``mahalanobis`` cost term."""
   _, box, _ = predict(config, weights, mstate, image_size)
   z = jnp.stack([box[0], box[1], box[2] / box[3], box[3]])
-  return kalman.squared_mahalanobis(z, kalman.projected_variance(_KALMAN, mstate.kf[:5]), boxes)
+  return kalman.squared_mahalanobis(z, kalman.projected_variance(_kf(weights), mstate.kf[:5]),
+                                    boxes)
 
 
-def make_lstm_motion_model(params, config: LSTMConfig) -> MotionModel:
-  """The tracker-facing motion model (see :mod:`mot_jax.motion.base`) on packed weights.
+def make_lstm_motion_model(params, config: LSTMConfig,
+                           kalman_config: kalman.KalmanConfig | None = None) -> MotionModel:
+  """The tracker-facing motion model (see :mod:`mot_jax.contracts`) on packed weights.
 
-  A model fed its Kalman filter's posterior (``observe="filtered"``) reports that posterior as
-  its filtered box (``tracker.output_box="filtered"``); a model with the filter gates by the
-  Mahalanobis distance under its covariance (``tracker.gate="mahalanobis"``)."""
+  A model fed its Kalman filter's posterior (``observe="filtered"``) reports that posterior
+  (``output="posterior"``); a model with the filter has Deep SORT's Mahalanobis distance under
+  its covariance (the ``mahalanobis`` cost term). The filter's noise is ``kalman_config`` (the
+  config's ``kalman.*``; default Deep SORT's)."""
   optional = {}
   if config.observe == "filtered":
     optional = {"output": output, "report": report, "output_host": kalman.output_host}
+  weights = pack_params(config, params)
   if config.uses_filter:
     optional["mahalanobis"] = functools.partial(mahalanobis, config)
-  return MotionModel(name="lstm", params=pack_params(config, params),
+    weights = {**weights, "kalman": kalman.filter_params(kalman_config or kalman.KalmanConfig())}
+  return MotionModel(name="lstm", params=weights,
                      init=functools.partial(init, config),
                      predict=functools.partial(predict, config),
                      update=functools.partial(update, config),
@@ -683,3 +695,31 @@ def load_default_lstm(path: str | os.PathLike | None = None) -> MotionModel:
   """The committed default 2D weights (``mot_jax/weights/lstm_2d``) as a MotionModel."""
   params, config = load_weights(DEFAULT_WEIGHTS if path is None else path)
   return make_lstm_motion_model(params, config)
+
+
+@dataclasses.dataclass(frozen=True)
+class LSTMSettings:
+  """The ``lstm.*`` settings of the ``lstm`` motion part."""
+  weights: str = ""  # PATH of PATH.msgpack + PATH.json; "" = the committed mot_jax/weights/lstm_2d
+
+
+def _settings_path(settings: LSTMSettings) -> Path:
+  return weights_io.weights_files(settings.weights or DEFAULT_WEIGHTS, "lstm.weights")
+
+
+def _stored_config(settings: LSTMSettings) -> LSTMConfig:
+  return config_utils.from_dict(LSTMConfig, weights_io.read_doc(_settings_path(settings)))
+
+
+def _build_part(settings: LSTMSettings, ctx) -> MotionModel:
+  params, config = load_weights(_settings_path(settings))
+  return make_lstm_motion_model(params, config, ctx.settings.get("kalman"))
+
+
+registry.register(registry.PartSpec(
+    kind="motion", name="lstm", build=_build_part, settings=LSTMSettings,
+    geometries=("box2d",),
+    # the filter beside the LSTM (coast_mode "kalman" / observe "filtered") reads kalman.*
+    reads=lambda s: ("kalman",) if _stored_config(s).uses_filter else (),
+    resolve=lambda s: (_settings_path(s), s)[1],
+    doc="the paper's anchor LSTM (Sec. III-A, eq. 1-3); weights lstm.weights"))

@@ -1,7 +1,9 @@
-"""Host-side association: gating (eq. 5), min-cost matching, Deep SORT's matching cascade.
+"""Host-side matching rules: gating (eq. 5), min-cost matching, Deep SORT's matching cascade.
 
 Everything here is NumPy/SciPy on small [tracks, detections] matrices that the jitted step
-computed; nothing here touches the device.
+computed; nothing here touches the device. The rules are registered as the stage matchers
+``hungarian`` (:func:`min_cost_matching`) and ``cascade`` (:func:`matching_cascade`, depth
+``tracker.max_age``); :mod:`mot_jax.tracking.stages` runs a config's stages with them.
 
 Two matching rules (``tracker.matching``), differing only in what the Hungarian step sees in the
 cells that are not admissible (gated by eq. 5, or costlier than the acceptance threshold):
@@ -16,8 +18,13 @@ cells that are not admissible (gated by eq. 5, or costlier than the acceptance t
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from mot_jax import registry
+from mot_jax.contracts import Matcher
 
 INFTY_COST = 1e5
 MATCHING_RULES = ("deepsort", "max_matches")
@@ -125,136 +132,26 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
   return matches, track_idx[left[track_idx]], unmatched_dets
 
 
-def associate(iou: np.ndarray, alive: np.ndarray, confirmed: np.ndarray,
-              time_since_update: np.ndarray, num_dets: int, *, iou_gate: float,
-              cascade: bool, max_age: int, rule: str = "deepsort",
-              appearance_cost: np.ndarray | None = None, appearance_max_cost: float = 1.0,
-              gating_constant: float = INFTY_COST, gate_iou: np.ndarray | None = None,
-              track_classes: np.ndarray | None = None, det_classes: np.ndarray | None = None,
-              stage1_gate: np.ndarray | None = None, stage2_max_age: int = 1):
-  """Matches detections to live tracks, Deep SORT style.
-
-  Stage 1 matches confirmed tracks (by age level when ``cascade``) on the association cost:
-  the appearance cost where given (accepted up to ``appearance_max_cost``), else the IoU
-  distance (accepted below ``iou_gate``), gated by IoU distance < iou_gate (eq. 5). Stage 2
-  matches tentative tracks and confirmed tracks missed for one frame to the remaining
-  detections on IoU distance alone.
-
-  Args:
-    iou: [T, D] overlap of each slot's predicted box with each detection (D >= num_dets).
-    alive, confirmed: [T] bool masks; time_since_update: [T] int (after this frame's tick).
-    num_dets: the number of matchable detections (the first columns).
-    rule: "deepsort" or "max_matches" (module docstring).
-    appearance_cost: [T, D] stage-1 cost c_ij (eq. 4) in place of the IoU distance.
-    gating_constant: K of eq. 5; must exceed both acceptance thresholds.
-    gate_iou: [T, D] overlap used for gating only (e.g. against spread-grown predictions);
-      defaults to ``iou``.
-    track_classes, det_classes: [T], [D] int: when given, a detection matches only tracks of
-      its class (class-aware association).
-    stage1_gate: [T, D] bool: admissible pairs of stage 1 in place of eq. 5's IoU gate (Deep
-      SORT's Mahalanobis gate); needs ``appearance_cost``. Stage 2 keeps the IoU gate.
-    stage2_max_age: with ``appearance_cost``, stage 2 takes the confirmed tracks that stage 1
-      left with ``time_since_update`` up to this (Deep SORT: 1). Without one, stage 1 is
-      already IoU matching and stage 2 takes those at 1.
-  Returns:
-    (matches [M, 2] (slot, det), unmatched_dets [int]).
-  """
-  if rule not in MATCHING_RULES:
-    raise ValueError(f"tracker.matching must be one of {MATCHING_RULES}, got {rule!r}")
-  if stage1_gate is not None and appearance_cost is None:
-    raise ValueError("stage1_gate gates the appearance cost: pass appearance_cost too")
-  # Work on the live rows only (a few dozen of the T slots); map back to slots at the end.
-  slots = np.flatnonzero(alive)
-  dist = 1.0 - iou.take(slots, axis=0)[:, :num_dets]
-  gate_dist = dist if gate_iou is None else 1.0 - gate_iou.take(slots, axis=0)[:, :num_dets]
-  same_class = None
-  if track_classes is not None:
-    same_class = track_classes[slots][:, None] == det_classes[None, :num_dets]
-  tsu = time_since_update[slots]
-  conf = confirmed[slots]
-  iou_cost = gate_cost_matrix(dist, gate_dist, iou_gate, gating_constant, same_class)
-  # The IoU distance is accepted wherever the gate admits it: below iou_gate, or anywhere (up
-  # to 1) when a widened gate (gate_iou) decides admissibility.
-  iou_max = iou_gate if gate_iou is None else 1.0
-  if appearance_cost is None:
-    cost1, max1 = iou_cost, iou_max
-  elif stage1_gate is not None:
-    # Deep SORT's gated_metric: the appearance cost where the Mahalanobis gate admits the pair.
-    ok = stage1_gate[slots, :num_dets] if same_class is None else (
-        stage1_gate[slots, :num_dets] & same_class)
-    cost1 = np.where(ok, appearance_cost[slots, :num_dets], gating_constant)
-    max1 = appearance_max_cost
-  else:
-    cost1 = gate_cost_matrix(appearance_cost[slots, :num_dets], gate_dist, iou_gate,
-                             gating_constant, same_class)
-    max1 = appearance_max_cost
-  rows = np.arange(len(slots))
-  dets = np.arange(num_dets)
-  sure = _NO_MATCHES
-  if appearance_cost is None:
-    # Fast path, exact: an admissible cell alone in its row and its column (of the tracks that
-    # may match) is matched by the cascade and stage 2 whatever the rule, the level order or the
-    # rest of the matrix: nothing else can take its detection, and pairing it beats every
-    # assignment without it (each other cell of its row and column is inadmissible, so costs
-    # more than the pair). Only the rest, the tracks and detections that compete, go to the
-    # cascade. Confirmed tracks that neither the cascade (missed for more than max_age frames)
-    # nor stage 2 (missed once) reaches do not take part.
-    admissible = iou_cost <= iou_max
-    if cascade:
-      admissible &= (~conf | (tsu <= max(max_age, 1)))[:, None]
-    r, c = np.nonzero(admissible)
-    rl, cl = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
-    taken = set(cl)
-    if len(set(rl)) == len(rl) and len(taken) == len(cl):
-      free = [j for j in range(num_dets) if j not in taken]
-      return _pairs(slots[r], c), np.array(free, np.int64)
-    alone = ((np.bincount(r, minlength=len(slots))[r] == 1)
-             & (np.bincount(c, minlength=num_dets)[c] == 1))
-    sure = _pairs(r[alone], c[alone])
-    rest = ~alone
-    rr, rc = r[rest], c[rest]
-    if (rc == rc[0]).all():
-      # The rest is one detection wanted by several tracks that want only it (the usual case):
-      # the cascade gives it to the cheapest track of the first group that holds one.
-      winner = _star_winner(rr, iou_cost[rr, rc[0]], conf[rr], tsu[rr], cascade, max_age)
-      matches = np.concatenate([sure, [[winner, rc[0]]]])
-      return _finish(matches, slots, num_dets)
-    rows, dets = _members(rr, len(slots)), _members(rc, num_dets)
-  conf_rows = rows[conf[rows]]
-  if cascade:
-    m1, um_tracks, um_dets = matching_cascade(cost1, max1, tsu, conf_rows, dets, max_age, rule)
-  else:
-    m1, um_tracks, um_dets = min_cost_matching(cost1, max1, conf_rows, dets, rule)
-  # Stage 2 (Deep SORT): IoU matching for tentative tracks and tracks missed just once (with an
-  # appearance cost, up to stage2_max_age frames).
-  recent = tsu[um_tracks] == 1 if appearance_cost is None else tsu[um_tracks] <= stage2_max_age
-  stage2 = np.concatenate([rows[~conf[rows]], um_tracks[recent]])
-  m2, _, _ = min_cost_matching(iou_cost, iou_max, stage2, um_dets, rule)
-  return _finish(np.concatenate([sure, m1, m2]), slots, num_dets)
+def _hungarian(cost, max_cost, track_idx, det_idx, time_since_update, *, rule):
+  del time_since_update
+  return min_cost_matching(cost, max_cost, track_idx, det_idx, rule)
 
 
-def _finish(matches: np.ndarray, slots: np.ndarray, num_dets: int):
-  """(matches with rows mapped to slots, the unmatched detections in ascending order)."""
-  free = np.ones(num_dets, bool)
-  free[matches[:, 1]] = False
-  matches[:, 0] = slots[matches[:, 0]]
-  return matches, np.flatnonzero(free)
+def _cascade(cost, max_cost, track_idx, det_idx, time_since_update, *, rule, depth):
+  return matching_cascade(cost, max_cost, time_since_update, track_idx, det_idx, depth, rule)
 
 
-def _star_winner(rows: np.ndarray, cost: np.ndarray, confirmed: np.ndarray,
-                 time_since_update: np.ndarray, cascade: bool, max_age: int) -> int:
-  """The track the cascade and stage 2 give a detection to when only ``rows`` want it and each
-  of them wants nothing else (every cell admissible): the first group in the cascade's order
-  (confirmed tracks by age level up to max_age, or all confirmed tracks without the cascade;
-  then stage 2's tentative and once-missed tracks) that holds one of them; in it, the lowest
-  cost, ties to the lower row as the assignment solver breaks them."""
-  if cascade:
-    group = confirmed & (time_since_update <= max_age)
-    if group.any():
-      group &= time_since_update == time_since_update[group].min()
-  else:
-    group = confirmed
-  if not group.any():
-    group = ~confirmed | (time_since_update == 1)
-  idx = np.flatnonzero(group)
-  return int(rows[idx[np.argmin(cost[idx])]])
+registry.register(registry.PartSpec(
+    kind="matcher", name="hungarian",
+    doc="Deep SORT's min_cost_matching: one optimal assignment (tracker.matching's rule)",
+    build=lambda settings, ctx: Matcher(
+        "hungarian", functools.partial(_hungarian, rule=ctx.tracker.matching),
+        picks_cheapest=True)))
+registry.register(registry.PartSpec(
+    kind="matcher", name="cascade",
+    doc="Deep SORT's matching cascade: one assignment per age level, the most recent first, "
+        "up to tracker.max_age",
+    build=lambda settings, ctx: Matcher(
+        "cascade", functools.partial(_cascade, rule=ctx.tracker.matching,
+                                     depth=ctx.tracker.max_age),
+        depth=ctx.tracker.max_age, by_age=True, picks_cheapest=True)))

@@ -24,10 +24,11 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
-from mot_jax.motion.base import MotionModel
+from mot_jax.contracts import MotionModel, SlotExtras
 from mot_jax.tracking.lifecycle import TrackTable
-from mot_jax.tracking.parts import SlotExtras
 from mot_jax.tracking.types import Association, Detections
+
+Extras = dict[str, SlotExtras]  # the cost terms' per-slot extras, by term name
 
 
 @flax.struct.dataclass
@@ -35,9 +36,9 @@ class SlotState:
   """Device half of the state. T = slot capacity, D = detection capacity, B = box width."""
   motion: Any  # motion-model state, every leaf [T, ...]
   pred: jax.Array  # [T, B] predicted box for the current frame
-  extras: Any  # per-slot extras, every leaf [T, ...], or None
+  extras: Any  # {term: per-slot extras, every leaf [T, ...]}, or None
   last: jax.Array  # [D, B + 4] the previous frame's detections, packed (Detections.pack)
-  last_features: Any  # [D, ...] their features (pytree), or None
+  last_features: Any  # {term: their features [D, ...] (pytree)}, or None
   last_occlusion: jax.Array | None  # [D] their occluded fractions (eq. 6's gamma), or None
 
   @property
@@ -68,26 +69,30 @@ class TrackerState:
     return self.table.capacity
 
 
-def _slot_block(model: MotionModel, extras: SlotExtras | None, capacity: int, dummy_box,
-                ctx) -> dict:
+def _slot_block(model: MotionModel, extras: Extras, capacity: int, dummy_box, ctx) -> dict:
   box = jnp.tile(jnp.asarray(dummy_box, jnp.float32), (capacity, 1))
   motion = jax.vmap(model.init, in_axes=(None, 0, 0, None))(
       model.params, box, jnp.zeros((capacity,), jnp.float32), ctx)
   ext = None
-  if extras is not None:
-    one = extras.init(extras.params)
-    ext = jax.tree.map(lambda x: jnp.tile(x[None], (capacity,) + (1,) * jnp.ndim(x)), one)
+  if extras:
+    ext = {name: jax.tree.map(lambda x: jnp.tile(x[None], (capacity,) + (1,) * jnp.ndim(x)),
+                              ex.init(ex.params)) for name, ex in extras.items()}
   return dict(motion=motion, pred=box, extras=ext)
 
 
-def _det_block(extras: SlotExtras | None, det_capacity: int, dummy_box) -> dict:
+def empty_features(extras: Extras, rows: int) -> dict | None:
+  """{term: zero features [rows, ...]} of every extras part, or None without extras."""
+  if not extras:
+    return None
+  return {name: jax.tree.map(lambda x: jnp.zeros((rows,) + jnp.shape(x), x.dtype),
+                             ex.empty_features(ex.params)) for name, ex in extras.items()}
+
+
+def _det_block(extras: Extras, det_capacity: int, dummy_box) -> dict:
   last = jnp.asarray(Detections.empty(det_capacity, dummy_box).pack())
-  feats = occlusion = None
-  if extras is not None:
-    one = extras.empty_features(extras.params)
-    feats = jax.tree.map(lambda x: jnp.zeros((det_capacity,) + jnp.shape(x), x.dtype), one)
-    occlusion = jnp.zeros((det_capacity,), jnp.float32)
-  return dict(last=last, last_features=feats, last_occlusion=occlusion)
+  occlusion = jnp.zeros((det_capacity,), jnp.float32) if extras else None
+  return dict(last=last, last_features=empty_features(extras, det_capacity),
+              last_occlusion=occlusion)
 
 
 def _own_buffers(tree):
@@ -96,15 +101,15 @@ def _own_buffers(tree):
   return jax.tree.map(lambda x: jnp.array(x, copy=True), tree)
 
 
-def empty_slots(model: MotionModel, extras: SlotExtras | None, capacity: int,
-                det_capacity: int, dummy_box, ctx) -> SlotState:
+def empty_slots(model: MotionModel, extras: Extras, capacity: int, det_capacity: int,
+                dummy_box, ctx) -> SlotState:
   """Device state with ``capacity`` free slots (motion initialised on a dummy box)."""
   return _own_buffers(SlotState(**_slot_block(model, extras, capacity, dummy_box, ctx),
                                 **_det_block(extras, det_capacity, dummy_box)))
 
 
-def grow_slots(slots: SlotState, model: MotionModel, extras: SlotExtras | None, capacity: int,
-               dummy_box, ctx) -> SlotState:
+def grow_slots(slots: SlotState, model: MotionModel, extras: Extras, capacity: int, dummy_box,
+               ctx) -> SlotState:
   """The slots with ``capacity`` rows: the old ones first, free ones after."""
   if capacity <= slots.capacity:
     raise ValueError(f"capacity must grow: {capacity} <= {slots.capacity}")
@@ -114,8 +119,7 @@ def grow_slots(slots: SlotState, model: MotionModel, extras: SlotExtras | None, 
   return _own_buffers(slots.replace(**grown))
 
 
-def grow_dets(slots: SlotState, extras: SlotExtras | None, det_capacity: int,
-              dummy_box) -> SlotState:
+def grow_dets(slots: SlotState, extras: Extras, det_capacity: int, dummy_box) -> SlotState:
   """The slots with room for ``det_capacity`` detections per frame (old rows first)."""
   if det_capacity <= slots.det_capacity:
     raise ValueError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")

@@ -6,13 +6,14 @@ when an extras part has a feature stage, e.g. the Siamese embedding), which
   1. applies frame k-1's association (the pending :class:`Association`): motion update for
      matched slots, coasting for the rest, births in free slots, per-slot extras (eq. 6);
   2. predicts every slot into frame k;
-  3. computes, against frame k's detections (padded to the detection capacity D): the
-     geometry's overlap (the gate of eq. 5), the matching cost of the cost term (eq. 4, when
-     there is one), and per slot what the host needs for the box the slot reports if matched
-     (the motion model's posterior split at its gain, :mod:`mot_jax.motion.base`);
+  3. computes, against frame k's detections (padded to the detection capacity D): every
+     pairwise block the association stages read (each cost term's ``[T, D]`` value: the IoU
+     distance of eq. 5, eq. 4's appearance cost, ...), and per slot what the host needs for the
+     box the slot reports if matched (the output box's report, e.g. the motion model's
+     posterior split at its gain, :mod:`mot_jax.contracts`);
 
-then ONE explicit copy brings the packed result to the host, where the association (gating,
-Hungarian, Deep SORT's cascade, :mod:`~mot_jax.tracking.association`) and the lifecycle
+then ONE explicit copy brings the packed result to the host, where the association stages
+(:mod:`~mot_jax.tracking.stages`: gating, Hungarian, Deep SORT's cascade) and the lifecycle
 (:mod:`~mot_jax.tracking.lifecycle`) run, and frame k's tracks are assembled: the tracks of
 frame k come back from the call that took frame k. Fusing k-1's update with k's prediction
 halves the dispatches per frame (DESIGN.md, "Measuring"). Shapes depend only on (T, D), both
@@ -29,87 +30,58 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from mot_jax import boxes as bx
-from mot_jax.motion.base import MotionModel, update_or_init
+from mot_jax.contracts import (CostTerm, Geometry, Matcher, MotionModel, Observation, OutputBox,
+                               PairInputs, update_or_init)
+from mot_jax.errors import ConfigError, InputError
 from mot_jax.tracking import association, lifecycle
-from mot_jax.tracking.geometry import Geometry, box2d
-from mot_jax.tracking.parts import CostTerm, Observation, SlotExtras
-from mot_jax.tracking.state import SlotState, TrackerState, empty_slots, grow_dets, grow_slots
+from mot_jax.tracking.stages import Stage, compile_stages
+from mot_jax.tracking.state import (SlotState, TrackerState, empty_features, empty_slots,
+                                    grow_dets, grow_slots)
 from mot_jax.tracking.types import (Association, Detections, Frame, Results, StepLayout,
                                     Tracks)
-
-OUTPUT_BOXES = ("filtered", "detection", "fused")
-
-
-GATES = ("iou", "mahalanobis")
-# Deep SORT's gating threshold: the 0.95 quantile of the chi-square distribution with 4 degrees
-# of freedom (its kalman_filter.chi2inv95[4]).
-CHI2INV95_4 = 9.4877
 
 
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
-  """Association and lifecycle settings (Deep SORT's names where they exist)."""
+  """The frame loop's own settings (``tracker.*``; Deep SORT's names where they exist):
+  capacities, score thresholds, the lifecycle, class gating and the matching rule."""
   capacity: int = 64  # initial track slots; doubles when full
   min_det_bucket: int = 32  # initial detection rows per frame; doubles when a frame needs more
-  det_score_threshold: float = 0.5  # detections below are not matched (occluders only)
-  iou_gate: float = 0.7  # T of eq. 5: a pair is admissible iff IoU distance < T
-  gating_constant: float = association.INFTY_COST  # K of eq. 5 (> every acceptance threshold)
-  matching: str = "deepsort"  # "deepsort" or "max_matches" (see tracking/association.py)
+  det_score_threshold: float = 0.5  # detections below neither start tracks nor take part in
+  # "high" stages (eq. 6's appearance parts still see them as occluders)
+  low_score_threshold: float = 0.1  # stages with detections "low"/"all" match scores >= this
   n_init: int = 3  # matches before a tentative track is confirmed
-  max_age: int = 30  # missed frames before a confirmed track is deleted
+  max_age: int = 30  # missed frames before a confirmed track is deleted (the cascade's depth)
   delete_tentative_on_miss: bool = True  # Deep SORT; False: SORT / AB3DMOT
-  cascade: bool = True  # Deep SORT matching cascade (recent tracks choose first)
-  class_aware: bool = False  # detections match only tracks of their class (KITTI)
-  # "filtered" (the motion model's posterior), "detection", or "fused" (prediction and
-  # detection weighted by the prediction's spread and det_noise)
-  output_box: str = "filtered"
-  det_noise: float = 0.05  # detection box sigma as a fraction of its height ("fused")
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
-  gate_spread_scale: float = 0.0  # k > 0: gate on IoU with the prediction grown by k sigma
-  # Stage 1's gate: "iou" (eq. 5: IoU distance < iou_gate) or "mahalanobis" (Deep SORT: the
-  # squared Mahalanobis distance to the motion model's predicted observation at most
-  # mahalanobis_threshold; stage 2 keeps the IoU gate). Needs a cost term (appearance).
-  gate: str = "iou"
-  mahalanobis_threshold: float = CHI2INV95_4
-  # With a cost term (appearance): stage 2's IoU matching takes tentative tracks and confirmed
-  # tracks last matched at most this many frames ago (Deep SORT: 1, the previous frame). With
-  # max_age, a track that the appearance cost rejects can still match by IoU, as the
-  # motion-only tracker's cascade would let it.
-  stage2_max_age: int = 1
+  class_aware: bool = False  # detections match only tracks of their class (KITTI)
+  # "deepsort" or "max_matches": what the optimal matchers see in inadmissible cells
+  # (tracking/association.py)
+  matching: str = "deepsort"
+  gating_constant: float = association.INFTY_COST  # K of eq. 5 (read by "max_matches" only)
 
   def __post_init__(self):
     def need(ok, key, valid):
       if not ok:
-        raise ValueError(f"tracker.{key} must be {valid}, got {getattr(self, key)!r}")
+        raise ConfigError(f"tracker.{key} must be {valid}, got {getattr(self, key)!r}")
 
-    need(self.output_box in OUTPUT_BOXES, "output_box", f"one of {OUTPUT_BOXES}")
     need(self.matching in association.MATCHING_RULES, "matching",
          f"one of {association.MATCHING_RULES}")
     need(self.capacity >= 1, "capacity", ">= 1")
     need(self.min_det_bucket >= 1, "min_det_bucket", ">= 1")
     need(0.0 <= self.det_score_threshold <= 1.0, "det_score_threshold", "in [0, 1]")
-    need(0.0 < self.iou_gate <= 2.0, "iou_gate", "in (0, 2] (1 - overlap: IoU <= 1, GIoU <= 2)")
+    need(0.0 <= self.low_score_threshold <= 1.0, "low_score_threshold", "in [0, 1]")
     need(self.gating_constant > 1.0, "gating_constant", "> 1 (above every acceptance threshold)")
     need(self.n_init >= 1, "n_init", ">= 1")
     need(self.max_age >= 0, "max_age", ">= 0")
-    need(self.det_noise > 0.0, "det_noise", "> 0 (it divides the fused output's weights)")
     need(self.output_max_misses >= 0, "output_max_misses", ">= 0")
-    need(self.gate_spread_scale >= 0.0, "gate_spread_scale", ">= 0")
-    need(self.gate in GATES, "gate", f"one of {GATES}")
-    need(self.mahalanobis_threshold > 0.0, "mahalanobis_threshold", "> 0")
-    need(isinstance(self.stage2_max_age, int) and self.stage2_max_age >= 1, "stage2_max_age",
-         "an int >= 1")
-    if self.gate == "mahalanobis" and self.gate_spread_scale > 0:
-      raise ValueError("tracker.gate_spread_scale > 0 widens the IoU gate: it needs "
-                       "tracker.gate='iou', got 'mahalanobis'")
 
 
 def det_bucket(n: int, minimum: int) -> int:
@@ -118,25 +90,24 @@ def det_bucket(n: int, minimum: int) -> int:
 
 
 def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, *, unravel,
-                 geometry: Geometry, model: MotionModel, extras: SlotExtras | None,
-                 cost: CostTerm | None, cfg: TrackerConfig, layout_flags: tuple,
-                 trace_counter: list):
-  """Update with frame k-1's association, predict into k, pairwise matrices against k.
+                 geometry: Geometry, model: MotionModel, extras: Mapping, blocks: tuple,
+                 output: OutputBox, trace_counter: list):
+  """Update with frame k-1's association, predict into k, pairwise blocks against k.
 
   Args:
-    flat_params: the {"motion", "extras", "cost"} parameter pytrees raveled into one vector
+    flat_params: the {"motion", "extras", "costs"} parameter pytrees raveled into one vector
       (``unravel`` gives them back).
     slots: the device state after frame k-1's prediction.
-    assoc: [2, T] int32 packed :class:`Association` of frame k-1.
+    assoc: [3, T] int32 packed :class:`Association` of frame k-1.
     dets: [D, B + 4] float32 packed :class:`Detections` of frame k.
-    det_features: frame k's detection features [D, ...] (pytree) or None.
+    det_features: frame k's detection features {term: [D, ...]} or None.
+    blocks: ((term name, CostTerm, gate?), ...): the pairwise blocks to compute, in order.
   Returns:
     (slots after predicting into frame k, the packed :class:`StepOutput`: (pairs, per_slot)
     float32 arrays as :class:`StepLayout` names them).
   """
   trace_counter[0] += 1  # runs once per trace, i.e. per compile (Tracker.compile_count)
   params = unravel(flat_params)
-  layout = StepLayout(geometry.box_dim, dets.shape[0], *layout_flags)
   det_index, birth, coasting = Association.unpack(assoc)
   d = Detections.unpack(dets, geometry.box_dim)
   take = det_index >= 0
@@ -149,48 +120,43 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
   step_fn = jax.vmap(update_or_init(model), in_axes=(None, 0, 0, 0, 0, 0, None))
   motion = step_fn(params["motion"], slots.motion, obs_box, obs_score, matched, birth, ctx)
   ext = slots.extras
-  if extras is not None:
-    feats = jax.tree.map(lambda f: f[idx], slots.last_features)
+  if extras:
     occluded = slots.last_occlusion[idx]
-    if extras.coasting_occlude:
+    by_coasting = occluded
+    if any(ex.coasting_occlude for ex in extras.values()):
       # Eq. 6's gamma also counts the predicted boxes (into frame k-1, still in slots.pred) of
       # the live tracks that took no detection in frame k-1: a detection that covers such a
       # track's box (e.g. two people the detector merged into one box) is partly someone else.
-      occluded = jnp.maximum(occluded, geometry.occlusion_by(
+      by_coasting = jnp.maximum(occluded, geometry.occlusion_by(
           obs_box, slots.pred, jnp.broadcast_to(coasting[None, :], (len(coasting),) * 2)))
-    obs = Observation(box=obs_box, score=obs_score, features=feats, occlusion=occluded)
-    ext = jax.vmap(extras.update, in_axes=(None, 0, 0, 0, 0))(params["extras"], ext, obs,
-                                                             matched, birth)
+    ext = {}
+    for name, ex in extras.items():
+      feats = jax.tree.map(lambda f: f[idx], slots.last_features[name])
+      obs = Observation(box=obs_box, score=obs_score, features=feats,
+                        occlusion=by_coasting if ex.coasting_occlude else occluded)
+      ext[name] = jax.vmap(ex.update, in_axes=(None, 0, 0, 0, 0))(
+          params["extras"][name], slots.extras[name], obs, matched, birth)
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
                                                                           motion, ctx)
   occlusion = None
-  if extras is not None:
+  if extras:
     occlusion = jnp.zeros(d.scores.shape, jnp.float32)
     if geometry.occlusion is not None:
       occlusion = geometry.occlusion(d.boxes, d.present)
   new = slots.replace(motion=motion, pred=pred, extras=ext, last=dets,
                       last_features=det_features, last_occlusion=occlusion)
-
-  overlap = geometry.overlap(pred, d.boxes)
-  gate = None
-  if layout.gate and cfg.gate == "mahalanobis":
-    # Deep SORT's gate: squared Mahalanobis distance of every detection to every slot's
-    # predicted observation (the host compares it with mahalanobis_threshold).
-    gate = jax.vmap(model.mahalanobis, in_axes=(None, 0, None, None))(params["motion"], motion,
-                                                                       d.boxes, ctx)
-  elif layout.gate:
-    # The predictive spread widens the gate ("a possible region of object presence"): gate on
-    # the best IoU of the detection with the prediction moved by up to k sigma of its centre;
-    # the matching cost stays the plain IoU distance.
-    gate = bx.iou_within_reach(pred, d.boxes, cfg.gate_spread_scale * spread[:, :2])
-  cost_matrix = None
-  if layout.cost:
-    cost_matrix = cost.fn(params["cost"], new, d, det_features, ctx)
+  pairs = []
+  for name, term, gate in blocks:
+    inputs = PairInputs(pred=pred, spread=spread, motion=motion, motion_params=params["motion"],
+                        extras=ext[name] if name in extras else None, dets=d,
+                        det_features=det_features[name] if name in extras else None, ctx=ctx)
+    pairs.append((term.gate_fn if gate else term.fn)(params["costs"][name], inputs))
   report = None
-  if layout.report:  # what the host needs for the box a matched slot reports (Tracker._report)
-    report = spread if cfg.output_box == "fused" else jax.vmap(
-        model.report, in_axes=(None, 0, None))(params["motion"], motion, ctx)
-  return new, layout.pack(pred, overlap, gate, cost_matrix, report)
+  if output.width:  # what the host needs for the box a matched slot reports (Tracker._report)
+    report = jax.vmap(output.report, in_axes=(None, 0, 0, 0, None))(params["motion"], motion,
+                                                                    pred, spread, ctx)
+  layout = StepLayout(b, dets.shape[0], len(blocks), output.width)
+  return new, layout.pack(pred, pairs, report)
 
 
 def _fetch(out) -> tuple[np.ndarray, ...]:
@@ -202,8 +168,16 @@ def _fetch(out) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(x) for x in out)
 
 
+def _embed_fn(extras, trace_counter, params, aux, det_capacity: int):
+  trace_counter[0] += 1  # once per trace (= compile) of the feature stage
+  feats = extras.embed(params, aux)
+  pad = det_capacity - jax.tree.leaves(feats)[0].shape[0]
+  return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
+
+
 class Tracker:
-  """Online multi-object tracker: geometry, motion model, cost term and extras in one loop.
+  """Online multi-object tracker: one frame loop over a geometry, a motion model, cost terms
+  (with their per-slot extras), an output box and a declared list of association stages.
 
   Online use (one frame at a time, your own detections)::
 
@@ -213,98 +187,79 @@ class Tracker:
         state, tracks = tracker.step(state, boxes_xywh, scores)
 
   Batch use: :meth:`run` over an iterable of :class:`Frame` (what ``mot-jax track`` calls).
-  Both go through the same :meth:`step`.
+  Both go through the same :meth:`step`. Build one with :func:`mot_jax.config.build_tracker`
+  (or :func:`mot_jax.make_tracker`), which resolves the parts by name.
+
+  Args:
+    geometry: the box geometry.
+    model: the motion model.
+    output: the box a matched track reports.
+    costs: every cost term the stages name, by name.
+    stages: the association stages, in order (disabled ones are skipped).
+    matchers: every matcher the stages name, by name.
+    cfg: the loop's own settings.
   """
 
-  def __init__(self, model: MotionModel, cfg: TrackerConfig = TrackerConfig(),
-               geometry: Geometry | None = None, cost: CostTerm | None = None,
-               extras: SlotExtras | None = None):
-    if cost is not None and not cost.max_cost < cfg.gating_constant:
-      raise ValueError(f"the {cost.name} cost's acceptance threshold ({cost.max_cost}) must be "
-                       f"below tracker.gating_constant ({cfg.gating_constant})")
-    self.model = model
-    self.cfg = cfg
-    self.geometry = geometry or box2d(cfg.class_aware)
-    if self.geometry.class_aware != cfg.class_aware:
-      self.geometry = dataclasses.replace(self.geometry, class_aware=cfg.class_aware)
-    if cfg.iou_gate > self.geometry.max_distance:
-      raise ValueError(f"tracker.iou_gate ({cfg.iou_gate}) must be at most "
-                       f"{self.geometry.max_distance} for the {self.geometry.name} geometry's "
-                       f"overlap (1 - overlap never exceeds it; only GIoU reaches 2)")
-    if cfg.gate_spread_scale > 0 and self.geometry.name != "box2d":
-      raise ValueError("tracker.gate_spread_scale > 0 is defined for 2D boxes only")
-    self.cost = cost
-    self.extras = extras
-    self._params = {"motion": model.params, "extras": extras and extras.params,
-                    "cost": cost and cost.params}
+  def __init__(self, geometry: Geometry, model: MotionModel, output: OutputBox,
+               costs: Mapping[str, CostTerm], stages: tuple[Stage, ...],
+               matchers: Mapping[str, Matcher], cfg: TrackerConfig = TrackerConfig()):
+    self.geometry, self.model, self.output, self.cfg = geometry, model, output, cfg
+    self.costs = dict(costs)
+    self.stages = tuple(s for s in stages if s.enabled)
+    self.extras = {n: t.extras for n, t in self.costs.items() if t.extras is not None}
+    self.plan, blocks = compile_stages(self.stages, self.costs, matchers, cfg)
+    self._params = {"motion": model.params,
+                    "extras": {n: ex.params for n, ex in self.extras.items()},
+                    "costs": {n: t.params for n, t in self.costs.items()}}
     # The step takes the parameters as one flat vector and unravels it inside (slices, free
     # under jit): every array passed to a jitted call costs dispatch time on these CPUs, and the
     # parameters are several arrays (the Kalman filter's scalars, the LSTM's weights).
     self.step_params, unravel = ravel_pytree(self._params)
-    # The box a matched slot reports: its fused box or the model's posterior, from a [P] report
-    # row per slot (StepLayout); else the detection (P = 0).
-    self._fused = cfg.output_box == "fused"
-    report = 0
-    if self._fused:
-      report = self.geometry.box_dim
-    elif cfg.output_box == "filtered" and model.output_host is not None:
-      # Shapes only; a 2D context (the image size) for models that read it (the LSTM).
-      ctx = jax.ShapeDtypeStruct((2,), jnp.float32)
-      mstate = jax.eval_shape(model.init, model.params, jnp.zeros(self.geometry.box_dim),
-                              jnp.float32(0), ctx)
-      report = jax.eval_shape(model.report, model.params, mstate, ctx).shape[0]
-    if cfg.gate == "mahalanobis":
-      if model.mahalanobis is None:
-        raise ValueError(f"tracker.gate='mahalanobis' needs a motion model with a Mahalanobis "
-                         f"distance (kalman and an LSTM with its Kalman filter have one; "
-                         f"this {model.name} does not)")
-      if cost is None:
-        raise ValueError("tracker.gate='mahalanobis' gates stage 1's appearance cost, as in "
-                         "Deep SORT: it needs an appearance part (appearance.enabled=true)")
-    self._mahalanobis = cfg.gate == "mahalanobis"
-    self._layout_flags = (cfg.gate_spread_scale > 0 or self._mahalanobis,
-                          cost is not None, report)
-    self._coasting_occlude = extras is not None and extras.coasting_occlude
-    if self._coasting_occlude and self.geometry.occlusion_by is None:
-      raise ValueError(f"appearance.occluders='detections+coasting' needs a geometry with an "
-                       f"occluded fraction; {self.geometry.name} has none")
-    self._dummy = np.asarray(self.geometry.dummy_box, np.float32)
+    self._num_blocks = len(blocks)
+    self._coasting = any(ex.coasting_occlude for ex in self.extras.values())
+    if self._coasting and geometry.occlusion_by is None:
+      raise ConfigError(f"occluders='detections+coasting' needs a geometry with an occluded "
+                        f"fraction; {geometry.name} has none")
+    self._dummy = np.asarray(geometry.dummy_box, np.float32)
     self._pad_row = Detections.pad_row(self._dummy)
     self._traces = [0]
     # Built once; jax.jit caches one executable per (T, D).
     self._step = jax.jit(functools.partial(
-        _device_step, unravel=unravel, geometry=self.geometry, model=model, extras=extras,
-        cost=cost, cfg=cfg, layout_flags=self._layout_flags, trace_counter=self._traces),
-        donate_argnums=(1,))
-    self._embed = None
+        _device_step, unravel=unravel, geometry=geometry, model=model, extras=self.extras,
+        blocks=blocks, output=output, trace_counter=self._traces), donate_argnums=(1,))
     self._embed_traces = [0]
-    if extras is not None and extras.embed is not None:
-      self._embed = jax.jit(self._embed_fn, static_argnums=(2,))
+    self._embed = {n: jax.jit(functools.partial(_embed_fn, ex, self._embed_traces),
+                              static_argnums=(2,))
+                   for n, ex in self.extras.items() if ex.embed is not None}
 
   @property
   def params(self) -> dict:
-    """{"motion", "extras", "cost"}: the parts' parameters (fixed once the tracker is built)."""
+    """{"motion", "extras", "costs"}: the parts' parameters (fixed once the tracker is built)."""
     return self._params
 
   @property
   def needs_images(self) -> bool:
     """Whether :meth:`step` reads the frame's pixels (an appearance part)."""
-    return self.extras is not None and self.extras.needs_image
+    return any(ex.needs_image for ex in self.extras.values())
 
   @property
   def needs_occluders(self) -> bool:
     """Whether below-threshold detections are passed to the step (as occluders, eq. 6)."""
-    return self.extras is not None and self.extras.needs_occluders
+    return any(ex.needs_occluders for ex in self.extras.values())
+
+  @property
+  def min_score(self) -> float:
+    """The lowest detection score the step sees (every score with occluders; else the lowest
+    threshold a stage matches)."""
+    if self.needs_occluders:
+      return float("-inf")
+    if self.plan.uses_low:
+      return self.cfg.low_score_threshold
+    return self.cfg.det_score_threshold
 
   # ------------------------------------------------------------------ device calls
   def _layout(self, det_capacity: int) -> StepLayout:
-    return StepLayout(self.geometry.box_dim, det_capacity, *self._layout_flags)
-
-  def _embed_fn(self, params, aux, det_capacity: int):
-    self._embed_traces[0] += 1  # once per trace (= compile) of the feature stage
-    feats = self.extras.embed(params, aux)
-    pad = det_capacity - jax.tree.leaves(feats)[0].shape[0]
-    return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
+    return StepLayout(self.geometry.box_dim, det_capacity, self._num_blocks, self.output.width)
 
   @property
   def compile_count(self) -> int:
@@ -326,7 +281,7 @@ class Tracker:
     """
     if ctx is None:
       if image_size is None:
-        raise ValueError("Tracker.init needs image_size=(W, H) (or ctx=...)")
+        raise InputError("Tracker.init needs image_size=(W, H) (or ctx=...)")
       ctx = jnp.asarray(image_size, jnp.float32)
     cfg = self.cfg
     slots = empty_slots(self.model, self.extras, cfg.capacity, cfg.min_det_bucket, self._dummy,
@@ -336,25 +291,34 @@ class Tracker:
 
   # ------------------------------------------------------------------ one frame
   def _detections(self, boxes, scores, classes, det_capacity):
-    """Host: threshold, convert to the internal layout, order matchable first, pad."""
+    """Host: bands by score, convert to the internal layout, order (high, low, occluder-only
+    rows), pad. Returns (packed, view, number of high rows, number of low rows)."""
+    cfg = self.cfg
     scores = np.asarray(scores, np.float32).reshape(-1)
     n = len(scores)
     boxes = np.asarray(boxes, np.float32).reshape(n, self.geometry.box_dim)
     if classes is not None:
       classes = np.asarray(classes).reshape(-1)
-    keep = scores >= self.cfg.det_score_threshold
-    m = n
-    if not keep.all():  # matchable rows first, then (appearance) the occluder-only ones
-      order = np.flatnonzero(keep)
-      m = len(order)
+    high = scores >= cfg.det_score_threshold
+    m_high, m_low = n, 0
+    if not high.all():  # high rows first, then the low band, then (appearance) occluder rows
+      order = [np.flatnonzero(high)]
+      m_high = len(order[0])
+      rest = ~high
+      if self.plan.uses_low:
+        low = rest & (scores >= cfg.low_score_threshold)
+        order.append(np.flatnonzero(low))
+        m_low = len(order[1])
+        rest &= ~low
       if self.needs_occluders:
-        order = np.concatenate([order, np.flatnonzero(~keep)])
+        order.append(np.flatnonzero(rest))
+      order = np.concatenate(order)
       boxes, scores, n = boxes[order], scores[order], len(order)
       classes = None if classes is None else classes[order]
-    d = max(det_capacity, det_bucket(n, self.cfg.min_det_bucket))
-    packed, dets = Detections.pack_host(self.geometry.to_internal(boxes), scores, classes, m, d,
-                                        self._pad_row)
-    return packed, dets, m
+    d = max(det_capacity, det_bucket(n, cfg.min_det_bucket))
+    packed, dets = Detections.pack_host(self.geometry.to_internal(boxes), scores, classes,
+                                        m_high + m_low, d, self._pad_row)
+    return packed, dets, m_high, m_low
 
   def step(self, state: TrackerState, boxes, scores, classes=None,
            image=None) -> tuple[TrackerState, Tracks]:
@@ -363,37 +327,31 @@ class Tracker:
     Args:
       state: from :meth:`init` or the previous call (consumed: use the returned one).
       boxes: [n, B] detections in the geometry's user layout (2D: x, y, w, h pixels).
-      scores: [n] confidences; those below ``tracker.det_score_threshold`` are not matched.
+      scores: [n] confidences; those below ``tracker.det_score_threshold`` start no tracks
+        and are matched only by stages that take low-score detections.
       classes: [n] int class ids (class-aware association), or None.
-      image: the frame ([H, W, 3] uint8, or a zero-argument callable returning it), needed only
-        when an extras part reads pixels (appearance).
+      image: the frame ([H, W, 3] uint8 BGR, or a zero-argument callable returning it),
+        needed only when a cost term reads pixels (appearance).
     Returns:
       (the new state, this frame's reported :class:`Tracks`).
     """
     cfg = self.cfg
     slots, table, pending = state.slots, state.table, state.pending
-    packed, dets, m = self._detections(boxes, scores, classes, slots.det_capacity)
+    packed, dets, m_high, m_low = self._detections(boxes, scores, classes, slots.det_capacity)
     d = len(dets.scores)
     if d > slots.det_capacity:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     feats = None
-    if self.extras is not None:
+    if self.extras:
       feats = self._features(dets, image, d)
-    slots, out = self._step(self.step_params, slots, pending.packed, packed, feats,
-                                  state.ctx)
+    slots, out = self._step(self.step_params, slots, pending.packed, packed, feats, state.ctx)
     out = self._layout(d).unpack(_fetch(out))
 
     table = lifecycle.tick(table)
-    matches, unmatched = association.associate(
-        out.overlap, table.alive, table.confirmed, table.time_since_update, m,
-        iou_gate=cfg.iou_gate, cascade=cfg.cascade, max_age=cfg.max_age, rule=cfg.matching,
-        appearance_cost=out.cost, gating_constant=cfg.gating_constant,
-        appearance_max_cost=self.cost.max_cost if self.cost else 1.0,
-        gate_iou=None if self._mahalanobis else out.gate,
-        stage1_gate=(out.gate <= cfg.mahalanobis_threshold) if self._mahalanobis else None,
-        track_classes=table.cls if cfg.class_aware else None,
-        det_classes=dets.classes if cfg.class_aware else None,
-        stage2_max_age=cfg.stage2_max_age)
+    aware = cfg.class_aware
+    matches, unmatched = self.plan.associate(
+        out.blocks, table.alive, table.confirmed, table.time_since_update, m_high, m_low,
+        table.cls if aware else None, dets.classes if aware else None)
     cap = table.capacity
     free = np.flatnonzero(~table.alive)
     if len(unmatched) > len(free):  # grow by doubling; never drop a track
@@ -413,7 +371,7 @@ class Tracker:
                                     output_max_misses=cfg.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss)
     assoc = Association.build(cap, matches, born_slots, unmatched,
-                              table.alive if self._coasting_occlude else None)
+                              table.alive if self._coasting else None)
     tracks = self._report(out, emit, assoc, dets, table)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
@@ -421,7 +379,7 @@ class Tracker:
     return new_state, tracks
 
   def _report(self, out, emit, assoc, dets, table) -> Tracks:
-    """This frame's tracks: the posterior (or detection) box of matched and new slots, the
+    """This frame's tracks: the output box of matched slots, the detection of new ones, the
     prediction for coasting ones (``output_max_misses``)."""
     slots = np.flatnonzero(emit)
     di = assoc.packed[0].take(slots)
@@ -435,35 +393,34 @@ class Tracker:
     if out.report is not None:
       m = ~coast & (assoc.packed[1].take(slots) == 0)  # births report their detection
       if m.any():
-        box[m] = self._matched_box(out, slots[m], box[m])
+        s = slots[m]
+        box[m] = self.output.host(out.report[s], out.pred[s], box[m])
     return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls.take(slots).astype(np.int64))
 
-  def _matched_box(self, out, slots, det_boxes):
-    """[M, B] the box matched slots report for their detections ``det_boxes`` [M, B]."""
-    rep = out.report[slots]
-    if not self._fused:
-      return self.model.output_host(rep, det_boxes)  # the model's posterior (its split)
-    # Precision-weighted mean of the motion model's prediction (sigma = its spread) and the
-    # detection (sigma = det_noise * height): a posterior for models without a filter.
-    w_pred = 1.0 / (np.square(rep) + 1e-6)
-    w_det = 1.0 / np.square(self.cfg.det_noise * det_boxes[:, 3:4])
-    return (w_pred * out.pred[slots] + w_det * det_boxes) / (w_pred + w_det)
-
   def _features(self, dets, image, d):
-    """Stage 1 of the appearance pipeline: per-detection features for this frame, [D, ...]."""
-    ex = self.extras
+    """Stage 1 of the appearance pipeline: per-detection features {term: [D, ...]}."""
     # Only matchable detections need features; occluder-only rows (eq. 6) get zeros.
     n = int(dets.valid.sum())
-    if ex.needs_image and callable(image):
+    needs = self.needs_images
+    if needs and callable(image):
       image = image()
-    if ex.needs_image and image is None and n:
-      raise ValueError(f"the {ex.name} part needs the frame's image: pass image= to step()")
-    aux = ex.prepare(image, self.geometry.to_user(dets.boxes[:n])) if ex.prepare else None
+    if needs and image is None and n:
+      names = ", ".join(n for n, ex in self.extras.items() if ex.needs_image)
+      raise InputError(f"the {names} cost term reads the frame's pixels: pass image= to "
+                       f"step() (an [H, W, 3] uint8 BGR frame)")
+    feats = {}
+    user_boxes = self.geometry.to_user(dets.boxes[:n])
     b = det_bucket(n, 1) if n else 1
-    aux = jax.tree.map(lambda x: np.concatenate(
-        [x, np.zeros((b - len(x),) + x.shape[1:], x.dtype)]), aux)
-    return self._embed(ex.params, aux, d)
+    for name, ex in self.extras.items():
+      if ex.embed is None:
+        feats[name] = empty_features({name: ex}, d)[name]
+        continue
+      aux = ex.prepare(image, user_boxes) if ex.prepare else None
+      aux = jax.tree.map(lambda x: np.concatenate(
+          [x, np.zeros((b - len(x),) + x.shape[1:], x.dtype)]), aux)
+      feats[name] = self._embed[name](ex.params, aux, d)
+    return feats
 
   # ------------------------------------------------------------------ whole sequences
   def run(self, frames: Iterable, image_size=None, ctx=None) -> Results:
@@ -495,10 +452,6 @@ class Tracker:
     if d > slots.det_capacity:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     dets = Detections.empty(d, self._dummy)
-    feats = None
-    if self.extras is not None:
-      one = self.extras.empty_features(self.extras.params)
-      feats = jax.tree.map(lambda x: jnp.zeros((d,) + jnp.shape(x), x.dtype), one)
-    _, out = self._step(self.step_params, slots, state.pending.packed, dets.pack(), feats,
-                              state.ctx)
+    _, out = self._step(self.step_params, slots, state.pending.packed, dets.pack(),
+                        empty_features(self.extras, d), state.ctx)
     jax.block_until_ready(out)

@@ -20,9 +20,11 @@ import numpy as np
 class Detections(NamedTuple):
   """One frame's detections, padded to a fixed capacity D (tracker-internal box layout).
 
-  Rows ``[:num_matchable]`` are the detections that may be matched (score at or above the
-  threshold); rows after them that are ``present`` are below-threshold detections, kept only as
-  occluders for eq. 6; the rest is padding.
+  Rows ``[:num_matchable]`` are the detections that may be matched: first those at or above
+  ``tracker.det_score_threshold`` (they may start tracks), then, when a stage takes low-score
+  detections, those at or above ``tracker.low_score_threshold``; rows after them that are
+  ``present`` are lower-score detections, kept only as occluders for eq. 6; the rest is
+  padding.
   """
   boxes: Any  # [D, B] float32
   scores: Any  # [D] float32
@@ -130,13 +132,11 @@ class Association(NamedTuple):
 class StepLayout(NamedTuple):
   """Names the blocks of the step's two packed float32 outputs.
 
-  * ``pairs`` [T, D * (1 + gate + cost)]: one [D] row per slot and pairwise matrix: the
-    geometry's overlap with each detection, the gating overlap (when it differs), the matching
-    cost (when a cost term replaces the IoU distance);
-  * ``per_slot`` [T, B + P]: the predicted box for this frame, then the slot's ``report`` row
-    [P] from which the host computes the box a matched slot reports, when it is not the
-    detection itself (the motion model's ``report`` for its posterior, or the spread for a
-    fused box).
+  * ``pairs`` [T, D * num_blocks]: one [T, D] block per pairwise matrix the stages read (each
+    cost term's value, and its gate value where it differs), in the tracker's block order;
+  * ``per_slot`` [T, B + P]: the predicted box for this frame, then the slot's output-box
+    ``report`` row [P] from which the host computes the box a matched slot reports (P = 0: the
+    detection itself).
 
   Two arrays, not one: concatenated with the pairwise block, the per-slot block's producers
   (the whole motion update and predict) are fused into the concatenation by XLA and cost more
@@ -144,41 +144,28 @@ class StepLayout(NamedTuple):
   """
   box_dim: int
   num_dets: int  # D
-  gate: bool
-  cost: bool
+  num_blocks: int
   report: int  # P (0: no report block)
 
-  def pack(self, pred, overlap, gate=None, cost=None, report=None):
+  def pack(self, pred, blocks, report=None):
     """Device: (pairs, per_slot) as above."""
-    pairs = [overlap]
-    if self.gate:
-      pairs.append(gate)
-    if self.cost:
-      pairs.append(cost)
     per_slot = [pred] if not self.report else [pred, report]
-    cat = lambda blocks: jnp.concatenate([b.astype(jnp.float32) for b in blocks], axis=1)
-    return cat(pairs), cat(per_slot)
+    cat = lambda parts: jnp.concatenate([b.astype(jnp.float32) for b in parts], axis=1)
+    return cat(blocks), cat(per_slot)
 
   def unpack(self, out) -> StepOutput:
     """Host: views into the fetched (pairs, per_slot) arrays (no copies)."""
     pairs, per_slot = out
     b, d = self.box_dim, self.num_dets
-    overlap, pos = pairs[:, :d], d
-    gate = cost = None
-    if self.gate:
-      gate, pos = pairs[:, pos:pos + d], pos + d
-    if self.cost:
-      cost = pairs[:, pos:pos + d]
+    blocks = [pairs[:, i * d:(i + 1) * d] for i in range(self.num_blocks)]
     report = per_slot[:, b:] if self.report else None
-    return StepOutput(pred=per_slot[:, :b], overlap=overlap, gate=gate, cost=cost, report=report)
+    return StepOutput(pred=per_slot[:, :b], blocks=blocks, report=report)
 
 
 class StepOutput(NamedTuple):
   """The step's output on the host (see :class:`StepLayout`)."""
   pred: np.ndarray  # [T, B] predicted box for this frame
-  overlap: np.ndarray  # [T, D] geometry overlap (IoU) of prediction and detection
-  gate: np.ndarray | None  # [T, D] overlap used for gating, where it differs from ``overlap``
-  cost: np.ndarray | None  # [T, D] matching cost of the cost term, where there is one
+  blocks: list  # [T, D] pairwise blocks, in the tracker's block order
   report: np.ndarray | None  # [T, P] per-slot data of the reported box (StepLayout)
 
 

@@ -1,0 +1,8 @@
+"""Cost terms of the association, one registered part each (:mod:`mot_jax.registry`).
+
+A stage's ``cost`` is a weighted sum of these and its ``gates`` name those whose thresholds
+must admit a pair (:mod:`mot_jax.tracking.stages`). 2D: ``iou`` (eq. 5's IoU distance),
+``mahalanobis`` (Deep SORT's gating distance), ``siamese`` (eq. 4's appearance cost) and
+``mobilenet`` (cosine distance of MobileNetV2 features). 3D: ``iou3d``, ``bev_iou``,
+``giou3d``.
+"""

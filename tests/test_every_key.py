@@ -1,0 +1,239 @@
+"""Every key of every named config takes effect or is refused (issue 18).
+
+For each named config, each key that ``mot-jax config show NAME`` lists is changed to another
+valid value and the tracker built from the result runs a small scene (a synthetic 2D scene with
+two classes and rendered frames; the first frames of a KITTI sequence in 3D). The change must
+change the tracker's output, or be refused with a message that says which part would read the
+key. The capacities (``tracker.capacity``, ``tracker.min_det_bucket``) are the exception, by
+design: they must leave the output exactly as it was. An ablation row equal to its baseline
+because a key did nothing is a wrong result; this test is what keeps it from happening.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from mot_jax import kitti_runner as kr
+from mot_jax import synthetic
+from mot_jax.config import NAMED_CONFIGS, active_keys, build_tracker, class_config, load_config
+from mot_jax.errors import ConfigError
+
+NEUTRAL = ("tracker.capacity", "tracker.min_det_bucket")  # capacities grow by doubling
+UNREAD = ("is read by", "is only read", "read only", "not read", "has none")
+SCENE = synthetic.SceneConfig(seed=4, num_frames=40, num_objects=9, width=320, height=240,
+                              crossing_fraction=0.6, false_positives_per_frame=1.5,
+                              initial_fraction=0.8)
+
+
+@pytest.fixture(scope="module")
+def scene2d():
+  scene = synthetic.simulate(SCENE)
+  images = list(synthetic.render_frames(scene))
+  frames = []
+  for k in range(1, SCENE.num_frames + 1):
+    _, d = scene.frame_slice(k)
+    classes = np.maximum(scene.det_gt_id[d], 0) % 2  # two classes for tracker.class_aware
+    frames.append((scene.det_box[d], scene.det_score[d], classes, images[k - 1]))
+  return frames
+
+
+@pytest.fixture(scope="module")
+def scene3d(data):
+  root = data / "KITTI"
+  seq = kr.load_sequence(root, "0012")
+  per_class = {c: list(kr.pointrcnn_frames(root, seq, (c,)))[:60] for c in kr.CLASSES_3D}
+  return per_class, seq.image_size
+
+
+@pytest.fixture(scope="module")
+def other_weights(tmp_path_factory):
+  """Valid weights files other than the defaults, for the ``*.weights`` keys."""
+  from mot_jax.appearance import mobilenet, siamese
+  from mot_jax.motion import bev_lstm, lstm
+  out = tmp_path_factory.mktemp("weights")
+  key = jax.random.key(7)
+  _, cfg = lstm.load_weights(lstm.DEFAULT_WEIGHTS)
+  lstm.save_weights(out / "lstm", lstm.init_params(cfg, key), cfg)
+  _, cfg = bev_lstm.load_weights(bev_lstm.DEFAULT_WEIGHTS)
+  bev_lstm.save_weights(out / "bev_lstm", bev_lstm.init_params(cfg, key), cfg)
+  _, cfg = siamese.load_default()
+  siamese.save_weights(out / "siamese", siamese.init_params(cfg, key), cfg)
+  path = mobilenet.default_weights_path()
+  mine = out / path.name
+  if path.is_file():  # the first convolution negated: other features
+    arrays = dict(np.load(path))
+    first = sorted(k for k in arrays if arrays[k].ndim == 4)[0]
+    arrays[first] = -arrays[first]
+    np.savez(mine, **arrays)
+  else:
+    shutil.copy(path, mine)  # missing: the config is refused before this is read
+  return {"lstm.weights": str(out / "lstm"), "bev_lstm.weights": str(out / "bev_lstm"),
+          "siamese.weights": str(out / "siamese"), "mobilenet.weights": str(mine)}
+
+
+def alternative(key: str, value, weights: dict):
+  """Another valid value for ``key`` (whose current value is ``value``)."""
+  field = key.rsplit(".", 1)[-1]
+  table = {
+      "geometry": {"box2d": "box3d", "box3d": "box2d"},
+      "motion": {"kalman": "lstm", "lstm": "kalman", "kalman3d": "bev_lstm",
+                 "bev_lstm": "kalman3d"},
+      "output": {"posterior": "detection", "detection": "fused", "fused": "posterior"},
+      "matching": {"deepsort": "max_matches", "max_matches": "deepsort"},
+      "matcher": {"cascade": "hungarian", "hungarian": "cascade", "greedy": "hungarian"},
+      "detections": {"high": "all", "low": "high", "all": "high"},
+      "update_mode": {"occlusion": "replace", "replace": "occlusion", "fixed": "occlusion"},
+      "occluders": {"detections": "detections+coasting", "detections+coasting": "detections"},
+      "crop_interpolation": {"area": "linear", "linear": "area"},
+      "crop_window": {"pad": "clip", "clip": "pad"},
+  }
+  if key in weights or field == "weights":
+    return weights[key.split("per_class.")[-1].split(".", 2)[-1] if key.startswith("per_class")
+                   else key]
+  if key in table:
+    return table[key][value]
+  if field in table:
+    return table[field][value]
+  if field == "cost":
+    return {"iou": "mahalanobis", "mahalanobis": "iou", "siamese": "iou", "mobilenet": "iou",
+            "iou3d": "giou3d", "giou3d": "iou3d"}[value]
+  if field == "gates":
+    return ()
+  if isinstance(value, bool):
+    return not value
+  special = {
+      "tracker.det_score_threshold": lambda v: 0.8 if v < 0.5 else 0.2,
+      "tracker.max_age": lambda v: 2 if v > 2 else v + 4,
+      "max_since_update": lambda v: 0 if v else 1,
+      "max_cost": lambda v: 0.3,
+      "min_height": lambda v: 300.0,
+      "iou.gate": lambda v: 0.3,
+      "spread_scale": lambda v: 3.0,
+      "mahalanobis.gate": lambda v: 1.0,
+      "amplitude": lambda v: v * 4,
+      "rate": lambda v: v * 0.25,
+      "siamese.max_cost": lambda v: 0.05,
+      "mobilenet.max_cost": lambda v: 0.1,
+      "max_cosine_distance": lambda v: 0.05,
+      "iou_weight": lambda v: 0.5 if v == 0 else 0.0,
+      "gallery_size": lambda v: 1 if v > 1 else 4,
+      "crop_height": lambda v: 64 if v > 64 else 128,
+      "crop_width": lambda v: 32 if v > 32 else 64,
+      "num_blocks": lambda v: 17,
+      "stripes": lambda v: 2,
+      "fixed_gamma": lambda v: 0.9,
+      "gate": lambda v: v * 0.5,
+  }
+  for name in (key, ".".join(key.split(".")[-2:]), field):
+    if name in special:
+      return special[name](value)
+  if isinstance(value, int):
+    return value + 2
+  if isinstance(value, float):
+    return value * 100.0 if value < 1 else value * 0.01
+  raise AssertionError(f"no alternative value for {key}={value!r}")
+
+
+def _run2d(cfg, frames):
+  tracker = build_tracker(cfg)
+  res = tracker.run(frames, (SCENE.width, SCENE.height))
+  return np.round(res.rows(), 3)
+
+
+def _run3d(cfg, scene):
+  per_class, size = scene
+  trackers = kr.build_class_trackers(cfg)
+  return [np.round(trackers[c].run(f, image_size=size).rows(), 3) for c, f in per_class.items()]
+
+
+def _same(a, b) -> bool:
+  if isinstance(a, list):
+    return all(_same(x, y) for x, y in zip(a, b))
+  return a.shape == b.shape and np.array_equal(a, b)
+
+
+def _keys(cfg):
+  """The config's keys, and per class in 3D the class configs' own keys as per_class.C.KEY."""
+  keys = dict(active_keys(cfg))
+  if cfg.per_class:
+    for c in ("car", "pedestrian", "cyclist"):
+      one = class_config(cfg, c)
+      for k, v in active_keys(one).items():
+        if active_keys(cfg).get(k, object()) != v or k in NEUTRAL:
+          continue
+        keys.setdefault(f"per_class.{c}.{k}", v)
+  return keys
+
+
+def check_every_key(name, run):
+  base_cfg = load_config(name)
+  base = run(base_cfg)
+  assert sum(len(r) for r in (base if isinstance(base, list) else [base])) > 20, name
+  problems = []
+  for key, value in _keys(base_cfg).items():
+    if key.endswith(".enabled") and value is False:
+      continue
+    alt = run.alternative(key, value)
+    over = f"{key}={alt!r}" if not isinstance(alt, str) else f"{key}={alt}"
+    try:
+      got = run(load_config(name, [over]))
+    except ConfigError as e:
+      text = str(e)
+      if key == "geometry" and "works with geometry" in text:
+        continue
+      if not any(u in text for u in UNREAD):
+        problems.append(f"{over}: refused for another reason: {text}")
+      continue
+    same = _same(base, got)
+    if key.split("per_class.")[-1].split(".", 1)[-1] in NEUTRAL or key in NEUTRAL:
+      if not same:
+        problems.append(f"{over}: a capacity changed the output")
+    elif same:
+      problems.append(f"{over}: the output did not change")
+  assert not problems, f"config {name}:\n  " + "\n  ".join(problems)
+
+
+NAMES_2D = [n for n in NAMED_CONFIGS if n not in ("kalman3d", "bev_lstm")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES_2D)
+def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d,
+                                                                   other_weights):
+  def run(cfg):
+    return _run2d(cfg, scene2d)
+
+  run.alternative = lambda key, value: alternative(key, value, other_weights)
+  check_every_key(name, run)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["kalman3d", "bev_lstm"])
+def test_every_key_of_a_3d_config_changes_the_output_or_is_refused(name, scene3d,
+                                                                   other_weights):
+  def run(cfg):
+    return _run3d(cfg, scene3d)
+
+  run.alternative = lambda key, value: alternative(key, value, other_weights)
+  check_every_key(name, run)
+
+
+def test_every_part_key_of_another_part_is_refused_on_each_config():
+  """The inverse: a key of a part the config does not use is refused, naming that part."""
+  from mot_jax import registry
+  for name in NAMED_CONFIGS:
+    cfg = load_config(name)
+    used = {k.split(".")[0] for k in active_keys(cfg)}
+    for spec in registry.all_parts():
+      if spec.settings is None or spec.name in used:
+        continue
+      field = dataclasses.fields(spec.settings)[0]
+      default = getattr(spec.settings(), field.name)
+      value = "x" if isinstance(default, str) else default
+      with pytest.raises(ConfigError, match=f"read by the {spec.kind} part '{spec.name}'"):
+        load_config(name, [f"{spec.name}.{field.name}={value!r}"])
