@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mot_jax import registry
-from mot_jax.config_utils import coerce, exec_config_module, parse_value
+from mot_jax.config_utils import coerce, load_config_file, parse_value
 from mot_jax.errors import ConfigError, DataFormatError
 from mot_jax.tracking.stages import Stage, deepsort_stages, parse_cost
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
@@ -161,6 +161,22 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
   return out
 
 
+def _stage_unread(cfg: Config, st: Stage) -> dict[str, str]:
+  """A stage's fields that nothing reads, with why."""
+  every = [f for f in _fields(st)[1:] if f != "enabled"]
+  if not st.enabled:
+    return dict.fromkeys(every, f"not read: stage {st.name!r} is disabled "
+                                f"(stages.{st.name}.enabled=false)")
+  if st.tracks == "tentative" and cfg.tracker.n_init == 1:
+    return dict.fromkeys([f for f in every if f != "tracks"],
+                         f"not read: stage {st.name!r} takes tentative tracks only and "
+                         f"tracker.n_init=1 confirms every track at birth")
+  if st.tracks == "tentative":
+    return {"max_since_update": f"not read: stage {st.name!r} takes tentative tracks only "
+                                f"(max_since_update limits confirmed ones)"}
+  return {}
+
+
 def _fields(obj) -> list[str]:
   return [f.name for f in dataclasses.fields(obj)]
 
@@ -172,17 +188,27 @@ def active_keys(cfg: Config) -> dict[str, Any]:
   keys.update({f"tracker.{f}": getattr(cfg.tracker, f) for f in _fields(cfg.tracker)
                if f not in skip})
   for st in cfg.stages:
-    fields = _fields(st)[1:] if st.enabled else ["enabled"]
-    keys.update({f"stages.{st.name}.{f}": getattr(st, f) for f in fields})
+    unread = _stage_unread(cfg, st)
+    keys.update({f"stages.{st.name}.{f}": getattr(st, f) for f in _fields(st)[1:]
+                 if f not in unread})
   for name, settings in cfg.parts.items():
     spec = _spec_of(name)
     unread = spec.unread(settings) if spec.unread is not None else {}
     keys.update({f"{name}.{f}": getattr(settings, f) for f in _fields(settings)
                  if f not in unread})
-  for cls, overrides in cfg.per_class:
-    for item in overrides:
-      key, _, text = item.partition("=")
-      keys[f"per_class.{cls}.{key}"] = parse_value(text)
+  if cfg.per_class:
+    # Shared keys that only some class's tracker reads (the tentative stage where the shared
+    # tracker confirms at birth) are keys of the config too, unless every reader overrides them.
+    for cls in PER_CLASS_NAMES:
+      one = class_config(cfg, cls)
+      mine = {o.partition("=")[0] for o in dict(cfg.per_class).get(cls, ())}
+      for key, value in active_keys(one).items():
+        if key not in keys and key not in mine:
+          keys[key] = value
+    for cls, overrides in cfg.per_class:
+      for item in overrides:
+        key, _, text = item.partition("=")
+        keys[f"per_class.{cls}.{key}"] = parse_value(text)
   return keys
 
 
@@ -198,10 +224,18 @@ def _why_unread(cfg: Config, key: str) -> str:
     why = _tracker_unread(cfg).get(rest)
     return f"{key} is {why}" if why else f"{key} is not read"
   if head == "stages":
-    stage = rest.partition(".")[0]
-    return f"{key} is not read: stage {stage!r} is disabled (stages.{stage}.enabled=false)"
+    stage, _, field = rest.partition(".")
+    for st in cfg.stages:
+      if st.name == stage and field in _stage_unread(cfg, st):
+        return f"{key} is {_stage_unread(cfg, st)[field]}"
+    return f"{key} is not read"
   if head == "per_class":
     return f"{key} is not read"
+  own = [f"per_class.{c}.{key}" for c, over in cfg.per_class
+         if any(o.partition("=")[0] == key for o in over)]
+  if own:
+    return (f"{key} is not read: every class tracker that reads it sets its own "
+            f"({', '.join(own)})")
   spec = registry.owner(head)
   field = rest.partition(".")[0]
   if spec is not None and head in cfg.parts and spec.unread is not None:
@@ -343,13 +377,7 @@ def _base(name_or_file: str) -> Config:
   if name_or_file in NAMED_CONFIGS:
     return _named(name_or_file)
   if path.suffix == ".py" and path.is_file():
-    module = exec_config_module(path)
-    if not hasattr(module, "get_config"):
-      raise ConfigError(f"{path}: a config file must define get_config()")
-    try:
-      cfg = module.get_config()
-    except Exception as e:  # noqa: BLE001  (a user's file: report it in one line)
-      raise ConfigError(f"{path}: get_config() raised {type(e).__name__}: {e}") from e
+    cfg = load_config_file(str(path))  # the one loader of config files (experiments' too)
     if not isinstance(cfg, Config):
       raise ConfigError(f"{path}: get_config() must return a mot_jax.config.Config, got "
                         f"{type(cfg).__name__} (a dict of overrides belongs in a .json file)")
@@ -394,17 +422,9 @@ def load_config(name_or_file: str = "kalman", overrides=()) -> Config:
   cfg, keys = apply_overrides(base, list(overrides))
   keys = _non_default_keys(base) + keys
   cfg = resolve(cfg, strict=False)
-  if not cfg.per_class:
-    _check_read(cfg, keys)
-    return cfg
-  # 3D: a shared key must be read by the shared config or by a class's; each class's own
-  # overrides by that class's config (class_config checks them).
-  classes = [class_config(cfg, c) for c in PER_CLASS_NAMES]
-  for key in keys:
-    if key.startswith("per_class.") or key in active_keys(cfg):
-      continue
-    if not any(key in active_keys(c) for c in classes):
-      _check_read(cfg, [key])
+  # 3D: a shared key must be read by the shared tracker or by a class's (active_keys says
+  # which); each class's own overrides by that class's config (class_config checks them).
+  _check_read(cfg, keys)
   return cfg
 
 
@@ -440,10 +460,10 @@ def stage_summary(cfg: Config) -> list[str]:
       lines.append(f"{st.name}: disabled")
       continue
     tracks = []
-    if st.confirmed:
+    if st.tracks != "tentative":
       tracks.append("confirmed" + (f" (matched <= {st.max_since_update} frames ago)"
                                    if st.max_since_update else ""))
-    if st.tentative:
+    if st.tracks != "confirmed":
       tracks.append("tentative")
     bound = "its bound" if st.max_cost is None else f"{st.max_cost:g}"
     cost = " + ".join(n if w == 1 else f"{w:g} {n}" for n, w in parse_cost(st.cost))

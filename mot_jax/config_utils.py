@@ -192,8 +192,11 @@ def load_config_file(spec: str) -> Any:
                       f"config file {path!r} is not a file")
   module = exec_config_module(file)
   if not hasattr(module, "get_config"):
-    raise ConfigError(f"{path} defines no get_config()")
-  cfg = module.get_config(variant) if variant else module.get_config()
+    raise ConfigError(f"{path}: a config file must define get_config()")
+  try:
+    cfg = module.get_config(variant) if variant else module.get_config()
+  except Exception as e:  # noqa: BLE001  (a user's file: report it in one line)
+    raise ConfigError(f"{path}: get_config() raised {type(e).__name__}: {e}") from e
   if not dataclasses.is_dataclass(cfg) or isinstance(cfg, type):
     raise ConfigError(f"{path}: get_config() must return a config dataclass, got "
                       f"{type(cfg).__name__}")

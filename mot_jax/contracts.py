@@ -230,14 +230,15 @@ class OutputBox:
   """The box a matched track reports, split at the host/device boundary.
 
   ``report(motion_params, mstate, pred [B], spread [B], ctx) -> [P]`` runs on the device per
-  slot after the prediction; ``host(report [M, P], pred [M, B], det_boxes [M, B]) -> [M, B]``
-  runs on the host for the M matched pairs. ``width`` = P; P = 0 (``report`` None) reports the
-  detection itself.
+  slot after the prediction; ``host(report [M, P], pred [M, B] or None, det_boxes [M, B]) ->
+  [M, B]`` runs on the host for the M matched pairs (``pred`` only when ``reads_prediction``).
+  ``width`` = P; P = 0 (``report`` None) reports the detection itself.
   """
   name: str
   width: int
   report: Callable | None
   host: Callable | None
+  reads_prediction: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

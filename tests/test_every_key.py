@@ -25,9 +25,12 @@ from mot_jax.errors import ConfigError
 
 NEUTRAL = ("tracker.capacity", "tracker.min_det_bucket")  # capacities grow by doubling
 UNREAD = ("is read by", "is only read", "read only", "not read", "has none")
-SCENE = synthetic.SceneConfig(seed=4, num_frames=40, num_objects=9, width=320, height=240,
-                              crossing_fraction=0.6, false_positives_per_frame=1.5,
-                              initial_fraction=0.8)
+# Crowded and hard on purpose (fast walkers, jitter, misses, false positives), so that settings
+# that only matter when tracks compete for detections show it in 50 frames.
+SCENE = synthetic.SceneConfig(seed=4, num_frames=50, num_objects=18, width=480, height=270,
+                              min_height=30.0, max_height=110.0, walk_speed=(1.0, 2.5),
+                              crossing_fraction=0.8, initial_fraction=0.8, jitter_sigma=0.1,
+                              miss_base=0.15, false_positives_per_frame=3.0)
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +90,7 @@ def alternative(key: str, value, weights: dict):
       "matching": {"deepsort": "max_matches", "max_matches": "deepsort"},
       "matcher": {"cascade": "hungarian", "hungarian": "cascade", "greedy": "hungarian"},
       "detections": {"high": "all", "low": "high", "all": "high"},
+      "tracks": {"confirmed": "all", "all": "confirmed", "tentative": "confirmed"},
       "update_mode": {"occlusion": "replace", "replace": "occlusion", "fixed": "occlusion"},
       "occluders": {"detections": "detections+coasting", "detections+coasting": "detections"},
       "crop_interpolation": {"area": "linear", "linear": "area"},
@@ -104,6 +108,8 @@ def alternative(key: str, value, weights: dict):
             "iou3d": "giou3d", "giou3d": "iou3d"}[value]
   if field == "gates":
     return ()
+  if field == "matcher" and value == "hungarian":
+    return ["cascade", "greedy"]
   if isinstance(value, bool):
     return not value
   special = {
@@ -178,23 +184,32 @@ def check_every_key(name, run):
   for key, value in _keys(base_cfg).items():
     if key.endswith(".enabled") and value is False:
       continue
-    alt = run.alternative(key, value)
-    over = f"{key}={alt!r}" if not isinstance(alt, str) else f"{key}={alt}"
-    try:
-      got = run(load_config(name, [over]))
-    except ConfigError as e:
-      text = str(e)
-      if key == "geometry" and "works with geometry" in text:
-        continue
-      if not any(u in text for u in UNREAD):
+    alts = run.alternative(key, value)
+    neutral = key in NEUTRAL or key.split(".", 2)[-1] in NEUTRAL
+    tried = []
+    for alt in alts if isinstance(alts, list) else [alts]:
+      over = f"{key}={alt!r}" if not isinstance(alt, str) else f"{key}={alt}"
+      try:
+        got = run(load_config(name, [over]))
+      except ConfigError as e:
+        text = str(e)
+        if key == "geometry" and "works with geometry" in text or any(u in text for u in UNREAD):
+          break  # refused: no part of this config reads it
+        if "no matcher part named" in text:
+          continue  # an alternative this checkout does not have
         problems.append(f"{over}: refused for another reason: {text}")
-      continue
-    same = _same(base, got)
-    if key.split("per_class.")[-1].split(".", 1)[-1] in NEUTRAL or key in NEUTRAL:
+        break
+      same = _same(base, got)
+      if neutral:
+        if not same:
+          problems.append(f"{over}: a capacity changed the output")
+        break
       if not same:
-        problems.append(f"{over}: a capacity changed the output")
-    elif same:
-      problems.append(f"{over}: the output did not change")
+        break
+      tried.append(over)
+    else:
+      if tried:
+        problems.append(f"{' / '.join(tried)}: the output did not change")
   assert not problems, f"config {name}:\n  " + "\n  ".join(problems)
 
 

@@ -587,13 +587,15 @@ def test_lifecycle_function():
 
 STAGE_LISTS = {
     "deepsort": deepsort_stages(),
+    "deepsort, stage 2 as published": (Stage("cascade", matcher="cascade"),
+                                       Stage("iou", tracks="all", max_since_update=1)),
     "deepsort, hungarian": deepsort_stages(matcher="hungarian"),
     "appearance": deepsort_stages("app", ("iou",), recent=2),
     "mixed + low": deepsort_stages("0.5*iou+0.5*app", ("iou", "app"))
     + (Stage("low", detections="low", cost="iou", gates=("iou",)),),
     "three": (Stage("a", cost="app", gates=("maha",), matcher="cascade"),
-              Stage("b", tentative=True, max_since_update=1, cost="iou", gates=("iou",)),
-              Stage("c", confirmed=False, tentative=True, detections="all", cost="app",
+              Stage("b", tracks="all", max_since_update=1, cost="iou", gates=("iou",)),
+              Stage("c", tracks="tentative", detections="all", cost="app",
                     gates=("app",), max_cost=0.3)),
 }
 
@@ -626,6 +628,28 @@ def test_association_shortcuts_equal_the_full_rules(name):
     assert fast[1].tolist() == full[1].tolist(), trial  # births take ids in this order
     shortcut_only += len(fast[0]) > 0
   assert shortcut_only > 100
+
+
+@pytest.mark.parametrize("matcher", ["cascade", "hungarian"])
+def test_iou_stages_equal_deepsort_stage_2_as_published(matcher):
+  """On one IoU cost, Deep SORT's second stage (tentative tracks and confirmed ones matched in
+  the previous frame) matches exactly what a stage of the tentative tracks alone matches: a
+  confirmed track the first stage left has no admissible detection left."""
+  rng = np.random.default_rng(5)
+  terms = {"iou": _term("iou")}
+  published = (Stage("cascade", matcher=matcher),
+               Stage("iou", tracks="all", max_since_update=1))
+  for trial in range(400):
+    t, d = rng.integers(1, 12), rng.integers(0, 12)
+    iou = rng.uniform(0, 1, (t, d)) * (rng.uniform(size=(t, d)) < rng.choice([0.2, 0.5]))
+    kw = dict(max_age=int(rng.integers(1, 4)),
+              matching=str(rng.choice(["deepsort", "max_matches"])))
+    args = ({"iou": 1 - iou}, rng.uniform(size=t) < 0.8, rng.uniform(size=t) < 0.6,
+            rng.integers(1, 5, t), d)
+    got = [_assoc(*_plan(stages, terms, **kw), *args, shortcuts=False)
+           for stages in (deepsort_stages(matcher=matcher), published)]
+    assert sorted(map(tuple, got[0][0].tolist())) == sorted(map(tuple, got[1][0].tolist()))
+    assert got[0][1].tolist() == got[1][1].tolist(), trial
 
 
 def test_gate_above_one_only_for_terms_whose_distance_reaches_it():

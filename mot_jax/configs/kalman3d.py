@@ -11,7 +11,7 @@ import dataclasses
 
 from mot_jax.config import Config
 from mot_jax.costs.overlaps3d import settings_of
-from mot_jax.tracking.stages import Stage
+from mot_jax.tracking.stages import iou_stages
 from mot_jax.tracking.tracker import TrackerConfig
 
 # The shared settings are the Car tracker's. In AB3DMOT's terms (its model.py, PointRCNN on
@@ -30,18 +30,15 @@ TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16
                                  det_score_threshold=0.0)
 
 
-def stages_3d(metric: str = "iou3d") -> tuple[Stage, Stage]:
-  """One optimal assignment of the confirmed tracks on ``metric`` behind its gate, then the
-  tentative tracks and those missed once on the same metric."""
-  return (Stage("main", cost=metric, gates=(metric,), matcher="hungarian"),
-          Stage("recent", tentative=True, max_since_update=1, cost=metric, gates=(metric,),
-                matcher="hungarian"))
+# One optimal assignment of the confirmed tracks on the metric behind its gate, then the
+# tentative tracks on the same metric (tracking/stages.py, iou_stages).
+STAGES = iou_stages("iou3d", matcher="hungarian", names=("main", "tentative"))
 
 
 def use_metric(metric: str, gate: float) -> tuple[str, ...]:
   """Overrides that put both stages on ``metric`` with its gate (a ``per_class`` entry)."""
   return (f"stages.main.cost={metric}", f"stages.main.gates={metric}",
-          f"stages.recent.cost={metric}", f"stages.recent.gates={metric}",
+          f"stages.tentative.cost={metric}", f"stages.tentative.gates={metric}",
           f"{metric}.gate={gate}")
 
 
@@ -66,5 +63,5 @@ PER_CLASS_3D = (
 
 def get_config() -> Config:
   return Config(name="kalman3d", geometry="box3d", motion="kalman3d", output="posterior",
-                tracker=TRACKER_3D, stages=stages_3d("iou3d"),
+                tracker=TRACKER_3D, stages=STAGES,
                 parts={"iou3d": settings_of("iou3d", gate=0.99)}, per_class=PER_CLASS_3D)

@@ -147,11 +147,15 @@ registry.register(registry.PartSpec(
     build=lambda settings, ctx: Matcher(
         "hungarian", functools.partial(_hungarian, rule=ctx.tracker.matching),
         picks_cheapest=True)))
+def _cascade_matcher(settings, ctx) -> Matcher:
+  # Deep SORT's cascade_depth is max_age; it looks at least at the tracks matched in the
+  # previous frame (max_age 0 would match nothing).
+  depth = max(ctx.tracker.max_age, 1)
+  return Matcher("cascade", functools.partial(_cascade, rule=ctx.tracker.matching, depth=depth),
+                 depth=depth, by_age=True, picks_cheapest=True)
+
+
 registry.register(registry.PartSpec(
-    kind="matcher", name="cascade",
+    kind="matcher", name="cascade", build=_cascade_matcher,
     doc="Deep SORT's matching cascade: one assignment per age level, the most recent first, "
-        "up to tracker.max_age",
-    build=lambda settings, ctx: Matcher(
-        "cascade", functools.partial(_cascade, rule=ctx.tracker.matching,
-                                     depth=ctx.tracker.max_age),
-        depth=ctx.tracker.max_age, by_age=True, picks_cheapest=True)))
+        "up to tracker.max_age"))

@@ -62,7 +62,8 @@ def _fused(settings: FusedSettings, ctx: registry.BuildContext) -> OutputBox:
     return (w_pred * pred + w_det * det) / (w_pred + w_det)
 
   return OutputBox("fused", ctx.geometry.box_dim,
-                   report=lambda mp, ms, pred, spread, c: spread, host=host)
+                   report=lambda mp, ms, pred, spread, c: spread, host=host,
+                   reads_prediction=True)
 
 
 registry.register(registry.PartSpec(

@@ -36,6 +36,7 @@ import numpy as np
 from mot_jax.errors import ConfigError
 
 DETECTION_BANDS = ("high", "low", "all")
+TRACK_SETS = ("confirmed", "tentative", "all")
 _NO_MATCHES = np.zeros((0, 2), np.int64)
 
 
@@ -46,10 +47,9 @@ class Stage:
   Attributes:
     name: the stage's name in its config (``cascade``, ``iou``, ...).
     enabled: False drops the stage (an ablation).
-    confirmed: confirmed tracks take part.
+    tracks: which tracks take part: ``"confirmed"``, ``"tentative"`` or ``"all"``.
     max_since_update: confirmed tracks take part only when last matched at most this many
       frames ago (1 = the previous frame: Deep SORT's second stage); 0 = at any age.
-    tentative: tentative tracks take part.
     detections: ``"high"``: scores >= ``tracker.det_score_threshold`` (they start tracks when
       left unmatched); ``"low"``: scores in [``tracker.low_score_threshold``, that threshold),
       which never start tracks (ByteTrack's second pass); ``"all"``: both.
@@ -64,9 +64,8 @@ class Stage:
   """
   name: str
   enabled: bool = True
-  confirmed: bool = True
+  tracks: str = "confirmed"
   max_since_update: int = 0
-  tentative: bool = False
   detections: str = "high"
   cost: str = "iou"
   gates: tuple[str, ...] = ("iou",)
@@ -84,9 +83,8 @@ class Stage:
     if self.detections not in DETECTION_BANDS:
       raise ConfigError(f"{key}.detections must be one of {DETECTION_BANDS}, got "
                         f"{self.detections!r}")
-    if not (self.confirmed or self.tentative):
-      raise ConfigError(f"{key}: takes no tracks (confirmed and tentative are both false); "
-                        f"drop it with {key}.enabled=false")
+    if self.tracks not in TRACK_SETS:
+      raise ConfigError(f"{key}.tracks must be one of {TRACK_SETS}, got {self.tracks!r}")
     parse_cost(self.cost, f"{key}.cost")
     if not all(isinstance(g, str) and g for g in self.gates):
       raise ConfigError(f"{key}.gates must be cost term names, got {self.gates!r}")
@@ -132,11 +130,28 @@ def deepsort_stages(cost: str = "iou", gates: tuple[str, ...] = ("iou",), *,
                     names: tuple[str, str] = ("cascade", "iou")) -> tuple[Stage, Stage]:
   """Deep SORT's two stages: confirmed tracks by ``matcher`` on ``cost`` behind ``gates``, then
   IoU matching of tentative tracks and of confirmed tracks last matched at most ``recent``
-  frames ago (Deep SORT: 1) among those left."""
+  frames ago (Deep SORT: 1) among those left.
+
+  With ``cost="iou"`` the second stage takes the tentative tracks only (``iou_stages``): a
+  confirmed track that the first stage left on the same IoU cost has no admissible detection
+  left (an admissible pair of unmatched rows and columns would lower the first stage's
+  optimal assignment), so Deep SORT's confirmed rows there can never match.
+  """
+  if cost == "iou" and gates == ("iou",):
+    return iou_stages(matcher=matcher, names=names)
   first, second = names
   return (Stage(first, cost=cost, gates=gates, matcher=matcher),
-          Stage(second, tentative=True, max_since_update=recent, cost="iou", gates=("iou",),
+          Stage(second, tracks="all", max_since_update=recent, cost="iou", gates=("iou",),
                 matcher="hungarian"))
+
+
+def iou_stages(metric: str = "iou", *, matcher: str = "cascade",
+               names: tuple[str, str] = ("cascade", "iou")) -> tuple[Stage, Stage]:
+  """Confirmed tracks by ``matcher`` on ``metric`` behind its gate, then the tentative tracks
+  on the same metric (Deep SORT's two stages on one cost, :func:`deepsort_stages`)."""
+  first, second = names
+  return (Stage(first, cost=metric, gates=(metric,), matcher=matcher),
+          Stage(second, tracks="tentative", cost=metric, gates=(metric,), matcher="hungarian"))
 
 
 class CompiledStage(NamedTuple):
@@ -144,7 +159,7 @@ class CompiledStage(NamedTuple):
   name: str
   confirmed: bool
   max_since_update: int
-  tentative: bool
+  tentative: bool  # (the Stage's tracks as two flags)
   band: str
   cost: tuple[tuple[int, float], ...]  # (block, weight)
   gates: tuple[tuple[int, float, bool], ...]  # (block, threshold, strict)
@@ -183,23 +198,22 @@ class StagePlan:
   def _cells(self, blocks, slots, n, same):
     """Per cell rule: (gated cost [L, n], admissible [L, n]) on the live rows."""
     taken = {}
-
-    def block(b):
-      if b not in taken:
-        taken[b] = blocks[b].take(slots, axis=0)[:, :n]
-      return taken[b]
-
     out = []
     k = self.gating_constant
     for cost_spec, gate_spec, max_cost in self.keys:
+      for b, _ in cost_spec:
+        if b not in taken:
+          taken[b] = blocks[b].take(slots, axis=0)[:, :n]
+      for b, _, _ in gate_spec:
+        if b not in taken:
+          taken[b] = blocks[b].take(slots, axis=0)[:, :n]
       if len(cost_spec) == 1 and cost_spec[0][1] == 1.0:
-        cost = block(cost_spec[0][0])
+        cost = taken[cost_spec[0][0]]
       else:
-        cost = sum(w * block(b) for b, w in cost_spec)
+        cost = sum(w * taken[b] for b, w in cost_spec)
       ok = same
       for b, thr, strict in gate_spec:
-        g = block(b)
-        g = g < thr if strict else g <= thr
+        g = taken[b] < thr if strict else taken[b] <= thr
         ok = g if ok is None else ok & g
       gated = cost if ok is None else np.where(ok, cost, k)
       out.append((gated, gated <= max_cost))
@@ -208,26 +222,24 @@ class StagePlan:
   @staticmethod
   def _rows(s: CompiledStage, conf, tsu):
     """[L] bool: the live rows that stage ``s`` takes (before earlier stages' matches)."""
-    rows = conf & (tsu <= s.max_since_update) if s.max_since_update else conf.copy()
-    if not s.confirmed:
-      rows[:] = False
-    if s.tentative:
-      rows |= ~conf
+    if s.confirmed:
+      rows = conf & (tsu <= s.max_since_update) if s.max_since_update else conf
+      if s.tentative:
+        rows = rows | ~conf
+    else:
+      rows = ~conf
     if s.matcher.depth is not None:
-      rows &= tsu <= s.matcher.depth
+      rows = rows & (tsu <= s.matcher.depth)
     return rows
 
-  @staticmethod
-  def _cols(band: str, num_high: int, n: int):
-    """[n] bool: the detection columns of a band (None: all of them)."""
-    if band == "all" or n == num_high and band == "high":
-      return None
-    cols = np.zeros(n, bool)
-    if band == "high":
-      cols[:num_high] = True
-    else:
-      cols[num_high:] = True
-    return cols
+  def _cols(self, num_high: int, n: int):
+    """Per stage, [n] bool: the detection columns of its band (None: all of them)."""
+    if not self.uses_low or n == num_high:
+      return [None if s.band != "low" else np.zeros(n, bool) for s in self.stages]
+    high = np.zeros(n, bool)
+    high[:num_high] = True
+    return [None if s.band == "all" else high if s.band == "high" else ~high
+            for s in self.stages]
 
   def associate(self, blocks, alive, confirmed, time_since_update, num_high: int,
                 num_low: int = 0, track_classes=None, det_classes=None, *,
@@ -245,28 +257,27 @@ class StagePlan:
       (matches [M, 2] (slot, detection), the high-score detections left unmatched, ascending).
     """
     slots = np.flatnonzero(alive)
-    n = num_high + (num_low if self.uses_low else 0)
-    tsu = time_since_update.take(slots)
-    conf = confirmed.take(slots)
+    n = num_high + num_low if self.uses_low else num_high
+    tsu = time_since_update[slots]
+    conf = confirmed[slots]
     same = None
     if track_classes is not None:
-      same = track_classes.take(slots)[:, None] == det_classes[None, :n]
+      same = track_classes[slots][:, None] == det_classes[None, :n]
     cells = self._cells(blocks, slots, n, same)
     rows = [self._rows(s, conf, tsu) for s in self.stages]
-    cols = [self._cols(s.band, num_high, n) for s in self.stages]
-    live_rows = np.arange(len(slots))
-    dets = np.arange(n)
+    cols = self._cols(num_high, n)
     sure = _NO_MATCHES
+    live_rows = dets = None
     if shortcuts:
       union = None
-      for (cell, band), members in self.groups:
+      for (cell, _), members in self.groups:
         part = rows[members[0]]
         for i in members[1:]:
           part = part | rows[i]
         adm = cells[cell][1] & part[:, None]
         c = cols[members[0]]
         if c is not None:
-          adm &= c[None, :]
+          adm &= c
         union = adm if union is None else union | adm
       r, c = np.nonzero(union)
       rl, cl = r.tolist(), c.tolist()  # a few dozen ints: Python sets beat NumPy calls here
@@ -284,19 +295,21 @@ class StagePlan:
         matches = sure if winner is None else np.concatenate([sure, [[winner, rc[0]]]])
         return _finish(matches, slots, num_high)
       live_rows, dets = _members(rr, len(slots)), _members(rc, n)
+    if live_rows is None:
+      live_rows, dets = np.arange(len(slots)), np.arange(n)
     matched_rows = np.zeros(len(slots), bool)
     matched_dets = np.zeros(n, bool)
     found = [sure]
     for s, cell, srows, scols in zip(self.stages, self.stage_cell, rows, cols):
-      take = srows.take(live_rows) & ~matched_rows.take(live_rows)
+      take = srows[live_rows] & ~matched_rows[live_rows]
       # Deep SORT's order: tentative tracks first, then confirmed ones (its iou candidates).
       cand = live_rows[take]
       if s.tentative and s.confirmed:
-        tent = ~conf.take(cand)
+        tent = ~conf[cand]
         cand = np.concatenate([cand[tent], cand[~tent]])
-      dmask = ~matched_dets.take(dets)
+      dmask = ~matched_dets[dets]
       if scols is not None:
-        dmask &= scols.take(dets)
+        dmask &= scols[dets]
       dcand = dets[dmask]
       if not len(cand) or not len(dcand):
         continue
@@ -315,9 +328,9 @@ class StagePlan:
       if scols is not None and not scols[det]:
         continue
       gated, adm = cells[cell]
-      cand = rows_in[srows.take(rows_in) & adm[rows_in, det]]
+      cand = rows_in[srows[rows_in] & adm[rows_in, det]]
       if s.matcher.by_age and len(cand):
-        age = tsu.take(cand)
+        age = tsu[cand]
         cand = cand[age == age.min()]
       if len(cand):
         return int(cand[np.argmin(gated[cand, det])])
@@ -398,7 +411,8 @@ def compile_stages(stages, costs, matchers, cfg):
     if not bound < cfg.gating_constant:
       raise ConfigError(f"stages.{st.name}: the acceptance threshold ({bound}) must be below "
                         f"tracker.gating_constant ({cfg.gating_constant})")
-    compiled.append(CompiledStage(st.name, st.confirmed, st.max_since_update, st.tentative,
-                                  st.detections, cost, tuple(gates), float(bound),
+    compiled.append(CompiledStage(st.name, st.tracks != "tentative", st.max_since_update,
+                                  st.tracks != "confirmed", st.detections, cost,
+                                  tuple(gates), float(bound),
                                   matchers[st.matcher]))
   return StagePlan(tuple(compiled), cfg.gating_constant), tuple(blocks)

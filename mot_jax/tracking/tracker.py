@@ -312,7 +312,7 @@ class Tracker:
         rest &= ~low
       if self.needs_occluders:
         order.append(np.flatnonzero(rest))
-      order = np.concatenate(order)
+      order = order[0] if len(order) == 1 else np.concatenate(order)
       boxes, scores, n = boxes[order], scores[order], len(order)
       classes = None if classes is None else classes[order]
     d = max(det_capacity, det_bucket(n, cfg.min_det_bucket))
@@ -394,7 +394,8 @@ class Tracker:
       m = ~coast & (assoc.packed[1].take(slots) == 0)  # births report their detection
       if m.any():
         s = slots[m]
-        box[m] = self.output.host(out.report[s], out.pred[s], box[m])
+        pred = out.pred[s] if self.output.reads_prediction else None
+        box[m] = self.output.host(out.report[s], pred, box[m])
     return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls.take(slots).astype(np.int64))
 
