@@ -41,6 +41,9 @@ def _parser() -> argparse.ArgumentParser:
   common = argparse.ArgumentParser(add_help=False)
   common.add_argument("--debug", action="store_true",
                       help="on an error, also print the Python traceback")
+  common.add_argument("--no-compile-cache", action="store_true",
+                      help="do not use JAX's persistent compilation cache (default: "
+                           "~/.cache/mot_jax/jax_cache; also off with MOT_JAX_NO_COMPILE_CACHE=1)")
   sub = p.add_subparsers(dest="command", required=True)
 
   t = sub.add_parser("track", parents=[common],
@@ -182,8 +185,9 @@ def _config(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
   args = _parser().parse_args(argv)
-  from mot_jax.cpu_affinity import inline_cpu_dispatch
-  inline_cpu_dispatch()  # this process owns its JAX runtime (cpu_affinity docstring)
+  from mot_jax.cpu_affinity import setup_process
+  # This process owns its JAX runtime: inline dispatch, the persistent compilation cache.
+  setup_process(not args.no_compile_cache)
   return run_reported(f"mot-jax {args.command}", lambda: args.run(args), debug=args.debug)
 
 

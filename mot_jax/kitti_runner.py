@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 from mot_jax.data import kitti
 from mot_jax.data.motchallenge import write_atomic
 from mot_jax.errors import DataFormatError
+from mot_jax.runner import TrackStats
 
 CLASSES_2D = ("Car", "Pedestrian")  # RRC detects these two
 CLASSES_3D = ("Car", "Pedestrian", "Cyclist")  # PointRCNN's classes
@@ -31,13 +31,6 @@ class KittiSequence:
   num_frames: int
   image_size: tuple[float, float]  # (W, H)
   P2: np.ndarray  # [3, 4] left colour camera projection
-
-
-@dataclasses.dataclass(frozen=True)
-class TrackStats:
-  name: str
-  frames: int
-  seconds: float  # tracker-only time
 
 
 def load_sequence(root: str | os.PathLike, seq: str) -> KittiSequence:
@@ -108,25 +101,21 @@ def _clip_to_image(box2d, size):
 
 
 def _run_classes(tracker, frames, seq: KittiSequence):
-  """Warms the tracker up for every detection capacity the frames need, then tracks them.
+  """Warms the tracker up for every detection capacity the frames need, then tracks them
+  (:func:`mot_jax.runner.timed_run`, the MOTChallenge runner's timing path).
 
   The detection files are read whole anyway; listing the frames lets the warm-up compile every
   detection capacity the sequence grows through, so the timing measures tracking.
   """
-  top = max([int(np.sum(f[1] >= tracker.cfg.det_score_threshold)) for f in frames] + [1])
-  d = tracker.cfg.min_det_bucket
-  while True:
-    tracker.warmup(image_size=seq.image_size, det_capacity=d)
-    if d >= top:
-      break
-    d *= 2
-  t0 = time.perf_counter()
-  res = tracker.run(frames, image_size=seq.image_size)
-  return res, time.perf_counter() - t0
+  from mot_jax.runner import timed_run
+  counts = [len(f[1]) for f in frames]
+  frame_index = np.repeat(np.arange(len(frames)), counts)
+  scores = np.concatenate([f[1] for f in frames]) if frames else np.zeros(0)
+  return timed_run(tracker, seq.name, frames, seq.image_size, frame_index, scores)
 
 
 def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
-                   classes=None) -> TrackStats:
+                   classes=None) -> "TrackStats":
   """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt.
 
   Args:
@@ -141,10 +130,10 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
   groups = ([((c,), tracker[c]) for c in classes] if isinstance(tracker, Mapping)
             else [(classes, tracker)])
   stream = pointrcnn_frames if three_d else rrc_frames
-  parts, seconds, offset = [], 0.0, 0
+  parts, timings, offset = [], [], 0
   for names, trk in groups:
-    res, sec = _run_classes(trk, list(stream(root, seq, names)), seq)
-    seconds += sec
+    res, stats = _run_classes(trk, list(stream(root, seq, names)), seq)
+    timings.append(stats)
     ids = res.ids + offset
     offset = int(ids.max()) + 1 if len(ids) else offset
     types = np.array(names)[res.classes] if len(res.classes) else np.zeros(0, str)
@@ -166,7 +155,8 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
     xyxy = np.column_stack([boxes[:, :2], boxes[:, :2] + boxes[:, 2:]])
     text = kitti.format_results(frame - 1, ids, types, xyxy, scores=scores)
   write_atomic(Path(out_dir) / f"{seq.name}.txt", text)
-  return TrackStats(seq.name, seq.num_frames, seconds)
+  return TrackStats(seq.name, seq.num_frames, *(sum(getattr(t, f) for t in timings) for f in (
+      "seconds", "warmup_seconds", "compiled", "cache_hits")))
 
 
 def build_class_trackers(cfg, classes=CLASSES_3D) -> dict:
@@ -186,18 +176,57 @@ def parse_seqs(root, seqs: str | list[str]) -> list[str]:
   return [str(s).strip().zfill(4) for s in seqs]
 
 
-def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list[TrackStats]:
+def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list["TrackStats"]:
   Path(out_dir).mkdir(parents=True, exist_ok=True)
   return [track_sequence(tracker, root, s, out_dir, three_d) for s in parse_seqs(root, seqs)]
 
 
-def _check_root(root) -> Path:
+def check_root(root) -> Path:
   root = Path(root)
   need = root / "tracking" / "training" / "label_02"
   if not need.is_dir():
     raise ValueError(f"--kitti-root {root}: expected a KITTI folder with tracking/training/"
                      f"label_02 (the layout of ../shared/data/KITTI)")
   return root
+
+
+def kitti_config(config_name: str, overrides=(), *, three_d: bool):
+  """The config KITTI tracking runs: 2D is class-aware (Car and Pedestrian tracks never
+  exchange detections); the config's geometry must match the command."""
+  from mot_jax.config import load_config
+  cfg = load_config(config_name, ([] if three_d else ["tracker.class_aware=True"])
+                    + list(overrides))
+  if (cfg.geometry == "box3d") != three_d:
+    want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
+    raise ValueError(f"--config {config_name}: expected {want} for this command")
+  return cfg
+
+
+def kitti_tracker(cfg, three_d: bool):
+  """3D: one tracker per class with its per_class settings (AB3DMOT's way); 2D: one
+  class-aware tracker."""
+  from mot_jax.config import build_tracker
+  return build_class_trackers(cfg, CLASSES_3D) if three_d else build_tracker(cfg)
+
+
+def check_inputs(root, names, three_d: bool) -> None:
+  """Every sequence's calibration, images and detection files, before any work."""
+  for s in names:
+    load_sequence(root, s)
+    for c in (CLASSES_3D if three_d else CLASSES_2D):
+      _detection_file(root, "pointrcnn" if three_d else "rrc", c, s)
+
+
+def input_files(root, name: str, three_d: bool) -> list[Path]:
+  """The files a sequence's tracking reads (for a cache key): calibration, image folder (its
+  size), labels (the length) and the detector's files."""
+  root = Path(root)
+  t = root / "tracking" / "training"
+  det = "pointrcnn" if three_d else "rrc"
+  return ([t / "calib" / f"{name}.txt", t / "label_02" / f"{name}.txt",
+           t / "image_02" / name]
+          + [root / "detections" / det / "training" / c / f"{name}.txt"
+             for c in (CLASSES_3D if three_d else CLASSES_2D)])
 
 
 def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_d: bool,
@@ -207,29 +236,17 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
   Everything is checked before the first sequence is tracked (config, sequences, detection
   files, output folder); each result file is written atomically.
   """
-  from mot_jax.config import build_tracker, load_config
   from mot_jax.cpu_affinity import single_core
   from mot_jax.runner import check_output_folder, format_speed
-  root = _check_root(root)
+  root = check_root(root)
   names = parse_seqs(root, seqs)
   if len(set(names)) != len(names):
     raise ValueError(f"--seqs: a sequence is given twice in {names}")
-  # 2D on KITTI is class-aware (Car and Pedestrian tracks never exchange detections).
-  cfg = load_config(config_name, ([] if three_d else ["tracker.class_aware=True"])
-                    + list(overrides))
-  if (cfg.geometry == "box3d") != three_d:
-    want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
-    raise ValueError(f"--config {config_name}: expected {want} for this command")
-  classes = CLASSES_3D if three_d else CLASSES_2D
-  for s in names:  # check before work
-    load_sequence(root, s)
-    for c in classes:
-      _detection_file(root, "pointrcnn" if three_d else "rrc", c, s)
+  cfg = kitti_config(config_name, overrides, three_d=three_d)
+  check_inputs(root, names, three_d)
   out = check_output_folder(out_dir)
   out.mkdir(parents=True, exist_ok=True)
-  # 3D: one tracker per class with its per_class settings (AB3DMOT's way); 2D: one
-  # class-aware tracker.
-  tracker = build_class_trackers(cfg, classes) if three_d else build_tracker(cfg)
+  tracker = kitti_tracker(cfg, three_d)
   with single_core(enable=pin):
     stats = [track_sequence(tracker, root, s, out, three_d) for s in names]
   print(format_speed(stats))
@@ -242,7 +259,7 @@ def eval_command(root, seqs, results_dir, json_path=None, *, three_d: bool,
   (AB3DMOT's 3D evaluation); prints the table with the evaluator's name."""
   import json
   from mot_jax.runner import check_output_file, to_jsonable
-  root = _check_root(root)
+  root = check_root(root)
   names = parse_seqs(root, seqs)
   results = Path(results_dir)
   if not results.is_dir():

@@ -33,9 +33,50 @@ from mot_jax.errors import RunError
 
 @dataclasses.dataclass(frozen=True)
 class TrackStats:
+  """One sequence's timings (both runners, MOTChallenge and KITTI)."""
   name: str
   frames: int
-  seconds: float  # tracker-only time (no file reading or writing)
+  seconds: float  # tracker-only time (no file reading or writing, no compilation)
+  warmup_seconds: float = 0.0  # compiling (or loading from the compile cache) the steps
+  compiled: int = 0  # XLA compilations while warming up and tracking this sequence
+  cache_hits: int = 0  # computations loaded from the persistent compilation cache instead
+
+
+_COUNTER = []
+
+
+def _compile_counts() -> dict:
+  """This process's compilations and cache loads so far (a counter started on first use)."""
+  if not _COUNTER:
+    from mot_jax.cpu_affinity import CompileCounter
+    _COUNTER.append(CompileCounter())
+  return _COUNTER[0].counts()
+
+
+def timed_run(tracker, name: str, frames, image_size, frame_index: np.ndarray,
+              scores: np.ndarray, warmup: bool = True) -> tuple:
+  """Warms the tracker up for the detection capacities these frames need
+  (:func:`warm_up_counts`), then runs it; the one timing path of both runners.
+
+  Args:
+    frames: what ``tracker.run`` takes (an iterable of per-frame detections).
+    frame_index, scores: ``[N]`` frame and score of every detection of the sequence.
+    warmup: False: no warm-up (compilation then happens inside the timed run).
+
+  Returns:
+    (the tracker's results, :class:`TrackStats` with ``frames`` 0: the caller knows the length).
+  """
+  before = _compile_counts()
+  t0 = time.perf_counter()
+  if warmup:
+    warm_up_counts(tracker, image_size, frame_index, scores)
+  t1 = time.perf_counter()
+  res = tracker.run(frames, image_size)
+  t2 = time.perf_counter()
+  after = _compile_counts()
+  return res, TrackStats(name, 0, t2 - t1, t1 - t0,
+                         after["compiled"] - before["compiled"],
+                         after["cache_hits"] - before["cache_hits"])
 
 
 def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
@@ -56,21 +97,17 @@ def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
   """
   seq = sequence if sequence is not None else mc.load_sequence(seq_dir)
   size = (seq.info.im_width, seq.info.im_height)
-  if warmup:
-    warm_up(tracker, seq)
   frames = seq.iter_frames(images=tracker.needs_images)
   if progress is not None:
     frames = _counted(frames, progress)
-  t0 = time.perf_counter()
-  res = tracker.run(frames, size)
-  seconds = time.perf_counter() - t0
+  res, stats = timed_run(tracker, seq.name, frames, size, seq.det.frame, seq.det.scores, warmup)
   bad = ~(np.isfinite(res.boxes).all(axis=1) & np.isfinite(res.scores))
   if bad.any():
     raise RunError(f"{seq.root}: the tracker produced {int(bad.sum())} non-finite boxes (first "
                    f"in frame {int(res.frame[bad][0])}); {seq.name}.txt was not written. Check "
                    f"the config's values (mot-jax config show NAME)")
   mc.write_results(Path(out_dir) / f"{seq.name}.txt", res.frame, res.ids, res.boxes, res.scores)
-  return TrackStats(seq.name, seq.info.seq_length, seconds)
+  return dataclasses.replace(stats, frames=seq.info.seq_length)
 
 
 def _counted(frames: Iterable, progress: Callable[[int], None], every: int = 16):
@@ -87,16 +124,27 @@ def _counted(frames: Iterable, progress: Callable[[int], None], every: int = 16)
 
 
 def warm_up(tracker, seq) -> None:
-  """Compiles the step for every detection capacity this sequence will grow through, so that
-  the tracker-only time measures tracking, not compilation (results do not depend on it)."""
-  size = (seq.info.im_width, seq.info.im_height)
-  frame = seq.det.frame if tracker.needs_occluders else seq.det.frame[
-      seq.det.scores >= tracker.cfg.det_score_threshold]
-  counts = np.bincount(frame) if len(frame) else np.zeros(1, int)
+  """:func:`warm_up_counts` for a loaded MOTChallenge sequence."""
+  warm_up_counts(tracker, (seq.info.im_width, seq.info.im_height), seq.det.frame,
+                 seq.det.scores)
+
+
+def warm_up_counts(tracker, image_size, frame_index: np.ndarray, scores: np.ndarray) -> None:
+  """Compiles the step for every detection capacity a sequence will grow through, so that
+  the tracker-only time measures tracking, not compilation (results do not depend on it).
+
+  Args:
+    frame_index, scores: ``[N]`` the frame and score of each of the sequence's detections
+      (those under the score threshold count only for a tracker that reads occluders: it sees
+      every detection).
+  """
+  keep = frame_index if tracker.needs_occluders else frame_index[
+      scores >= tracker.cfg.det_score_threshold]
+  counts = np.bincount(keep) if len(keep) else np.zeros(1, int)
   d = tracker.cfg.min_det_bucket
   top = max(d, int(counts.max()))
   while True:
-    tracker.warmup(size, det_capacity=d)
+    tracker.warmup(image_size, det_capacity=d)
     if d >= top:
       break
     d *= 2
@@ -299,27 +347,38 @@ class _Bars:
 _WORKER = {}
 
 
-def _worker_init(config_name, overrides, counter, pin, progress_queue):
-  from mot_jax.cpu_affinity import inline_cpu_dispatch
-  inline_cpu_dispatch()  # as in the parent (mot-jax): a spawned worker starts its own JAX
-  with counter.get_lock():
-    _WORKER["core"] = counter.value if pin else None
-    counter.value += 1
-  _WORKER.update(config=config_name, overrides=overrides, queue=progress_queue, tracker=None)
+def _worker_init(config_name, overrides, pin, progress_queue, compile_cache):
+  from mot_jax.cpu_affinity import claim_core, setup_process
+  setup_process(compile_cache)  # as in the parent (mot-jax): a spawned worker starts its own JAX
+  # Held for the worker's life: each worker on a core no other run of ours holds.
+  _WORKER.update(config=config_name, overrides=overrides, queue=progress_queue, tracker=None,
+                 claim=claim_core() if pin else None)
 
 
 def _worker_track(index, seq_dir, out_dir):
+  from mot_jax.cpu_affinity import pinned_to
   # Built on the first task, not in the initializer: a failure then comes back as this task's
   # exception (the same one-line error as in one process) instead of breaking the pool.
   if _WORKER["tracker"] is None:
     from mot_jax.config import build_tracker, load_config
     _WORKER["tracker"] = build_tracker(load_config(_WORKER["config"], _WORKER["overrides"]))
-  q = _WORKER["queue"]
-  core = _WORKER["core"]
-  # Each worker on its own core, spread over the allowed ones (cpu_affinity.single_core).
-  with single_core(core or 0, enable=core is not None):
+  q, claim = _WORKER["queue"], _WORKER["claim"]
+  with pinned_to(claim.core if claim is not None else None):
     return track_sequence(_WORKER["tracker"], seq_dir, out_dir,
                           progress=lambda n: q.put((index, n)))
+
+
+def split_by_frames(lengths: Sequence[int], parts: int) -> list[list[int]]:
+  """Indices of ``lengths`` in ``parts`` bins of about equal total length (longest first, each
+  to the lightest bin); the first bin is the lightest when they differ."""
+  bins = [[] for _ in range(parts)]
+  load = [0] * parts
+  for i in sorted(range(len(lengths)), key=lambda i: -lengths[i]):
+    k = min(range(parts), key=lambda k: (load[k], k))
+    bins[k].append(i)
+    load[k] += lengths[i]
+  order = sorted(range(parts), key=lambda k: load[k])
+  return [sorted(bins[k]) for k in order]
 
 
 def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
@@ -328,8 +387,10 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
 
   Everything is checked first (config, every folder and det file, duplicate names, the output
   folder); results appear in ``out_dir`` only when every sequence is done (module docstring).
-  With ``pin``, tracking runs on one core (each worker process on its own), scoped to the
-  tracking calls (:func:`mot_jax.cpu_affinity.single_core`).
+  With ``workers`` > 1 this process tracks its share of the frames too, beside ``workers - 1``
+  spawned processes, so the run pays one process start-up fewer. With ``pin``, each process
+  tracks on a core of its own that no other run of ours holds
+  (:func:`mot_jax.cpu_affinity.claim_core`), scoped to the tracking calls.
 
   Raises:
     ValueError, DataFormatError: bad config, input or output folder (before any work).
@@ -343,51 +404,66 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
   seqs = load_sequences(seq_dirs, score_threshold=cfg.tracker.det_score_threshold)
   bars = _Bars(seqs, describe(cfg), progress)
   stats = [None] * len(seqs)
+  workers = min(workers, len(seqs))
+  shares = split_by_frames([s.info.seq_length for s in seqs], workers)
   with _Staging(out_dir, [s.name for s in seqs]) as staging:
     try:
-      if min(workers, len(seqs)) <= 1:
-        with single_core(0, enable=pin):
-          for i, seq in enumerate(seqs):
-            bars.update(i, 0)
-            stats[i] = track_sequence(tracker, seq.root, staging.tmp, sequence=seq,
-                                      progress=lambda n, i=i: bars.update(i, n))
-            bars.close(i)
+      if workers == 1:
+        _track_here(tracker, seqs, shares[0], staging.tmp, pin, bars, stats)
       else:
-        _track_parallel(seqs, staging.tmp, config_name, overrides, min(workers, len(seqs)), pin,
-                        bars, stats)
+        _track_parallel(tracker, seqs, shares, staging.tmp, config_name, overrides, pin, bars,
+                        stats)
     finally:
       bars.close()
     staging.commit()
   return stats
 
 
-def _track_parallel(seqs, tmp, config_name, overrides, workers, pin, bars, stats):
+def _track_here(tracker, seqs, indices, tmp, pin, bars, stats, poll=lambda: None):
+  
+  def report(i, n):
+    bars.update(i, n)
+    poll()
+
+  with single_core(enable=pin):
+    for i in indices:
+      bars.update(i, 0)
+      stats[i] = track_sequence(tracker, seqs[i].root, tmp, sequence=seqs[i],
+                                progress=lambda n, i=i: report(i, n))
+      bars.close(i)
+
+
+def _track_parallel(tracker, seqs, shares, tmp, config_name, overrides, pin, bars, stats):
+  from mot_jax.cpu_affinity import compile_cache_dir
   # spawn, not fork: XLA's thread pools do not survive a fork.
   ctx = mp.get_context("spawn")
   progress_queue = ctx.Queue()
+  futures = {}
 
-  def drain():
+  def poll():
     while True:
       try:
         i, n = progress_queue.get_nowait()
       except queue_lib.Empty:
-        return
+        break
       bars.update(i, n)
+    for f in [f for f in futures if f.done()]:
+      stats[futures.pop(f)] = f.result()
 
   try:
-    with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                initargs=(config_name, list(overrides), ctx.Value("i", 0), pin,
-                                          progress_queue)) as pool:
-      futures = {pool.submit(_worker_track, i, str(s.root), str(tmp)): i
-                 for i, s in enumerate(seqs)}
-      pending = set(futures)
+    with cf.ProcessPoolExecutor(len(shares) - 1, mp_context=ctx, initializer=_worker_init,
+                                initargs=(config_name, list(overrides), pin, progress_queue,
+                                          compile_cache_dir())) as pool:
+      # Longest first: the spawned workers start later than this process.
+      rest = sorted((i for share in shares[1:] for i in share),
+                    key=lambda i: -seqs[i].info.seq_length)
+      futures.update({pool.submit(_worker_track, i, str(seqs[i].root), str(tmp)): i
+                      for i in rest})
       try:
-        while pending:
-          done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-          drain()
-          for f in sorted(done, key=futures.get):
-            stats[futures[f]] = f.result()
-            bars.close(futures[f])
+        _track_here(tracker, seqs, shares[0], tmp, pin, bars, stats, poll)
+        while futures:
+          cf.wait(list(futures), timeout=0.2, return_when=cf.FIRST_COMPLETED)
+          poll()
       except BaseException:
         # Let running sequences end before the caller removes their folder.
         pool.shutdown(wait=True, cancel_futures=True)
@@ -399,13 +475,26 @@ def _track_parallel(seqs, tmp, config_name, overrides, workers, pin, bars, stats
 
 
 def format_speed(stats: list[TrackStats]) -> str:
+  """Per sequence and in all: tracking frames/s (compilation excluded), then the warm-up's
+  compile time and what the persistent compilation cache supplied."""
   lines = [f"  {s.name}: {s.frames} frames, {s.frames / max(s.seconds, 1e-9):.0f} frames/s"
            for s in stats]
   frames = sum(s.frames for s in stats)
   seconds = sum(s.seconds for s in stats)
   lines.append(f"tracker-only speed: {frames / max(seconds, 1e-9):.0f} frames/s "
                f"({frames} frames in {seconds:.2f} s)")
+  lines.append(format_compile(stats))
   return "\n".join(lines)
+
+
+def format_compile(stats: list[TrackStats]) -> str:
+  from mot_jax.cpu_affinity import compile_cache_dir
+  warm = sum(s.warmup_seconds for s in stats)
+  compiled, hits = sum(s.compiled for s in stats), sum(s.cache_hits for s in stats)
+  folder = compile_cache_dir()
+  where = (f"{hits} loaded from the compile cache {folder}" if folder is not None
+           else "compile cache off")
+  return f"compile (warm-up, not in frames/s): {warm:.2f} s, {compiled} compiled, {where}"
 
 
 def track_command(seq_dirs, out_dir, config_name, overrides, workers, pin=True, progress=True):
