@@ -10,6 +10,9 @@
   mot-jax render SEQ_DIR --results OUT_DIR_OR_FILE --out FILE.mp4|FILE.jpg [--max-frames N]
                  [--first-frame K]
   mot-jax demo [--out DIR] [--seed N]
+  mot-jax sweep DEFINITION.py|.json --out DIR [--workers N | --ray auto|ADDRESS]
+  mot-jax sweep SEQ_DIR ... --out DIR [--configs NAME ...] [--grid KEY=V1,V2 ...]
+                [--folds loso|K] [--metric HOTA] [--reference ENTRY]
   mot-jax config show [NAME_OR_FILE] [--set k=v ...]
   mot-jax --version
 
@@ -107,6 +110,35 @@ def _parser() -> argparse.ArgumentParser:
   _add_config_args(d)
   d.set_defaults(run=_demo)
 
+  w = sub.add_parser("sweep", parents=[common],
+                     help="a grid of configs and overrides over sequences, cached, with folds")
+  w.add_argument("inputs", nargs="*", metavar="DEFINITION|SEQ_DIR",
+                 help="a sweep definition (.py/.json, e.g. experiments/sweeps/cv_2d.py) or "
+                      "MOTChallenge sequence folders")
+  w.add_argument("--out", required=True, metavar="DIR", help="sweep.md, sweep.json, sweep.png")
+  w.add_argument("--workdir", metavar="DIR", help="the cell cache (default OUT/cache)")
+  w.add_argument("--configs", nargs="+", default=[], metavar="NAME_OR_FILE",
+                 help="configs of a command-line grid (default kalman)")
+  w.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                 help="a swept key and its values (repeatable: the grid is the product)")
+  w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                 help="an override every entry of a command-line grid carries")
+  _add_kitti_args(w, required=False)
+  w.add_argument("--3d", dest="three_d", action="store_true",
+                 help="with --kitti-root: track in 3D on PointRCNN (default 2D on RRC)")
+  w.add_argument("--folds", metavar="none|loso|K",
+                 help="selection inside folds: leave one sequence out or K folds by sequence")
+  w.add_argument("--metric", help="the selection metric (HOTA; KITTI car.HOTA, car.sAMOTA)")
+  w.add_argument("--reference", metavar="ENTRY", help="the entry differences are taken against")
+  w.add_argument("--data-root", default=None, help="default: $MOT_JAX_DATA or ../shared/data")
+  w.add_argument("--workers", type=int, default=1, help="local worker processes (>= 1)")
+  w.add_argument("--ray", metavar="auto|ADDRESS",
+                 help="run the cells on a Ray cluster (the optional extra: pip install "
+                      "'mot_jax[ray]')")
+  w.add_argument("--no-pin", action="store_true", help="do not pin workers to their own cores")
+  w.add_argument("--no-progress", action="store_true", help="no progress bar")
+  w.set_defaults(run=_sweep)
+
   c = sub.add_parser("config", parents=[common], help="show a tracker config's keys and values")
   c.add_argument("action", choices=["show"])
   c.add_argument("name", nargs="?", default="kalman", metavar="NAME_OR_FILE",
@@ -176,6 +208,20 @@ def _render(args) -> None:
 def _demo(args) -> None:
   from mot_jax import runner
   runner.demo_command(args.out, args.seed, args.config, args.set)
+
+
+def _sweep(args) -> None:
+  from mot_jax.sweep.run import sweep_command
+  definition = None
+  seqs = list(args.inputs)
+  if seqs and seqs[0].endswith((".py", ".json")):
+    definition = seqs.pop(0)
+  sweep_command(definition, seqs, args.out, workdir=args.workdir, configs=args.configs,
+                grid=args.grid, overrides=args.set, kitti_root=args.kitti_root,
+                kitti_seqs=args.kitti_seqs, three_d=args.three_d, folds=args.folds,
+                metric=args.metric, reference=args.reference, data_root=args.data_root,
+                workers=args.workers, ray=args.ray, pin=not args.no_pin,
+                compile_cache=not args.no_compile_cache, progress=not args.no_progress)
 
 
 def _config(args) -> None:
