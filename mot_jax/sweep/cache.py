@@ -25,8 +25,8 @@ import mot_jax
 #: out of the code version lets the sweep's own tables or progress bar change without
 #: rerunning finished cells. Everything else in the package (trackers, evaluators, runners,
 #: the cell functions in ``sweep/cells.py``) is in it.
-NOT_IN_CODE_VERSION = ("cli.py", "visualize.py", "sweep/backends.py", "sweep/progress.py",
-                       "sweep/tables.py", "sweep/plot.py", "sweep/run.py")
+NOT_IN_CODE_VERSION = ("cli.py", "visualize.py", "sweep/__init__.py", "sweep/backends.py",
+                       "sweep/spec.py", "sweep/tables.py", "sweep/plot.py", "sweep/run.py")
 DONE = "result.json"
 
 

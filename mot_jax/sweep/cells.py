@@ -77,11 +77,10 @@ def track_cell(kind: str, config: str, overrides: list, seq: dict) -> dict:
 
 
 def train_job(trainer: str, config, run_dir: str, data_root: str) -> dict:
-  from mot_jax.cpu_affinity import pinned_to
+  # Not pinned: a training step is compute-bound and XLA's threads use the cores well; the
+  # pinning is for the tracker's latency-bound loop.
   from mot_jax.sweep import train
-  claim = _STATE["claim"]
-  with pinned_to(claim.core if claim is not None else None):
-    return train.run_job(trainer, config, run_dir, data_root)
+  return train.run_job(trainer, config, run_dir, data_root)
 
 
 def eval_cell(trainer: str, weights: str, config, data_root: str, done: str,

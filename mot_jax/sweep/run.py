@@ -355,6 +355,7 @@ def summarize(plan: Plan, store: cache.CellStore) -> dict:
                         "test": {m: scoring.value(kind, test, m) for m in sweep.report},
                         "test_full": test})
 
+  metric_all = sweep.metric
   rows = [tables.Row(e.name, entry=e.name) for e in sweep.entries]
   disjoint = len({s for f in plan.folds for s in f.test}) == sum(len(f.test) for f in plan.folds)
   if plan.folds and disjoint:
@@ -375,8 +376,10 @@ def summarize(plan: Plan, store: cache.CellStore) -> dict:
       item = {"set": set_name, "row": row.name, "units": len(units),
               "metrics": {k: scoring.value(kind, m, k) for k in sweep.report}}
       if ref_row is not None and row != ref_row:
-        item["diff"] = tables.paired_bootstrap(kind, cells_, row_units(ref_row, units),
-                                               sweep.report, sweep.bootstrap, sweep.seed)
+        ref_cells = row_units(ref_row, units)
+        item["diff"] = tables.paired_bootstrap(kind, cells_, ref_cells, sweep.report,
+                                               sweep.bootstrap, sweep.seed)
+        item["wins"] = tables.wins(kind, cells_, ref_cells, metric_all)
       pooled.append(item)
   per_seq = []
   for s in plan.seqs:

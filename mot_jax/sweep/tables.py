@@ -80,6 +80,17 @@ _ONE_DECIMAL = ("MOTA", "MOTP", "IDF1", "HOTA", "DetA", "AssA", "LocA", "MTR", "
                 "IDR")
 
 
+def wins(kind: str, row_units: Sequence[Sequence], ref_units: Sequence[Sequence],
+         metric: str) -> int:
+  """The units where the row is better than the reference on ``metric``."""
+  better = 0
+  for a, b in zip(row_units, ref_units):
+    ka = scoring.sort_key(kind, scoring.pool(kind, a), metric)
+    kb = scoring.sort_key(kind, scoring.pool(kind, b), metric)
+    better += ka > kb
+  return better
+
+
 def _fmt(v: float, metric: str) -> str:
   if isinstance(v, float) and not math.isfinite(v):
     return "-"
@@ -111,13 +122,15 @@ def markdown(summary: Mapping) -> str:
     lines += [f"d = row - `{ref}`, with a paired bootstrap 95 % interval over "
               f"{s['unit_kind']} ({s['bootstrap']} resamples, seed {s['seed']}).", ""]
   head = "| set | row | units | " + " | ".join(report)
-  head += (" | " + " | ".join(f"d {m}" for m in report)) if ref else ""
+  head += (" | " + " | ".join(f"d {m}" for m in report)
+           + f" | units with better {s['metric']}") if ref else ""
   lines += ["## Pooled", "", head + " |",
-            "|---|---|---:|" + "---:|" * (len(report) * (2 if ref else 1))]
+            "|---|---|---:|" + "---:|" * (len(report) * (2 if ref else 1) + bool(ref))]
   for p in s["pooled"]:
     cells = [_fmt(p["metrics"][m], m) for m in report]
     if ref:
       cells += [_fmt_diff(p["diff"][m], m) if p.get("diff") else "" for m in report]
+      cells.append(f"{p['wins']} / {p['units']}" if "wins" in p else "")
     lines.append(f"| {p['set']} | {p['row']} | {p['units']} | " + " | ".join(cells) + " |")
   if s["folds"]:
     lines += ["", "## Per fold", "",
