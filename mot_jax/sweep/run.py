@@ -50,8 +50,15 @@ def make_folds(sweep: Sweep, seqs: Sequence) -> list:
     groups = [[names[i] for i in sorted(order[k::f])] for k in range(f)]
     return [tables.Unit("+".join(g), tuple(g), tuple(n for n in names if n not in g))
             for g in groups]
+  def expand(names_):
+    if sweep.kind not in ("kitti2d", "kitti3d"):
+      return tuple(names_)
+    from mot_jax import kitti_runner
+    return tuple(m for n in names_ for m in kitti_runner.parse_seqs(seqs[0].path, n))
+
   out = []
   for fold in f:
+    fold = Fold(fold.name, expand(fold.test), expand(fold.select))
     for n in fold.test + fold.select:
       if n not in names:
         raise ConfigError(f"sweep {sweep.name!r}: fold {fold.name!r} names sequence {n!r}, "
