@@ -1,4 +1,5 @@
-"""Cross-validation by sequence (experiments/cv_2d.py) and the two-tracker diagnostic
+"""Cross-validation by sequence (the sweep of experiments/sweeps/cv_2d.py, run by
+experiments/cv_2d.py) and the two-tracker diagnostic
 (experiments/diagnose_2d.py), on tiny synthetic sequences."""
 
 from __future__ import annotations
@@ -14,69 +15,104 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments"))
 
-import cv_2d  # noqa: E402
+import cv_2d  # noqa: E402  (experiments/cv_2d.py: the CV sweep with the lever flags)
+
+from mot_jax.sweep import tables, train  # noqa: E402
+from mot_jax.sweep import run as sweep_run  # noqa: E402
+from mot_jax.sweep.sources import SeqRef  # noqa: E402
 
 TINY = ["data.kitti_train_seqmap=''", "model.hidden_size=8", "model.head_hidden=4",
         "batch_size=16", "eval_windows=16", "model.num_anchors=3", "log_every=1"]
 
 
 def _seqs(*names):
-  out = []
-  for n in names:
-    bench = "MOT15" if not n.startswith("MOT17") else "MOT17"
-    out.append(cv_2d.MotSequence(bench, n, Path("/nowhere") / bench / "train" / n))
-  return out
+  return [SeqRef("mot", n, f"/nowhere/{n}", "MOT17" if n.startswith("MOT17") else "MOT15")
+          for n in names]
 
 
-def test_leave_one_out_folds_hold_out_each_sequence_once_with_its_kitti_twin():
+def _sweep_of(seqs, folds):
+  from mot_jax.sweep import Entry, Sweep
+  return Sweep(name="t", entries=(Entry("k"),), sequences=tuple(s.name for s in seqs),
+               folds=folds, seed=0)
+
+
+def test_leave_one_out_folds_hold_out_each_sequence_once():
   seqs = _seqs("MOT17-02-FRCNN", "MOT17-10-FRCNN", "KITTI-13", "KITTI-17", "TUD-Campus")
-  folds = cv_2d.make_folds(seqs)
+  folds = sweep_run.make_folds(_sweep_of(seqs, "loso"), seqs)
   assert [f.name for f in folds] == [s.name for s in seqs]
-  assert [len(f.held_out) for f in folds] == [1] * 5
-  twins = {f.name: f.kitti_excluded for f in folds}
-  assert twins["KITTI-17"] == ("0017",) and twins["KITTI-13"] == ("0013",)
-  assert twins["TUD-Campus"] == () and twins["MOT17-10-FRCNN"] == ()
+  assert [f.test for f in folds] == [(s.name,) for s in seqs]
+  assert all(len(f.select) == 4 and f.name not in f.select for f in folds)
+  assert train.kitti_twin(seqs[3]) == "0017" and train.kitti_twin(seqs[4]) is None
 
 
 def test_k_folds_partition_the_sequences_and_depend_on_the_seed():
+  import dataclasses as dc
   seqs = _seqs(*[f"S{i}" for i in range(7)])
-  folds = cv_2d.make_folds(seqs, 3, seed=0)
-  names = [s.name for f in folds for s in f.held_out]
+  folds = sweep_run.make_folds(_sweep_of(seqs, 3), seqs)
+  names = [n for f in folds for n in f.test]
   assert sorted(names) == sorted(s.name for s in seqs) and len(folds) == 3
-  assert sorted(len(f.held_out) for f in folds) == [2, 2, 3]
-  other = cv_2d.make_folds(seqs, 3, seed=1)
+  assert sorted(len(f.test) for f in folds) == [2, 2, 3]
+  other = sweep_run.make_folds(dc.replace(_sweep_of(seqs, 3), seed=1), seqs)
   assert [f.name for f in other] != [f.name for f in folds]
-  for bad in (1, -1, 8):
-    with pytest.raises(ValueError, match="--folds"):
-      cv_2d.make_folds(seqs, bad)
+  from mot_jax.errors import ConfigError
+  with pytest.raises(ConfigError, match="folds"):
+    sweep_run.make_folds(_sweep_of(seqs, 8), seqs)
+  with pytest.raises(ConfigError, match="folds"):
+    _sweep_of(seqs, 1)
 
 
 def test_fold_config_trains_on_the_others_and_keys_by_content(tmp_path):
   from mot_jax import config_utils
+  from mot_jax.data import kitti as kitti_io
   seqs = _seqs("MOT17-02-FRCNN", "MOT17-10-FRCNN", "KITTI-17", "TUD-Campus")
-  base = config_utils.apply_overrides(config_utils.load_config_file(cv_2d.DEFAULT_CONFIG),
-                                      ["num_steps=10"])
-  folds = {f.name: f for f in cv_2d.make_folds(seqs)}
-  kitti = ["0000", "0017", "0020"]
-  cfg, key = cv_2d.fold_train_config(base, folds["KITTI-17"], seqs, kitti, tmp_path)
+  base = config_utils.apply_overrides(config_utils.load_config_file(
+      str(ROOT / "experiments" / "configs" / "lstm_2d.py")), ["num_steps=10"])
+  root = tmp_path / "data"
+  (root / "KITTI" / "tracking" / "splits").mkdir(parents=True)
+  (root / "KITTI" / "tracking" / "splits" / "train.seqmap").write_text(
+      "0000 empty 000000 000010\n0017 empty 000000 000010\n0020 empty 000000 000010\n")
+  by = {s.name: s for s in seqs}
+  held = [by["KITTI-17"]]
+  rest = [s for s in seqs if s.name != "KITTI-17"]
+  cfg, keyed = train.fold_config(base, rest, held, root, tmp_path / "w")
   d = cfg.data
   assert d.mot17_train == ("MOT17-02-FRCNN", "MOT17-10-FRCNN") and d.mot17_val == ()
   assert d.mot15_train == ("TUD-Campus",) and d.mot15_val == ("KITTI-17",)
   assert d.kitti_val_seqmap == ""
   # Its KITTI twin 0017 leaves the training set: a seqmap of the others.
   seqmap = Path(d.kitti_train_seqmap)
-  assert seqmap.is_absolute() and seqmap.is_relative_to(tmp_path)
-  from mot_jax.data import kitti as kitti_io
-  assert kitti_io.read_seqmap(seqmap) == ["0000", "0020"]
+  assert seqmap.is_absolute() and kitti_io.read_seqmap(seqmap) == ["0000", "0020"]
+  key = train.job_key("motion2d", keyed, root)
   # The key depends on the content (steps, sequences), not on where the seqmap was written.
-  _, key_elsewhere = cv_2d.fold_train_config(base, folds["KITTI-17"], seqs, kitti,
-                                             tmp_path / "other")
-  assert key_elsewhere == key
-  cfg10, key10 = cv_2d.fold_train_config(base, folds["MOT17-10-FRCNN"], seqs, kitti, tmp_path)
-  assert cfg10.data.kitti_train_seqmap == base.data.kitti_train_seqmap and key10 != key
-  _, key_steps = cv_2d.fold_train_config(dataclasses.replace(base, num_steps=11),
-                                         folds["KITTI-17"], seqs, kitti, tmp_path)
-  assert key_steps != key
+  _, keyed_elsewhere = train.fold_config(base, rest, held, root, tmp_path / "other")
+  assert train.job_key("motion2d", keyed_elsewhere, root) == key
+  cfg10, keyed10 = train.fold_config(base, [s for s in seqs if s.name != "MOT17-10-FRCNN"],
+                                     [by["MOT17-10-FRCNN"]], root, tmp_path / "w")
+  assert cfg10.data.kitti_train_seqmap == base.data.kitti_train_seqmap
+  assert train.job_key("motion2d", keyed10, root) != key
+  _, keyed_steps = train.fold_config(dataclasses.replace(base, num_steps=11), rest, held, root,
+                                     tmp_path / "w")
+  assert train.job_key("motion2d", keyed_steps, root) != key
+
+
+def test_weights_variant_copies_the_weights_with_a_changed_config(tmp_path):
+  import jax
+  from mot_jax.motion import lstm
+  cfg = lstm.LSTMConfig(hidden_size=8, head_hidden=4)
+  params = lstm.init_params(cfg, jax.random.key(0))
+  run_dir = tmp_path / "train" / "abc"
+  lstm.save_weights(run_dir / "lstm_2d", params, cfg)
+  assert train.weights_variant("motion2d", run_dir, [], tmp_path) == run_dir / "lstm_2d"
+  path = train.weights_variant("motion2d", run_dir, ["coast_mode='velocity'", "coast_after=3"],
+                               tmp_path)
+  assert path.parent.name.startswith("abc-") and path.parent.parent == tmp_path / "variants"
+  _, got = lstm.load_weights(path)
+  assert got == dataclasses.replace(cfg, coast_mode="velocity", coast_after=3)
+  assert path.with_suffix(".msgpack").read_bytes() == (run_dir / "lstm_2d.msgpack").read_bytes()
+  other = train.weights_variant("motion2d", run_dir, ["coast_mode='freeze'"], tmp_path)
+  assert other != path
+  with pytest.raises(Exception, match="coast_mode"):
+    train.weights_variant("motion2d", run_dir, ["coast_mode='bogus'"], tmp_path)
 
 
 def _fake_result(idtp, idfp, idfn, idsw, htp=10.0):
@@ -90,80 +126,31 @@ def _fake_result(idtp, idfp, idfn, idsw, htp=10.0):
     r[k] = np.zeros(a)
   r["HOTA_TP"], r["HOTA_FN"], r["HOTA_FP"] = np.full(a, htp), np.full(a, 5.0), np.full(a, 5.0)
   r["AssA_sum"] = np.full(a, 0.5 * htp)
-  return metrics.combine([r])
+  return {"metrics": metrics.combine([r])}
 
 
-def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
-  from mot_jax import config_utils
-  seqs = _seqs("MOT17-02-FRCNN", "TUD-Campus")
-  # Every later key at the value it had before it existed (the training default is now
-  # delta_norm="box" and observe="filtered", which are part of the key).
-  base = config_utils.apply_overrides(config_utils.load_config_file(cv_2d.DEFAULT_CONFIG),
-                                      ["num_steps=10", "model.delta_norm='image'",
-                                       "model.observe='detection'"])
-  fold = cv_2d.make_folds(seqs)[0]
-  cfg, key = cv_2d.fold_train_config(base, fold, seqs, ["0000"], tmp_path)
-  # The key is the hash of the config without the later keys (as computed before they existed).
-  keyed = config_utils.to_dict(cfg)
-  keyed["data"]["kitti_train_seqmap"] = ["0000"]
-  for group, keys in cv_2d.KEYS_ADDED_LATER.items():
-    for k in keys:
-      del keyed[group][k]
-  assert key == cv_2d.hash_of(keyed)
-  box = config_utils.apply_overrides(base, ["model.delta_norm='box'"])
-  box_cfg, box_key = cv_2d.fold_train_config(box, fold, seqs, ["0000"], tmp_path)
-  keyed = config_utils.to_dict(box_cfg)
-  keyed["data"]["kitti_train_seqmap"] = ["0000"]
-  for group, keys in cv_2d.KEYS_ADDED_LATER.items():
-    for k in keys:
-      if not (group, k) == ("model", "delta_norm"):
-        del keyed[group][k]
-  assert box_key != key and box_key == cv_2d.hash_of(keyed)
-  moved = config_utils.apply_overrides(base, ["model.coast_mode='velocity'"])
-  assert cv_2d.fold_train_config(moved, fold, seqs, ["0000"], tmp_path)[1] != key
+METRICS = ("HOTA", "IDF1", "IDsw")
 
 
-def test_model_variant_copies_the_weights_with_a_changed_config(tmp_path):
-  import jax
-  from mot_jax.motion import lstm
-  cfg = lstm.LSTMConfig(hidden_size=8, head_hidden=4)
-  params = lstm.init_params(cfg, jax.random.key(0))
-  lstm.save_weights(tmp_path / "fold" / "lstm_2d", params, cfg)
-  same = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", [], tmp_path)
-  assert same == (tmp_path / "fold" / "lstm_2d", "abc")
-  path, key = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc",
-                                  ["coast_mode='velocity'", "coast_after=3"], tmp_path)
-  assert key.startswith("abc-") and path.parent.parent == tmp_path / "variants"
-  got_params, got = lstm.load_weights(path)
-  assert got == dataclasses.replace(cfg, coast_mode="velocity", coast_after=3)
-  assert path.with_suffix(".msgpack").read_bytes() == \
-      (tmp_path / "fold" / "lstm_2d.msgpack").read_bytes()
-  other = cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='freeze'"],
-                              tmp_path)[1]
-  assert other != key
-  with pytest.raises(Exception, match="coast_mode"):
-    cv_2d.model_variant(tmp_path / "fold" / "lstm_2d", "abc", ["coast_mode='bogus'"],
-                        tmp_path)
+def _boot(row, ref, num):
+  return tables.paired_bootstrap("mot", [[c] for c in row], [[c] for c in ref], METRICS, num, 0)
 
 
 def test_paired_bootstrap_interval():
   kalman = [_fake_result(50 + i, 10, 10, 5) for i in range(6)]
-  same = cv_2d.paired_bootstrap(kalman, kalman, num=200, seed=0)
-  for m in cv_2d.METRICS:
-    assert same[m] == (0.0, 0.0, 0.0)
+  for m, v in _boot(kalman, kalman, 200).items():
+    assert v == (0.0, 0.0, 0.0), m
   # The LSTM has one more IDsw in every fold: the difference is exactly +6 pooled, and every
   # resample of 6 folds also sums to +6.
   lstm = [_fake_result(50 + i, 10, 10, 6) for i in range(6)]
-  res = cv_2d.paired_bootstrap(lstm, kalman, num=200, seed=0)
-  assert res["IDsw"] == (6.0, 6.0, 6.0)
+  assert _boot(lstm, kalman, 200)["IDsw"] == (6.0, 6.0, 6.0)
   # Mixed signs: the interval brackets the pooled difference and is not a point.
   lstm = [_fake_result(50 + i + (4 if i % 2 else -4), 10, 10, 5) for i in range(6)]
-  res = cv_2d.paired_bootstrap(lstm, kalman, num=500, seed=0)
+  res = _boot(lstm, kalman, 500)
   d, lo, hi = res["IDF1"]
   assert lo < d < hi and lo < 0 < hi
-  assert cv_2d.paired_bootstrap(lstm, kalman, num=500, seed=0) == res
-  with pytest.raises(ValueError, match="same non-empty"):
-    cv_2d.paired_bootstrap(lstm[:2], kalman, num=10)
+  assert _boot(lstm, kalman, 500) == res
+  assert tables.wins("mot", [[c] for c in lstm], [[c] for c in kalman], "IDF1") == 3
 
 
 @pytest.fixture(scope="module")
@@ -178,42 +165,43 @@ def syn_root(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_cv_runs_resumes_and_reports(syn_root, tmp_path, monkeypatch):
+def test_cv_sweep_trains_per_fold_resumes_and_reports(syn_root, tmp_path, monkeypatch):
   work = tmp_path / "cv"
-  res = cv_2d.run_cv(syn_root, work, steps=2, train_overrides=TINY, bootstrap=50)
-  assert [r["name"] for r in res["folds"]] == ["syn-0", "syn-1"]
-  assert set(res["pooled"]) == {"all", "MOT17", "MOT15"}
-  for r in res["folds"]:
-    assert set(r["next_frame"]) == {"mot17" if r["name"] == "syn-0" else "mot15"}
-    for tracker in ("lstm", "kalman"):
-      assert 0 <= r[tracker]["HOTA"] <= 100 and r[tracker]["IDsw"] >= 0
-  d, lo, hi = res["pooled"]["all"]["HOTA"]
-  assert lo <= d <= hi
-  assert res["pooled"]["all"]["lstm"]["num_gt_dets"] == sum(
-      r["lstm"]["num_gt_dets"] for r in res["folds"])
-  # Each fold's model trained without its held-out sequence.
-  for r in res["folds"]:
-    saved = json.loads((work / "train" / r["train_key"] / "config.json").read_text())
+  sweep = dataclasses.replace(cv_2d.cv_sweep(steps=2, train_overrides=TINY), bootstrap=50)
+  res = sweep_run.run_sweep(sweep, work, tmp_path / "out", data_root=syn_root, progress=False)
+  assert [f["fold"] for f in res["folds"] if f["family"] == "lstm"] == ["syn-0", "syn-1"]
+  assert {p["set"] for p in res["pooled"]} == {"all", "MOT17", "MOT15"}
+  rows = {(p["set"], p["row"]): p for p in res["pooled"]}
+  d, lo, hi = rows[("all", "lstm")]["diff"]["HOTA"]
+  assert lo <= d <= hi and 0 <= rows[("all", "lstm")]["metrics"]["HOTA"] <= 100
+  # Each fold's model trained without its held-out sequence, tracked with its own weights.
+  jobs = sorted((work / "train").iterdir())
+  assert len(jobs) == 2
+  for job in jobs:
+    saved = json.loads((job / "config.json").read_text())
     trained_on = saved["data"]["mot17_train"] + saved["data"]["mot15_train"]
-    assert r["name"] not in trained_on and len(trained_on) == 1
-  table = cv_2d.format_report(res)
-  assert "| syn-0 |" in table and "| all | 2 |" in table
+    held = saved["data"]["mot17_val"] + saved["data"]["mot15_val"]
+    assert len(trained_on) == 1 and len(held) == 1 and trained_on != held
+  md = (tmp_path / "out" / "sweep.md").read_text()
+  assert "| all | lstm | 2 |" in md and "| syn-0 | lstm |" in md
 
   # A rerun trains and tracks nothing and gives the same numbers.
-  from mot_jax import runner
+  from mot_jax.sweep import cells
   from mot_jax.training import train_motion
 
   def fail(*a, **k):
-    raise AssertionError("a finished fold was redone")
+    raise AssertionError("a finished cell or job was redone")
 
   monkeypatch.setattr(train_motion, "train_and_evaluate", fail)
-  monkeypatch.setattr(runner, "track_many", fail)
-  again = cv_2d.run_cv(syn_root, work, steps=2, train_overrides=TINY, bootstrap=50)
-  assert again["pooled"]["all"]["HOTA"] == res["pooled"]["all"]["HOTA"]
-  # A tracker override is a new cache entry (tracking only, not training).
-  with pytest.raises(AssertionError, match="redone"):
-    cv_2d.run_cv(syn_root, work, steps=2, train_overrides=TINY, bootstrap=50,
-                 lstm_overrides=["tracker.max_age=5"], only=["syn-1"])
+  monkeypatch.setitem(cells.FUNCTIONS, "track", fail)
+  again = sweep_run.run_sweep(sweep, work, tmp_path / "out", data_root=syn_root,
+                              progress=False)
+  assert again["pooled"] == res["pooled"]
+  # A tracker override is a new cell (tracking only, not training).
+  monkeypatch.setitem(cells.FUNCTIONS, "track", cells.track_cell)
+  more = cv_2d.cv_sweep(steps=2, train_overrides=TINY, lstm_overrides=["tracker.max_age=5"])
+  sweep_run.run_sweep(dataclasses.replace(more, bootstrap=50), work, tmp_path / "out2",
+                      data_root=syn_root, progress=False)
 
 
 # ----------------------------------------------------------------------------- diagnose_2d
