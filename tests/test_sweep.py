@@ -249,15 +249,18 @@ def test_local_pool_equals_one_process(seqs, tmp_path):
 
 
 @pytest.mark.slow
-def test_ray_cluster_equals_the_local_pool_cell_by_cell(seqs, tmp_path):
+def test_ray_cluster_equals_the_local_pool_cell_by_cell(seqs, tmp_path, monkeypatch):
   ray = pytest.importorskip("ray", reason="the [ray] extra is not installed")
+  # Ray's default start-up wait (10 s) is too short on 2 busy cores.
+  monkeypatch.setenv("RAY_raylet_start_wait_time_s", "180")
   from ray.cluster_utils import Cluster
   sweep = _sweep(seqs, reference="kalman, tracker.max_age=30")
   local = sweep_run.run_sweep(sweep, tmp_path / "local", tmp_path / "ol", workers=2,
                               progress=False)
-  cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
-  cluster.add_node(num_cpus=1)  # head plus one worker node, both on this machine
+  cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1,
+                                                         "include_dashboard": False})
   try:
+    cluster.add_node(num_cpus=1)  # head plus one worker node, both on this machine
     cluster.wait_for_nodes()
     on_ray = sweep_run.run_sweep(sweep, tmp_path / "ray", tmp_path / "or", ray=cluster.address,
                                  progress=False)

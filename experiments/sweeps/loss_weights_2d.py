@@ -8,7 +8,7 @@ against each weight. Measured times: docs/sweeps.md.
 
 from mot_jax.sweep import Sweep, Train, grid
 
-STEPS = 100
+STEPS = 20  # an example of the mechanics; real ablations train 300-1000 steps
 
 
 def get_sweep() -> Sweep:
