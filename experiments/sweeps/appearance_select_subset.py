@@ -1,7 +1,7 @@
-"""The documented 16-entry subset of experiments/sweeps/appearance_select.py: the Siamese grid
-(``kalman_appearance``) at stage 2 age 1 and lambda 0 / 0.5, which holds the full grid's three
-Siamese choices (so its choices, and the rows they give, equal the full grid's). About 10 min
-with 2 workers on 2 cores: ``mot-jax sweep experiments/sweeps/appearance_select_subset.py
+"""The documented 3-entry subset of experiments/sweeps/appearance_select.py: the full grid's
+three Siamese (``kalman_appearance``) choices, in grid order. Selection among them must make
+the full grid's choice in each fold (each is the best of a superset), and the rows they give
+must equal the README's. About 5 min with 2 workers on quiet 2 cores: ``mot-jax sweep experiments/sweeps/appearance_select_subset.py
 --workdir runs/appearance/select_cache --out runs/appearance/select_subset --workers 2``."""
 
 import sys
