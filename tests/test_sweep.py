@@ -301,3 +301,39 @@ def test_sigkilled_sweep_resumes_without_redoing_finished_cells(seqs, tmp_path):
                               progress=False)
   resumed = json.loads((tmp_path / "o" / "sweep.json").read_text())
   assert _tables(resumed) == json.loads(json.dumps(_tables(clean)))
+
+
+def test_track_workers_split_the_frames_with_this_process_taking_the_lightest_share():
+  from mot_jax.runner import split_by_frames
+  shares = split_by_frames([600, 1050, 837, 654], 2)
+  assert sorted(i for s in shares for i in s) == [0, 1, 2, 3]
+  loads = [sum([600, 1050, 837, 654][i] for i in s) for s in shares]
+  assert loads[0] <= loads[1] and abs(loads[0] - loads[1]) <= 1050
+  assert split_by_frames([5], 1) == [[0]]
+
+
+def test_two_claims_get_different_cores_and_a_release_frees_one(tmp_path, monkeypatch):
+  from mot_jax import cpu_affinity
+  monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))  # a lock folder of this test's own
+  monkeypatch.setattr(cpu_affinity, "allowed_cores", lambda: [0, 1])
+  a, b = cpu_affinity.claim_core(), cpu_affinity.claim_core()
+  try:
+    assert {a.core, b.core} == {0, 1}
+    assert cpu_affinity.claim_core().core is None  # every core held: no pinning
+    b.release()
+    c = cpu_affinity.claim_core()
+    assert c.core == b.core
+    c.release()
+  finally:
+    a.release()
+    b.release()
+  # Another process sees the lock (flock is per open file, so this holds across processes).
+  code = ("import os; os.environ['XDG_RUNTIME_DIR'] = %r; from mot_jax import cpu_affinity as c; "
+          "c.allowed_cores = lambda: [0, 1]; print(c.claim_core().core)" % str(tmp_path))
+  held = cpu_affinity.claim_core()
+  try:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60).stdout.strip()
+    assert out == "1" if held.core == 0 else out == "0"
+  finally:
+    held.release()
