@@ -358,6 +358,7 @@ def summarize(plan: Plan, store: cache.CellStore) -> dict:
       test = scoring.pool(kind, [cell(best, f.name, s) for s in f.test])
       chosen[(f.name, fam)] = (best, score)
       fold_rows.append({"fold": f.name, "family": fam, "chosen": best, "select_score": score,
+                        "metric": metric_of[fam],
                         "select": list(f.select), "test_sequences": list(f.test),
                         "test": {m: scoring.value(kind, test, m) for m in sweep.report},
                         "test_full": test})
@@ -395,8 +396,9 @@ def summarize(plan: Plan, store: cache.CellStore) -> dict:
       if e.train is not None and e.train.per_fold and fold is None:
         continue
       c = cell(e.name, fold, s.name)
+      one = scoring.pool(kind, [c])  # a pool of one: the classes' "all" of KITTI too
       per_seq.append({"sequence": s.name, "group": s.group, "entry": e.name, "key": c["key"],
-                      "metrics": {k: scoring.value(kind, c["metrics"], k) for k in sweep.report}})
+                      "metrics": {k: scoring.value(kind, one, k) for k in sweep.report}})
   return base | {"pooled": pooled, "folds": fold_rows, "sequences": per_seq}
 
 

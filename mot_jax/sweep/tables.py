@@ -134,10 +134,11 @@ def markdown(summary: Mapping) -> str:
     lines.append(f"| {p['set']} | {p['row']} | {p['units']} | " + " | ".join(cells) + " |")
   if s["folds"]:
     lines += ["", "## Per fold", "",
-              "| fold | family | chosen | " + s["metric"] + " on its selection | "
-              + " | ".join(report) + " |", "|---|---|---|---:|" + "---:|" * len(report)]
+              "| fold | family | chosen | on its selection | " + " | ".join(report) + " |",
+              "|---|---|---|---:|" + "---:|" * len(report)]
     for f in s["folds"]:
-      sel = "-" if f["select_score"] is None else _fmt(f["select_score"], s["metric"])
+      m = f.get("metric", s["metric"])
+      sel = "-" if f["select_score"] is None else f"{m} {_fmt(f['select_score'], m)}"
       lines.append(f"| {f['fold']} | {f['family']} | {f['chosen']} | {sel} | "
                    + " | ".join(_fmt(f["test"][m], m) for m in report) + " |")
   if s["sequences"]:
