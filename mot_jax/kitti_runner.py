@@ -115,7 +115,7 @@ def _run_classes(tracker, frames, seq: KittiSequence):
 
 
 def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
-                   classes=None) -> "TrackStats":
+                   classes=None) -> TrackStats:
   """Tracks one KITTI sequence (2D on RRC or 3D on PointRCNN); writes OUT_DIR/NNNN.txt.
 
   Args:
@@ -176,7 +176,7 @@ def parse_seqs(root, seqs: str | list[str]) -> list[str]:
   return [str(s).strip().zfill(4) for s in seqs]
 
 
-def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list["TrackStats"]:
+def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list[TrackStats]:
   Path(out_dir).mkdir(parents=True, exist_ok=True)
   return [track_sequence(tracker, root, s, out_dir, three_d) for s in parse_seqs(root, seqs)]
 

@@ -259,7 +259,7 @@ def run_sweep(sweep: Sweep, workdir: str | os.PathLike, out_dir: str | os.PathLi
   from mot_jax.data.motchallenge import write_atomic
   write_atomic(out / "sweep.md", tables.markdown(summary))
   from mot_jax.sweep import plot
-  plot.plot_sweep(summary, sweep, out / "sweep.png")
+  summary["plot"] = str(plot.plot_sweep(summary, sweep, out / "sweep.png") or "")
   return summary
 
 
@@ -493,6 +493,7 @@ def sweep_command(definition: str | None, seq_dirs: Sequence[str], out: str, *,
   summary = run_sweep(sweep, work, out, data_root=data_root, workers=workers, ray=ray,
                       pin=pin, compile_cache=compile_cache, progress=progress)
   print(tables.markdown(summary))
-  print(f"wrote {Path(out) / 'sweep.md'}, sweep.json, sweep.png ({summary['seconds']:.1f} s on "
+  plot = ", sweep.png" if summary["plot"] else ""
+  print(f"wrote {Path(out) / 'sweep.md'}, sweep.json{plot} ({summary['seconds']:.1f} s on "
         f"{summary['backend']}; cache {work})")
   return summary
