@@ -213,6 +213,9 @@ def run_sweep(sweep: Sweep, workdir: str | os.PathLike, out_dir: str | os.PathLi
     if data_root is not None:
       raise
     root = None  # only absolute folders and synthetic sequences can be used
+    if any(e.train is not None for e in sweep.entries):
+      raise ConfigError(f"sweep {sweep.name!r} trains models: it needs the data root "
+                        f"(--data-root or MOT_JAX_DATA; ../shared/data does not exist)")
   store = cache.CellStore(workdir)
   plan = Plan(sweep, [], [], [])
   plan.seqs = sources.resolve(sweep, root, workdir)
