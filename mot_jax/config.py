@@ -400,7 +400,7 @@ def _base(name_or_file: str) -> Config:
                     f"an existing .py/.json file")
 
 
-def _non_default_keys(cfg: Config) -> list[str]:
+def non_default_keys(cfg: Config) -> list[str]:
   """The part settings a config sets away from their defaults (``kalman.min_height``)."""
   keys = []
   for name, settings in cfg.parts.items():
@@ -418,9 +418,7 @@ def load_config(name_or_file: str = "kalman", overrides=()) -> Config:
       its range (the message names the key and the range), a key that no chosen part reads
       (naming the part that would), a malformed config file.
   """
-  base = _base(name_or_file)
-  cfg, keys = apply_overrides(base, list(overrides))
-  keys = _non_default_keys(base) + keys
+  cfg, keys = apply_overrides(_base(name_or_file), list(overrides))
   cfg = resolve(cfg, strict=False)
   # 3D: a shared key must be read by the shared tracker or by a class's (active_keys says
   # which); each class's own overrides by that class's config (class_config checks them).

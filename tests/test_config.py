@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from mot_jax import cli, registry
-from mot_jax.config import build_tracker, config_lines, load_config, stage_summary
+from mot_jax.config import (NAMED_CONFIGS, active_keys, build_tracker, config_lines,
+                            load_config, non_default_keys, stage_summary)
 from mot_jax.contracts import CostTerm
 from mot_jax.errors import ConfigError
 
@@ -125,6 +126,15 @@ def test_kalman3d_filter_reads_its_settings():
     return tracker.run(frames, image_size=(1242, 375)).rows()
 
   assert not np.array_equal(rows(), rows("kalman3d.measurement_var=10.0"))
+
+
+@pytest.mark.parametrize("name", NAMED_CONFIGS)
+def test_every_setting_a_named_config_makes_is_read(name):
+  """A named config sets no part setting that its own parts do not read."""
+  cfg = load_config(name)
+  from mot_jax.config import _base
+  unread = [k for k in non_default_keys(_base(name)) if k not in active_keys(cfg)]
+  assert not unread, unread
 
 
 def test_config_show_lists_the_keys_and_the_stages(capsys):
