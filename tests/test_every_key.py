@@ -27,7 +27,7 @@ NEUTRAL = ("tracker.capacity", "tracker.min_det_bucket")  # capacities grow by d
 UNREAD = ("is read by", "is only read", "read only", "not read", "has none")
 # Crowded and hard on purpose (fast walkers, jitter, misses, false positives), so that settings
 # that only matter when tracks compete for detections show it in 50 frames.
-SCENE = synthetic.SceneConfig(seed=4, num_frames=50, num_objects=18, width=480, height=270,
+SCENE = synthetic.SceneConfig(seed=6, num_frames=50, num_objects=18, width=480, height=270,
                               min_height=30.0, max_height=110.0, walk_speed=(1.0, 2.5),
                               crossing_fraction=0.8, initial_fraction=0.8, jitter_sigma=0.1,
                               miss_base=0.15, false_positives_per_frame=3.0)
