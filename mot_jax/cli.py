@@ -1,7 +1,8 @@
 """`mot-jax`: track MOTChallenge sequences, evaluate and draw results, run the synthetic demo.
 
   mot-jax track SEQ_DIR [SEQ_DIR ...] --out OUT_DIR [--config NAME_OR_FILE] [--set k=v ...]
-                [--workers N] [--no-pin] [--no-progress]
+                [--workers N] [--no-pin] [--no-progress] [--render FILE.mp4|FILE.jpg]
+  mot-jax track VIDEO|SEQ_DIR ... --detector hog [--detector-set k=v ...] --out OUT_DIR [...]
   mot-jax eval --gt SEQ_DIR [SEQ_DIR ...] --results OUT_DIR [--json FILE] [--allow-missing]
   mot-jax track --kitti-root ROOT [--seqs 0001,0006|val] --out OUT_DIR [--config kalman|lstm]
   mot-jax eval --kitti-root ROOT [--seqs ...] --results OUT_DIR [--json FILE]
@@ -45,7 +46,8 @@ def _parser() -> argparse.ArgumentParser:
 
   t = sub.add_parser("track", parents=[common],
                      help="track MOTChallenge sequence folders (or KITTI with --kitti-root)")
-  t.add_argument("seqs", nargs="*", metavar="SEQ_DIR")
+  t.add_argument("seqs", nargs="*", metavar="SEQ_DIR",
+                 help="MOTChallenge sequence folders (with --detector, also video files)")
   t.add_argument("--out", required=True, metavar="OUT_DIR")
   _add_kitti_args(t, required=False)
   _add_config_args(t)
@@ -53,6 +55,15 @@ def _parser() -> argparse.ArgumentParser:
   t.add_argument("--no-pin", action="store_true",
                  help="do not pin each tracking process to one CPU core (see README, Speed)")
   t.add_argument("--no-progress", action="store_true", help="no progress bars")
+  t.add_argument("--detector", default=None, metavar="NAME",
+                 help="hog: detect people in every frame (OpenCV's HOG people detector, "
+                      "mot_jax.detectors) instead of reading det/det.txt; writes "
+                      "OUT_DIR/<name>/det/det.txt")
+  t.add_argument("--detector-set", action="append", default=[], metavar="KEY=VALUE",
+                 help="a detector setting, e.g. --detector-set min_height=48 (repeatable; "
+                      "mot_jax.detectors.HogConfig lists them)")
+  t.add_argument("--render", metavar="FILE",
+                 help="then draw the tracks of the (one) sequence: .mp4 (H.264) or .jpg/.png")
   t.set_defaults(run=_track)
 
   e = sub.add_parser("eval", parents=[common], help="score result files against ground truth")
@@ -124,6 +135,8 @@ def _track(args) -> None:
   if args.kitti_root:
     if args.seqs:
       raise ValueError("give either SEQ_DIRs or --kitti-root, not both")
+    if args.detector or args.render:
+      raise ValueError("--detector and --render apply to SEQ_DIRs and videos, not --kitti-root")
     if args.workers != 1:
       raise ValueError("--workers applies to SEQ_DIRs; KITTI sequences are tracked in one "
                        "process")
@@ -134,8 +147,11 @@ def _track(args) -> None:
   if not args.seqs:
     raise ValueError("expected SEQ_DIR arguments (or --kitti-root ROOT --seqs LIST)")
   from mot_jax import runner
-  runner.track_command(args.seqs, args.out, args.config, args.set, args.workers,
-                       pin=not args.no_pin, progress=not args.no_progress)
+  if args.detector_set and not args.detector:
+    raise ValueError("--detector-set needs --detector")
+  runner.detect_track_command(args.seqs, args.out, args.detector, args.detector_set,
+                              args.config, args.set, render=args.render, workers=args.workers,
+                              pin=not args.no_pin, progress=not args.no_progress)
 
 
 def _track3d(args) -> None:

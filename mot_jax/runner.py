@@ -532,3 +532,61 @@ def demo_command(out_dir, seed=0, config_name="kalman", overrides=()):
   sheet = visualize.render_tracks(seq_dir, tracks, out / "tracks.jpg")
   video = visualize.render_tracks(seq_dir, tracks, out / "tracks.mp4")
   print(f"wrote {sheet} and {video} (total {time.perf_counter() - t0:.1f} s)")
+
+
+# ----------------------------------------------------------------------------- own videos
+
+def detect_track_command(sources, out_dir, detector=None, detector_overrides=(),
+                         config_name="kalman", overrides=(), *, render=None, workers=1,
+                         pin=True, progress=True) -> list[Path]:
+  """``mot-jax track SOURCE... --detector NAME [--render FILE]``: detect, track, draw.
+
+  With a detector, each source (a video file or a sequence folder) is first turned into the
+  sequence folder ``OUT_DIR/<name>/`` holding the detections (:func:`mot_jax.detectors.
+  detect_sequence`), which is then tracked like any sequence into ``OUT_DIR/<name>.txt``.
+  ``render`` (one source only) draws the tracks: an H.264 .mp4 or a contact sheet.
+
+  Returns:
+    The tracked sequence folders.
+
+  Raises:
+    ValueError, ConfigError, DataFormatError: bad options, config, input or output (checked
+      before any detection where they can be).
+  """
+  from mot_jax import detectors, visualize
+  from mot_jax.config import load_config
+  load_config(config_name, overrides)  # a bad config fails before any detection
+  out = check_output_folder(out_dir)
+  if render is not None:
+    if len(sources) != 1:
+      raise ValueError(f"--render draws one sequence, got {len(sources)}")
+    check_output_file(visualize.check_render_path(render))
+  seq_dirs = [Path(s) for s in sources]
+  if detector is None:
+    for s in seq_dirs:
+      if s.is_file() and s.suffix.lower() in mc.VIDEO_EXTS:
+        raise ValueError(f"{s}: a video file needs a detector (--detector hog), or make it a "
+                         f"sequence folder with your own det/det.txt (README, Your own data)")
+  else:
+    detect = detectors.make_detector(detector, detector_overrides)
+    names = [detectors.source_name(s) for s in seq_dirs]
+    if len(set(names)) < len(names):
+      raise ValueError(f"two sources have the same sequence name ({', '.join(names)}): their "
+                       f"results would overwrite each other")
+    dests = [detectors.check_destination(s, out / n) for s, n in zip(seq_dirs, names)]
+    for s, d in zip(seq_dirs, dests):
+      bar = None
+      if progress:
+        from tqdm import tqdm
+        bar = tqdm(desc=f"{d.name} [{detector}]", unit="frame", leave=True, dynamic_ncols=True)
+      try:
+        detectors.detect_sequence(s, d, detect, progress=bar.update if bar else None)
+      finally:
+        if bar is not None:
+          bar.close()
+      print(f"wrote {d / 'det' / 'det.txt'}")
+    seq_dirs = dests
+  track_command(seq_dirs, out, config_name, overrides, workers, pin=pin, progress=progress)
+  if render is not None:
+    render_command(seq_dirs[0], out, render, progress=progress)
+  return seq_dirs

@@ -156,6 +156,29 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   return out_path
 
 
+def write_video(out_path: str | os.PathLike, images, fps: float) -> Path:
+  """Writes frames as an H.264 .mp4 (the encoder of :func:`render_tracks`).
+
+  Args:
+    out_path: the .mp4 file (written atomically: a temporary file, then a rename).
+    images: an iterable of [H, W, 3] uint8 BGR frames, consumed lazily (frames of another size
+      are resized to the first one's).
+    fps: frames per second of the video.
+
+  Returns:
+    ``out_path`` as a Path.
+
+  Raises:
+    ValueError: not a .mp4 name. FileNotFoundError: no frames. RunError: the encoder failed.
+  """
+  out_path = Path(out_path)
+  if out_path.suffix.lower() != ".mp4":
+    raise ValueError(f"{out_path}: expected a .mp4 file name")
+  out_path.parent.mkdir(parents=True, exist_ok=True)
+  _write_video(out_path, images, fps)
+  return out_path
+
+
 def _reported(images, total: int, progress):
   for done, img in enumerate(images, start=1):
     yield img

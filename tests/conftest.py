@@ -71,3 +71,74 @@ def pytest_sessionfinish(session, exitstatus):
     print(f"\nMOT_JAX_REQUIRE_DATA=1 but {len(_skipped_for_data)} test(s) skipped for missing "
           f"data:\n  " + "\n  ".join(_skipped_for_data))
     session.exitstatus = 1
+  if _cov["on"]:
+    missing = _uncovered(session)
+    total = len(_module_files())
+    if missing:
+      print(f"\n--module-coverage: {len(missing)} of {total} mot_jax modules had no function "
+            f"called by the selected tests:\n  " + "\n  ".join(missing))
+      session.exitstatus = 1
+    else:
+      print(f"\n--module-coverage: every one of the {total} mot_jax modules had a function "
+            f"called by the selected tests")
+
+
+# ----------------------------------------------------------------------------- module coverage
+# `make test-fast` runs `pytest -m "not slow" --module-coverage`: the session fails when a
+# mot_jax module had none of its functions called by a selected test (setup, call or teardown;
+# collection-time imports do not count). A module that defines no function counts once
+# imported. Functions run only inside worker processes are not seen.
+
+PKG = REPO / "mot_jax"
+_cov = {"on": False, "seen": set()}
+
+
+def pytest_addoption(parser):
+  parser.addoption("--module-coverage", action="store_true",
+                   help="fail unless every mot_jax module has a function called by a selected "
+                        "test (the fast tier's check)")
+
+
+def _module_files() -> dict[str, Path]:
+  return {".".join(p.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__"): p
+          for p in sorted(PKG.rglob("*.py"))}
+
+
+def _defines_functions(path: Path) -> bool:
+  import ast
+  return any(isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+             for n in ast.walk(ast.parse(path.read_text())))
+
+
+def _tracer(frame, event, arg):
+  # A global trace function sees one 'call' per new Python frame; returning None turns off line
+  # tracing inside it, which keeps the cost to a path test per call.
+  name = frame.f_code.co_filename
+  if name.startswith(_PKG_PREFIX) and frame.f_code.co_name != "<module>":
+    _cov["seen"].add(name)
+  return None
+
+
+_PKG_PREFIX = str(PKG) + os.sep
+
+
+def pytest_collection_finish(session):
+  if session.config.getoption("--module-coverage") and session.items:
+    import sys
+    import threading
+    _cov["on"] = True
+    threading.settrace(_tracer)
+    sys.settrace(_tracer)
+
+
+def _uncovered(session) -> list[str]:
+  import sys
+  sys.settrace(None)
+  missing = []
+  for name, path in _module_files().items():
+    if str(path) in _cov["seen"]:
+      continue
+    if not _defines_functions(path) and name in sys.modules:
+      continue
+    missing.append(name)
+  return missing
