@@ -3,6 +3,7 @@
 #   make test        the full test suite (what .ci/run calls; prints its 15 slowest tests)
 #   make test-fast   the fast tier (not slow-marked): every module, under 3 minutes on 2 cores
 #   make lock        regenerate requirements/*.txt (pinned, hashed) from pyproject.toml with uv
+#   make test-floors the fast tier on the oldest versions pyproject.toml allows (.venv-floors)
 #   make bench       tracker-only speed vs SORT on MOT17 (needs ../shared/data)
 #   make baselines   Kalman tracker vs SORT on MOT17 + MOT15 (needs ../shared/data)
 #   make train-2d ARGS="--set loss.lambda_c=0.5"   train the LSTM motion model
@@ -38,7 +39,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast setup-mobilenet appearance-select demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -65,9 +66,10 @@ demo: $(STAMP)
 test: $(STAMP) $(MOBILENET)
 	$(BIN)/python -m pytest -q -rs --durations=15
 
-# Everyday tier: the tests not marked slow (tests/conftest.py: every mot_jax module has one).
+# Everyday tier: the tests not marked slow; --module-coverage (tests/conftest.py) fails it when a
+# mot_jax module has no function called by one of them.
 test-fast: $(STAMP) $(MOBILENET)
-	$(BIN)/python -m pytest -q -rs -m "not slow" --durations=10
+	$(BIN)/python -m pytest -q -rs -m "not slow" --module-coverage --durations=10
 
 # Regenerates the lock files from pyproject.toml's ranges with uv (installed into a scratch
 # venv, never needed to install the project). Pins already in a lock file are kept where the
@@ -79,9 +81,11 @@ UV_COMPILE = $(LOCK_VENV)/bin/uv pip compile pyproject.toml --quiet --universal 
   --python-version 3.11 --fork-strategy fewest --generate-hashes \
   --index-url https://pypi.org/simple --custom-compile-command "make lock" $(ARGS)
 
-lock:
-	test -x $(LOCK_VENV)/bin/uv || { $(PYTHON) -m venv $(LOCK_VENV) && \
-	  $(LOCK_VENV)/bin/python -m pip install -q uv==$(UV_VERSION); }
+$(LOCK_VENV)/bin/uv:
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install -q uv==$(UV_VERSION)
+
+lock: $(LOCK_VENV)/bin/uv
 	mkdir -p requirements
 	$(UV_COMPILE) --extra test -o $(LOCK)
 	# bench = test + bench, with the test lock's versions as constraints (one version each)
@@ -151,3 +155,15 @@ deepsort-ablation: $(DEEPSORT_STAMP) $(MOBILENET)
 
 clean:
 	rm -rf runs
+
+# The fast tier on the floors of pyproject.toml's ranges (uv's lowest-direct resolution: each
+# direct dependency at the oldest version allowed) in .venv-floors: how the floors were checked.
+FLOORS_VENV := .venv-floors
+test-floors: $(LOCK_VENV)/bin/uv $(MOBILENET)
+	$(LOCK_VENV)/bin/uv venv -q --allow-existing -p $(PYTHON) $(FLOORS_VENV)
+	$(LOCK_VENV)/bin/uv pip compile pyproject.toml --quiet --extra test --python-version 3.11 \
+	  --resolution lowest-direct --index-url https://pypi.org/simple -o $(FLOORS_VENV)/floors.txt
+	$(LOCK_VENV)/bin/uv pip sync -q -p $(FLOORS_VENV) --index-url https://pypi.org/simple \
+	  $(FLOORS_VENV)/floors.txt
+	$(LOCK_VENV)/bin/uv pip install -q -p $(FLOORS_VENV) --no-deps -e .
+	$(FLOORS_VENV)/bin/python -m pytest -q -rs -m "not slow" $(ARGS)

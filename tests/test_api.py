@@ -61,12 +61,14 @@ def test_readme_example_runs_as_written(synthetic_seq):
 
 
 @pytest.mark.parametrize("config", ["kalman", "lstm"])
+@pytest.mark.slow
 def test_online_equals_track_on_synthetic(config, synthetic_seq, tmp_path):
   _assert_same_as_track(config, [], synthetic_seq, tmp_path)
 
 
 @pytest.mark.parametrize("config,seq", [("kalman", "MOT17/train/MOT17-05-FRCNN"),
                                         ("lstm", "MOT15/train/TUD-Campus")])
+@pytest.mark.slow
 def test_online_equals_track_on_real_sequences(config, seq, data, tmp_path):
   _assert_same_as_track(config, [], data / seq, tmp_path)
 
@@ -81,6 +83,7 @@ def test_step_returns_the_frames_own_tracks():
   assert tracks.ids.tolist() == [1] and abs(tracks.boxes[0, 0] - 14.0) < 2.0
 
 
+@pytest.mark.slow
 def test_import_mot_jax_imports_no_experiment_code():
   code = ("import sys, mot_jax; mot_jax.make_tracker('kalman'); "
           "bad = [m for m in sys.modules if m.split('.')[0] in ('experiments', 'external', "
@@ -89,6 +92,7 @@ def test_import_mot_jax_imports_no_experiment_code():
   assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 def test_inline_cpu_dispatch_only_before_jax_starts():
   import jax.numpy as jnp
   from mot_jax.cpu_affinity import inline_cpu_dispatch

@@ -145,6 +145,7 @@ def test_non_square_crops():
     crops.crop_and_resize(img, np.zeros((1, 4)), (64, 0))
 
 
+@pytest.mark.slow
 def test_siamese_cost_mixed_with_iou():
   """appearance.iou_weight on the Siamese eq. 4 cost: lambda (1 - IoU) + (1 - lambda) c where
   eq. 4 accepts (c <= max_cost), rejected elsewhere, threshold lambda + (1 - lambda) max_cost."""
@@ -202,6 +203,7 @@ def small_net(tmp_path_factory):
 
 
 @pytest.mark.parametrize("lam", [0.0, 0.5])
+@pytest.mark.slow
 def test_mobilenet_reidentifies_after_a_20_frame_occlusion(small_net, lam):
   from mot_jax.config import build_tracker, load_config
   frames = _scene()
@@ -214,6 +216,7 @@ def test_mobilenet_reidentifies_after_a_20_frame_occlusion(small_net, lam):
   assert tr.embed_compile_count <= 2  # crop buckets of 1 and 2 detections
 
 
+@pytest.mark.slow
 def test_mobilenet_no_recompilation_within_a_bucket(small_net):
   from mot_jax.config import build_tracker, load_config
   tr = build_tracker(load_config("kalman_mobilenet",
@@ -249,6 +252,7 @@ def test_iou_weight_1_without_veto_is_the_kalman_tracker(small_net, synthetic_se
   assert (tmp_path / "v" / name).read_text() != kalman
 
 
+@pytest.mark.slow
 def test_deepsort_config_reidentifies_beyond_the_iou_gate(small_net):
   """kalman_deepsort (Mahalanobis gate, 100-feature gallery, cosine 0.2) gives a its identity
   back when it reappears 45 px below its prediction, outside eq. 5's IoU gate."""

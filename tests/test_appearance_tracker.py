@@ -18,6 +18,7 @@ from mot_jax.motion.kalman import make_kalman_motion_model
 from occlusion_scene import scene as _scene
 
 
+@pytest.mark.slow
 def test_fast_pairwise_similarity_equals_xcorr():
   cfg = siamese.SiameseConfig()
   k1, k2 = jax.random.split(jax.random.key(0))
@@ -35,6 +36,7 @@ def _ids(tracker, frames):
   return before[0, 1], red_after
 
 
+@pytest.mark.slow
 def test_siamese_gallery_costs_the_most_similar_entry_and_follows_eq6():
   """appearance.gallery_size K > 1 with the Siamese cost: eq. 4 of the most similar of a slot's
   valid entries; each matched frame writes eq. 6 of the newest entry."""
@@ -57,6 +59,7 @@ def test_siamese_gallery_costs_the_most_similar_entry_and_follows_eq6():
   np.testing.assert_allclose(got, each.min(axis=0), rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_reidentification_after_a_20_frame_occlusion():
   """Motion alone gives a's identity to the newcomer; the appearance cost keeps it on a."""
   frames = _scene()
@@ -66,6 +69,7 @@ def test_reidentification_after_a_20_frame_occlusion():
   assert red_before == red_after
 
 
+@pytest.mark.slow
 def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
   """a comes back 45 px below its prediction after 20 hidden frames: outside eq. 5's IoU gate
   (IoU < 0.1), inside Deep SORT's Mahalanobis gate (the coasting covariance has grown), so only
@@ -79,6 +83,7 @@ def test_mahalanobis_gate_reacquires_beyond_the_iou_gate():
 
 
 @pytest.mark.parametrize("gallery_size", [1, 3])
+@pytest.mark.slow
 def test_no_recompilation_as_detection_counts_vary_within_a_bucket(gallery_size):
   cfg = siamese.SiameseConfig()
   params = siamese.init_params(cfg, jax.random.key(0))
@@ -101,6 +106,7 @@ def test_no_recompilation_as_detection_counts_vary_within_a_bucket(gallery_size)
   assert traces[0] == traces[1] == (1, 1)
 
 
+@pytest.mark.slow
 def test_template_update_modes_in_the_loop():
   """Eq. 6 through the tracker: 'replace' makes the template the last detection's."""
   cfg = dataclasses.replace(siamese.SiameseConfig(), update_mode="replace")
@@ -121,6 +127,7 @@ def test_template_update_modes_in_the_loop():
 
 
 @pytest.mark.parametrize("coasting_occlude", [False, True])
+@pytest.mark.slow
 def test_eq6_gamma_counts_coasting_tracks_as_occluders(coasting_occlude):
   """Two tracks; in frame 4 only one detection, wider, covering part of the other track's
   predicted box (the detector merged them). With appearance.occluders=detections+coasting the

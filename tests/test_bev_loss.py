@@ -236,6 +236,7 @@ def _train_toy(loss_fn, weights0, steps=300, lr=0.05):
   return params, history
 
 
+@pytest.mark.slow
 def test_learned_weights_do_not_collapse():
   cfg = bev.BEVLossConfig(num_classes=2)
   mask = np.ones(2048, bool)
@@ -275,6 +276,7 @@ def test_learned_weights_do_not_collapse():
     assert np.all(w[-1] < 0.3) and np.all(w[-1] < w[len(w) // 2]), (key, w[-1])
 
 
+@pytest.mark.slow
 def test_dual_ascent_raises_xi_where_boxes_overlap():
   boxes, cls = _overlapping_frame()
   boxes, cls, mask = boxes[None], cls[None], np.ones((1, 5), bool)

@@ -156,6 +156,7 @@ def test_kalman3d_orientation_correction_cases():
     assert abs(got[1] - got[0]) <= np.pi / 2 + 1e-6
 
 
+@pytest.mark.slow
 def test_kalman3d_vmaps_and_unmatched_keeps_prediction():
   model = kalman3d.make_kalman3d_motion_model()
   boxes = jnp.asarray(np.stack([d for d in _detections() if d is not None][:4]), jnp.float32)
@@ -196,6 +197,7 @@ def _track(n=6, seed=0):
 
 
 @pytest.mark.parametrize("head_hidden", [4, 0])
+@pytest.mark.slow
 def test_packed_step_matches_the_flax_module(head_hidden):
   cfg = dataclasses.replace(_small_config(), head_hidden=head_hidden,
                             features=bev_lstm.FEATURES)
@@ -257,6 +259,7 @@ def test_heading_flip_is_corrected():
   np.testing.assert_allclose(d, 2 * np.pi - 6.2, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_rollout_births_on_first_seen_frame_and_is_causal():
   cfg = _small_config()
   params = bev_lstm.init_params(cfg, jax.random.key(0))
@@ -325,6 +328,7 @@ def test_default_weights_load_and_predict():
 from mot_jax.data import kitti, tracklets3d  # noqa: E402
 
 
+@pytest.mark.slow
 def test_kitti_tracklets3d_and_scene_windows(data):
   label = data / tracklets3d.LABEL_DIR / "0001.txt"
   tracks = tracklets3d.kitti_tracklets3d(label)
@@ -359,6 +363,7 @@ def test_kitti_tracklets3d_and_scene_windows(data):
     tracklets3d.make_scene_windows(tracks, 10, 5, max_objects=2)
 
 
+@pytest.mark.slow
 def test_augment_keeps_clean_windows_exact():
   boxes = jnp.asarray(np.tile(_track(11)[None, None], (64, 3, 1, 1)))
   valid = jnp.ones((64, 3, 11), bool)

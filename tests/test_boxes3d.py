@@ -94,6 +94,7 @@ def test_corner_convention():
   np.testing.assert_allclose(c3[:, 4:, 1], (boxes[:, 1] - boxes[:, 3])[:, None].repeat(4, 1))
 
 
+@pytest.mark.slow
 def test_random_pairs_match_shapely():
   rng = np.random.default_rng(1)
   near_a, near_b = _random_boxes(rng, 2000), _random_boxes(rng, 2000)
@@ -235,6 +236,7 @@ def _generic64():
   return a, b
 
 
+@pytest.mark.slow
 def test_check_grads_generic():
   with jax.enable_x64(True):
     a, b = _generic64()
@@ -260,6 +262,7 @@ def test_check_grads_generic_second_order():
                 modes=("fwd", "rev"), eps=1e-6, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_gradient_direction():
   # Moving b towards a's centre increases the overlap; growing a partly-overlapping box too.
   a, b = _box(0.0, 0.0, 2.0, 4.0, 0.0), _box(3.0, 0.0, 2.0, 4.0, 0.2)
@@ -284,6 +287,7 @@ def _check_finite(names, run, a, b):
   return np.asarray(val)
 
 
+@pytest.mark.slow
 def test_finite_values_and_gradients_at_degenerate_cases():
   """Jitted, as the tracker and the loss call it: values and gradients finite."""
   names, a, b = _degenerate_batch()
@@ -421,6 +425,7 @@ def test_giou3d_hand_values():
       1.0, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_giou3d_matrix_matches_oracle():
   rng = np.random.default_rng(12)
   a = _f32(_random_boxes(rng, 17, spread=4.0))

@@ -31,6 +31,7 @@ def test_track_then_eval(synthetic_seq, tmp_path, capsys):
   assert "TrackEval" in data["evaluator"]
 
 
+@pytest.mark.slow
 def test_set_overrides_and_unknown_key(synthetic_seq, tmp_path, capsys):
   cfg = load_config("kalman", ["tracker.max_age=50", "tracker.iou_gate=0.6"])
   assert cfg.tracker.max_age == 50 and cfg.tracker.iou_gate == 0.6
@@ -117,6 +118,7 @@ def test_pinning_is_scoped_and_covers_every_thread():
     t.join()
 
 
+@pytest.mark.slow
 def test_render_writes_browser_playable_h264_and_a_sheet(tmp_path, capsys):
   import cv2
   from mot_jax import synthetic
@@ -159,6 +161,7 @@ def test_render_errors_are_one_line(tmp_path, capsys):
     assert err.startswith("mot-jax render: error: ") and want in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_track_lstm_appearance_on_a_video_folder(data_root, tmp_path, capsys):
   """The issue's contract: `mot-jax track SEQ --config lstm_appearance` on a folder that holds
   a video and det/det.txt (no image folder, no gt), with the committed weights."""

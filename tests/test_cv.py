@@ -51,6 +51,7 @@ def test_k_folds_partition_the_sequences_and_depend_on_the_seed():
       cv_2d.make_folds(seqs, bad)
 
 
+@pytest.mark.slow
 def test_fold_config_trains_on_the_others_and_keys_by_content(tmp_path):
   from mot_jax import config_utils
   seqs = _seqs("MOT17-02-FRCNN", "MOT17-10-FRCNN", "KITTI-17", "TUD-Campus")
@@ -93,6 +94,7 @@ def _fake_result(idtp, idfp, idfn, idsw, htp=10.0):
   return metrics.combine([r])
 
 
+@pytest.mark.slow
 def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
   from mot_jax import config_utils
   seqs = _seqs("MOT17-02-FRCNN", "TUD-Campus")
@@ -123,6 +125,7 @@ def test_keys_added_later_leave_the_cache_key_alone_at_their_defaults(tmp_path):
   assert cv_2d.fold_train_config(moved, fold, seqs, ["0000"], tmp_path)[1] != key
 
 
+@pytest.mark.slow
 def test_model_variant_copies_the_weights_with_a_changed_config(tmp_path):
   import jax
   from mot_jax.motion import lstm
@@ -246,6 +249,7 @@ def _two_long_ids(gt, start):
   return int(a), int(b)
 
 
+@pytest.mark.slow
 def test_identity_view_and_events_for_a_swap_a_second_id_and_a_lost_track(syn_seq):
   gt, n = syn_seq.gt, syn_seq.info.seq_length
   perfect = _trace("gt", gt.frame, gt.ids, gt.boxes)
@@ -305,6 +309,7 @@ def test_divergences_split_runs_at_winner_changes():
   assert diagnose_2d.divergences(a, b, 1) == [(1, 1, 1), (2, 2, 1), (3, 4, 0), (6, 6, 1)]
 
 
+@pytest.mark.slow
 def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
   from mot_jax import runner
   from mot_jax.data import motchallenge as mc
@@ -330,6 +335,7 @@ def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
   del mc
 
 
+@pytest.mark.slow
 def test_trace_records_which_detection_each_track_took(syn_seq):
   # Reporting the detection itself (output_box=detection; the association is the same), each
   # reported row's box is the det.txt row its track took or was born from: the trace must name

@@ -82,6 +82,7 @@ def test_case1_error_types_pickle():
     assert str(pickle.loads(pickle.dumps(other))) == str(other)
 
 
+@pytest.mark.slow
 def test_case1_worker_process_reports_the_same_error(tmp_path):
   bad = make_seq(tmp_path, "bad", det="1,-1,1,1,5,5,0.9\n2,-1,1,1,5\n").joinpath("det/det.txt")
   with pytest.raises(DataFormatError) as here:
@@ -92,6 +93,7 @@ def test_case1_worker_process_reports_the_same_error(tmp_path):
   assert str(there.value) == str(here.value) and there.value.line == 2
 
 
+@pytest.mark.slow
 def test_case1_workers_give_the_one_process_message(tmp_path, capsys):
   good = make_seq(tmp_path, "good")
   bad = make_seq(tmp_path, "bad", det="1,-1,1,1,5,5,0.9\n2,-1,1,1,5\n")
@@ -116,6 +118,7 @@ def test_case2_out_of_range_config_is_an_error(tmp_path, capsys, override, key):
   assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_case2_non_finite_tracker_output_is_not_written(tmp_path):
   from mot_jax.tracking.types import Results
 
@@ -146,6 +149,7 @@ def test_case3_out_is_a_file_or_under_a_file(tmp_path, capsys):
   assert f.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_case3_read_only_output_folder_fails_before_tracking(tmp_path, capsys, monkeypatch):
   seq = make_seq(tmp_path, "s")
   out = tmp_path / "ro"
@@ -210,6 +214,7 @@ def test_case5_eval_missing_result_file(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- case 6
 
+@pytest.mark.slow
 def test_case6_failed_rerun_leaves_the_earlier_results_alone(tmp_path, capsys, monkeypatch):
   a, b = make_seq(tmp_path, "a"), make_seq(tmp_path, "b")
   out = tmp_path / "o"
@@ -240,6 +245,7 @@ def test_case6_bad_det_creates_no_output_folder(tmp_path, capsys):
   assert not (tmp_path / "new").exists()
 
 
+@pytest.mark.slow
 def test_case6_failure_mid_run_removes_a_new_output_folder(tmp_path, monkeypatch):
   seq = make_seq(tmp_path, "s")
   monkeypatch.setattr(runner, "track_sequence", lambda *a, **k: (_ for _ in ()).throw(
@@ -260,6 +266,7 @@ def _script(name: str):
   return module
 
 
+@pytest.mark.slow
 def test_case7_training_errors_are_one_line(tmp_path, capsys):
   train_2d = _script("train_2d")
   rc = train_2d.main(["--workdir", str(tmp_path / "w"), "--set", "num_stepz=20"])
@@ -372,6 +379,7 @@ def test_case8_progress_label_names_the_motion_model():
   assert describe(load_config("lstm")) == "lstm" and describe(load_config("kalman")) == "kalman"
 
 
+@pytest.mark.slow
 def test_case8_lstm_weights_checked(tmp_path):
   with pytest.raises(ValueError, match="lstm_weights is set .* but motion is 'kalman'"):
     load_config("kalman", [f"lstm_weights={tmp_path / 'w'}"])
@@ -383,6 +391,7 @@ def test_case8_lstm_weights_checked(tmp_path):
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o002])
+@pytest.mark.slow
 def test_case8_files_get_the_umask_mode(tmp_path, umask):
   old = os.umask(umask)
   try:
@@ -397,6 +406,7 @@ def test_case8_files_get_the_umask_mode(tmp_path, umask):
     assert p.stat().st_mode & 0o777 == 0o666 & ~umask, p
 
 
+@pytest.mark.slow
 def test_case8_empty_det_warns(tmp_path, capsys):
   seq = make_seq(tmp_path, "s", det="")
   rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--no-progress")
@@ -412,6 +422,7 @@ def _write_video(path: Path, n: int) -> None:
   w.release()
 
 
+@pytest.mark.slow
 def test_case8_video_length_and_seek_are_checked(tmp_path, monkeypatch):
   seq = make_seq(tmp_path, "s", n=8)
   _write_video(seq / "s.avi", 5)
@@ -443,6 +454,7 @@ def test_case8_video_length_and_seek_are_checked(tmp_path, monkeypatch):
   src.close()
 
 
+@pytest.mark.slow
 def test_case8_error_line_not_glued_to_the_progress_bar(tmp_path, capsys, monkeypatch):
   a, b = make_seq(tmp_path, "a"), make_seq(tmp_path, "b")
 
@@ -484,6 +496,7 @@ def test_case9_ablation_cache_depends_on_the_whole_config():
   assert len({ablate.variant_dir("w", i, c) for i, c in enumerate(a)}) == len(a)
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback(tmp_path, capsys):
   seq = make_seq(tmp_path, "s", det="1,-1,1,1,5\n")
   rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--debug")

@@ -221,6 +221,7 @@ def assert_matches_trackeval(ours: dict, te: dict, where: str):
 
 
 @needs_kitti
+@pytest.mark.slow
 def test_kitti_2d_matches_trackeval_on_perturbed_gt(golden_results, tmp_path):
   per_seq, comb = K.evaluate_kitti_2d(KITTI, GOLDEN_SEQS, golden_results)
   te_seq, te_comb = trackeval_kitti_2d(KITTI, GOLDEN_SEQS, golden_results, K.CLASSES, tmp_path)
@@ -598,6 +599,7 @@ AB3DMOT_GOLDEN = {
 
 @needs_kitti
 @pytest.mark.parametrize("iou3d", IOU_IMPLS)
+@pytest.mark.slow
 def test_kitti_3d_matches_ab3dmot_on_perturbed_gt(golden_results, iou3d):
   from mot_jax.eval import kitti3d as K3
   out = K3.evaluate_kitti_3d(KITTI, GOLDEN_SEQS, golden_results, iou3d=iou3d)
@@ -623,6 +625,7 @@ def test_kitti_3d_input_errors(tmp_path):
 
 
 @needs_kitti
+@pytest.mark.slow
 def test_kitti_2d_matches_trackeval_on_all_val_sequences(tmp_path):
   from mot_jax.data.kitti import read_seqmap
   seqs = read_seqmap(KITTI / "tracking" / "splits" / "val.seqmap")

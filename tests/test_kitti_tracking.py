@@ -17,6 +17,7 @@ def _cli(*args):
                         capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_track_and_eval_kitti_2d_cli(data, tmp_path):
   root = data / "KITTI"
   out = tmp_path / "out"
@@ -35,6 +36,7 @@ def test_track_and_eval_kitti_2d_cli(data, tmp_path):
   assert combined["car"]["MOTA"] > 70  # a broken tracker (no association, id churn) is far below
 
 
+@pytest.mark.slow
 def test_kitti_2d_is_class_aware(data, tmp_path):
   """A Car track never takes a Pedestrian detection: every id keeps one type."""
   root = data / "KITTI"

@@ -32,6 +32,7 @@ def _track(n=12, v=(3.0, -1.0, 0.2, 0.5)):
 
 
 @pytest.mark.parametrize("jit", [False, True])
+@pytest.mark.slow
 def test_contract_shapes_and_dtypes(params, jit):
   model = lstm.make_lstm_motion_model(params, CFG)
   assert isinstance(model, MotionModel) and model.name == "lstm"
@@ -129,6 +130,7 @@ def test_loss_weights_average_over_valid_steps():
 
 
 @pytest.mark.parametrize("reg_mask", ["pred", "true"])
+@pytest.mark.slow
 def test_loss_gradients(reg_mask):
   with jax.enable_x64(True):
     anchors = np.asarray(CFG.anchor_array(), np.float64)
@@ -148,6 +150,7 @@ def test_loss_gradients(reg_mask):
     check_grads(jax.jit(f), (logits, reg), order=1, modes=["fwd", "rev"], atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_causality(params):
   """Predictions made after frame t do not depend on observations after t."""
   n = 8
@@ -163,6 +166,7 @@ def test_causality(params):
   assert np.all(np.diag(per_pair)[1:] > 0)  # and they do depend on the current frame
 
 
+@pytest.mark.slow
 def test_rollout_equals_step_by_step(params):
   n = 6
   obs = _track(n)
@@ -178,6 +182,7 @@ def test_rollout_equals_step_by_step(params):
 
 
 @pytest.mark.parametrize("slots", [1, 16])
+@pytest.mark.slow
 def test_vmapped_tracker_functions_compile_once(params, slots):
   model = lstm.make_lstm_motion_model(params, CFG)
   traces = {"init": 0, "predict": 0, "update": 0}
@@ -215,6 +220,7 @@ def test_config_rejects_bad_values():
 
 
 @pytest.mark.parametrize("mode", ["quantile", "kmeans"])
+@pytest.mark.slow
 def test_data_driven_anchors(mode):
   rng = np.random.default_rng(0)
   deltas = np.concatenate([np.zeros((500, 4)), rng.normal(0, 0.01, (1500, 4))])
@@ -254,6 +260,7 @@ def test_default_weights_load_and_predict():
   assert abs(float(pred[1]) - 500.0) < 10.0 and float(pred[0]) > 900.0
 
 
+@pytest.mark.slow
 def test_eval_runs_on_short_and_long_tracklets(params):
   tr = [tracklets.Tracklet(np.asarray(_track(n)), (640.0, 480.0), "syn", f"t{n}")
         for n in (2, 7, 30)]

@@ -64,6 +64,7 @@ def test_default_keeps_the_state_pytree_and_the_numbers(params):
 
 
 @pytest.mark.parametrize("after", [1, 3])
+@pytest.mark.slow
 def test_velocity_repeats_the_last_lstm_delta_after_coast_after_frames(params, after):
   base, _ = _run(CFG, params)
   cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=after)
@@ -91,6 +92,7 @@ def test_freeze_keeps_the_box_of_frame_coast_after(params):
 
 
 @pytest.mark.parametrize("after", [1, 3])
+@pytest.mark.slow
 def test_kalman_coasting_follows_a_kalman_filter_on_the_same_boxes(params, after):
   """coast_mode "kalman": the coasted boxes from frame ``after`` on are the predictions of the
   Kalman tracker's own filter (default KalmanConfig) fed the same boxes: the matched ones, then
@@ -120,6 +122,7 @@ def test_kalman_coasting_follows_a_kalman_filter_on_the_same_boxes(params, after
   assert int(born.misses) == 0
 
 
+@pytest.mark.slow
 def test_filtered_observation_is_the_kalman_posterior_in_tracking_and_training(params):
   """observe "filtered": a matched frame feeds the LSTM the Kalman tracker's posterior after
   that box, and training's rollout (the same update) sees the same boxes."""
@@ -149,6 +152,7 @@ def test_filtered_observation_is_the_kalman_posterior_in_tracking_and_training(p
                              atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_match_resets_the_fallback_and_birth_starts_fresh(params):
   cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=2)
   w = lstm.pack_params(cfg, params)
@@ -170,6 +174,7 @@ def test_a_match_resets_the_fallback_and_birth_starts_fresh(params):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_fallback_jits_vmaps_and_trains_through_rollout(params):
   cfg = dataclasses.replace(CFG, coast_mode="velocity", coast_after=2)
   model = lstm.make_lstm_motion_model(params, cfg)
@@ -245,6 +250,7 @@ def test_box_normalised_deltas_scale_with_the_box_and_default_is_the_image():
     lstm.features(cfg, nxt - last, 1.0, False, nxt, IMAGE)
 
 
+@pytest.mark.slow
 def test_box_normalised_model_predicts_in_pixels_of_its_last_box(params):
   cfg = dataclasses.replace(CFG, delta_norm="box")
   w = lstm.pack_params(cfg, params)
@@ -299,6 +305,7 @@ def test_jitter_floor_adds_noise_at_confidence_one_and_default_is_unchanged():
   np.testing.assert_array_equal(np.asarray(a), np.asarray(want))
 
 
+@pytest.mark.slow
 def test_mahalanobis_is_kalmans_about_the_lstm_prediction(params):
   """gate="mahalanobis" with the LSTM: Deep SORT's distance under the filter's innovation
   covariance, centred on the LSTM's predicted box; while coasting on the filter (coast_mode

@@ -338,6 +338,7 @@ def test_mot17_pinned_trackeval_numbers(tracker):
 
 @needs_data
 @pytest.mark.parametrize("tracker", TRACKERS)
+@pytest.mark.slow
 def test_mot17_against_trackeval(tracker):
   te_seq, te_comb, _ = mot17_trackeval(tracker)
   per_seq, comb = mot17_ours(tracker)
@@ -364,6 +365,7 @@ def test_mot15_tud_campus_against_trackeval_and_published_motmetrics():
 
 
 @needs_data
+@pytest.mark.slow
 def test_mot15_ignored_rows_against_trackeval(tmp_path):
   """MOT15 flag-0 rows: a synthetic tracker that also boxes the ignored people (KITTI-17)."""
   seq = "KITTI-17"
@@ -408,6 +410,7 @@ def _motmetrics_summary(prep: dict, names):
 
 @needs_data
 @pytest.mark.parametrize("tracker", TRACKERS)
+@pytest.mark.slow
 def test_mot17_against_motmetrics(tracker):
   """Bounded differences to py-motmetrics (reasons in the module docstring)."""
   _, _, prep = mot17_trackeval(tracker)

@@ -95,6 +95,7 @@ def test_depthwise_and_pointwise_equal_xla_convolution(stride):
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_crops_feature_does_not_depend_on_the_batch(mobilenet_weights):
   cfg = mn.MobileNetConfig(crop_height=64, crop_width=32, num_blocks=17, stripes=2)
   params = mn.load_params(cfg, mobilenet_weights)

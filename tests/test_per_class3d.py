@@ -82,6 +82,7 @@ def test_giou_gate_admits_a_near_miss_that_iou_cannot():
   assert len(np.unique(ids(["per_class.car.overlap3d=giou3d", "per_class.car.iou_gate=1.4"]))) == 1
 
 
+@pytest.mark.slow
 def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
   root = data / "KITTI"
   out_a, out_b = tmp_path / "a", tmp_path / "b"

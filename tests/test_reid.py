@@ -144,6 +144,7 @@ def _tiny_config(**kw):
       checkpoint_every=1, val_pairs=50, **kw)
 
 
+@pytest.mark.slow
 def test_training_smoke_run_exports_and_resumes(tmp_path, synth_set):
   cfg = _tiny_config()
   val = reid.build_crop_set(cfg.val_data, 16)

@@ -257,6 +257,7 @@ def test_det_bucket():
 
 
 @pytest.mark.parametrize("motion", ["kalman", "lstm"])
+@pytest.mark.slow
 def test_no_recompilation_in_steady_state(motion):
   """Frames with 0, 1, 17 and 300 detections: one compile per (slot capacity, detection
   capacity) reached, no more, however many tracks are live (counted by tracing)."""
@@ -277,6 +278,7 @@ def test_no_recompilation_in_steady_state(motion):
   assert tr.compile_count == 2
 
 
+@pytest.mark.slow
 def test_no_implicit_device_to_host_transfers():
   """The host loop reads device values only through its one explicit device_get per frame.
 
@@ -292,6 +294,7 @@ def test_no_implicit_device_to_host_transfers():
   assert len(rows) > 0
 
 
+@pytest.mark.slow
 def test_grow_keeps_slots():
   model = kalman.make_kalman_motion_model()
   size = jnp.array([100., 100.])
@@ -309,6 +312,7 @@ def test_grow_keeps_slots():
   assert t2.alive.tolist() == [False, True] + [False] * 6 and t2.track_id[1] == 7
 
 
+@pytest.mark.slow
 def test_tracker_on_synthetic_scene(synthetic_seq):
   from mot_jax.eval import metrics
   from mot_jax.data import motchallenge as mc
@@ -340,6 +344,7 @@ def test_iou_within_reach():
     assert np.all(got[i] <= best + 0.02)
 
 
+@pytest.mark.slow
 def test_spread_gate_admits_more():
   iou = np.array([[0.2]])
   kw = dict(alive=np.array([True]), confirmed=np.array([True]), time_since_update=np.array([1]),
@@ -350,6 +355,7 @@ def test_spread_gate_admits_more():
   assert m.tolist() == [[0, 0]]
 
 
+@pytest.mark.slow
 def test_fused_output_box():
   """"fused" reports the detection where the prediction is vague, the prediction where it is
   sharp."""
@@ -450,6 +456,7 @@ def test_class_aware_association():
   assert sorted(m.tolist()) == [[0, 0], [1, 1]]
 
 
+@pytest.mark.slow
 def test_stage1_gate_replaces_the_iou_gate_for_the_appearance_stage():
   """Deep SORT: stage 1 matches on appearance wherever the Mahalanobis gate admits the pair,
   whatever the IoU; stage 2 (tentative and once-missed tracks) keeps the IoU gate."""
@@ -471,6 +478,7 @@ def test_stage1_gate_replaces_the_iou_gate_for_the_appearance_stage():
     association.associate(iou, **{**kw, "appearance_cost": None}, stage1_gate=gate)
 
 
+@pytest.mark.slow
 def test_stage2_max_age_lets_iou_match_tracks_the_appearance_cost_rejects():
   """A confirmed track last matched 4 frames ago sits on a detection (IoU 0.9) that its
   appearance cost rejects: Deep SORT's stage 2 (tracks matched in the previous frame) leaves it

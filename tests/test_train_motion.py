@@ -89,6 +89,7 @@ def test_one_training_step(tmp_path, windows):
   assert any(changed)
 
 
+@pytest.mark.slow
 def test_checkpoint_resume_continues_and_matches(tmp_path, windows):
   cfg = tiny_config()
   straight, _ = tm.train(cfg, cfg.model, tmp_path / "a", windows)
@@ -121,6 +122,7 @@ def test_orbax_round_trip_into_abstract_state(tmp_path):
     np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_non_finite_loss_raises_naming_the_step(tmp_path, windows):
   bad = dataclasses.replace(windows, boxes=np.full_like(windows.boxes, np.nan))
   cfg = tiny_config()
@@ -163,6 +165,7 @@ def test_shipped_configs_load():
   assert paper.loss.reg_mask == "pred"
 
 
+@pytest.mark.slow
 def test_data_parallel_on_two_devices(tmp_path):
   """In a subprocess with 2 host devices: the batch is sharded, the loss equals 1 device's."""
   script = textwrap.dedent(f"""
@@ -234,6 +237,7 @@ def test_train_2d_command_runs_and_resumes(tmp_path, data):
   assert cfg.hidden_size == 8 and len(cfg.anchor_table) == cfg.num_anchors
 
 
+@pytest.mark.slow
 def test_export_set_writes_tracking_keys_into_the_exported_json_only(tmp_path):
   """train_2d --export-set: the exported JSON carries the overrides, the weights are the run's."""
   sys.path.insert(0, str(ROOT / "experiments"))
