@@ -45,6 +45,7 @@ def _assert_same_as_track(config, overrides, seq_dir, tmp_path):
   np.testing.assert_allclose(online[:, 2:6], written.boxes, atol=0.0051)
 
 
+@pytest.mark.slow
 def test_readme_example_runs_as_written(synthetic_seq):
   my_detector = lambda video: _my_detector(synthetic_seq)  # noqa: E731
   video = None

@@ -65,6 +65,7 @@ def _random_objects(rng, f, k, c):
 
 
 @pytest.mark.parametrize("learn", [True, pytest.param(False, marks=pytest.mark.slow)])
+@pytest.mark.slow
 def test_check_grads_eq7(learn):
   cfg = bev.BEVLossConfig(num_classes=3, learn_weights=learn)
   rng = np.random.default_rng(0)
@@ -120,6 +121,7 @@ def _brute_force_penalty(xi, boxes, cls, mask):
   return total, n
 
 
+@pytest.mark.slow
 def test_penalty_matches_direct_sum_and_budget():
   boxes, cls = _overlapping_frame()
   boxes = np.stack([boxes, boxes[::-1] + np.array([0.3, 0, 0.2, 0, 0, 0, 0.1])])
@@ -185,6 +187,7 @@ def test_check_grads_eq9_and_eq10():
                 order=1, modes=("rev",), eps=1e-6, atol=1e-6, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_total_loss_composition():
   boxes, cls = _overlapping_frame()
   boxes, cls, mask = boxes[None], cls[None], np.ones((1, 5), bool)

@@ -212,6 +212,7 @@ def test_packed_step_matches_the_flax_module(head_hidden):
   assert got[1].shape == (5, 3, 7)
 
 
+@pytest.mark.slow
 def test_tracker_contract_shapes_and_birth():
   cfg = _small_config()
   params = bev_lstm.init_params(cfg, jax.random.key(0))
@@ -285,6 +286,7 @@ def test_rollout_births_on_first_seen_frame_and_is_causal():
   np.testing.assert_allclose(ms.logits, out["logits"][3], atol=1e-5)
 
 
+@pytest.mark.slow
 def test_resolve_data_scales_and_weights_roundtrip(tmp_path):
   rng = np.random.default_rng(0)
   targets = rng.normal(0, [0.3, 0.05, 0.6, 0.0, 0.0, 0.0, 0.05], (5000, 7))

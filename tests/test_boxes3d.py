@@ -163,6 +163,7 @@ def _degenerate_pairs():
 DEGENERATE = _degenerate_pairs()
 
 
+@pytest.mark.slow
 def test_degenerate_cases_match_shapely():
   names = list(DEGENERATE)
   a = np.stack([DEGENERATE[n][0] for n in names])
@@ -186,6 +187,7 @@ def _vertical_overlap_oracle(a, b):
   return max(0.0, min(a[1], b[1]) - max(a[1] - a[3], b[1] - b[3]))
 
 
+@pytest.mark.slow
 def test_iou_matrices_match_shapely():
   rng = np.random.default_rng(2)
   a = _f32(_random_boxes(rng, 17, spread=3.0))
@@ -213,6 +215,7 @@ def test_iou_matrices_match_shapely():
   assert boxes3d.bev_iou_matrix_np(a, np.zeros((0, 7))).shape == (17, 0)
 
 
+@pytest.mark.slow
 def test_iou3d_vertical_extent_is_above_the_bottom():
   # y is the bottom of the box (y down): a box at y = 1 with h = 1 spans [0, 1].
   a = _box(0, 0, 2, 2, 0.0, y=1.0, h=1.0)
@@ -312,6 +315,7 @@ def test_no_nan_in_any_primitive_at_degenerate_cases():
     _check_finite(names, jax.vmap(jax.value_and_grad(boxes3d.iou3d, argnums=(0, 1))), a, b)
 
 
+@pytest.mark.slow
 def test_broadcasting_matches_vmap():
   rng = np.random.default_rng(3)
   a = _random_boxes(rng, 5).astype(np.float32)

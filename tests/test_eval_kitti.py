@@ -560,6 +560,7 @@ def test_kitti_3d_hand_made_counts(tmp_path, iou3d):
 
 @needs_kitti
 @pytest.mark.parametrize("iou3d", IOU_IMPLS)
+@pytest.mark.slow
 def test_kitti_3d_gt_as_tracker_is_perfect(tmp_path, iou3d):
   from mot_jax.eval import kitti3d as K3
   seqs = ("0012", "0013")

@@ -327,6 +327,7 @@ PINNED_MOT17 = {
 
 @needs_data
 @pytest.mark.parametrize("tracker", TRACKERS)
+@pytest.mark.slow
 def test_mot17_pinned_trackeval_numbers(tracker):
   _, comb = mot17_ours(tracker)
   for k, v in PINNED_MOT17[tracker].items():
@@ -431,6 +432,7 @@ def test_mot17_against_motmetrics(tracker):
 
 
 @needs_data
+@pytest.mark.slow
 def test_tud_campus_against_motmetrics():
   _, _, prep = tud_trackeval()
   m = _motmetrics_summary(prep, ("TUD-Campus",)).loc["TUD-Campus"]

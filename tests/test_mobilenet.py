@@ -46,6 +46,7 @@ def mobilenet_weights(tmp_path_factory) -> Path:
   return out
 
 
+@pytest.mark.slow
 def test_flax_features_equal_pytorch_golden(mobilenet_weights):
   g = np.load(GOLDEN)
   for blocks, key in ((19, "full"), (14, "block14")):

@@ -29,6 +29,7 @@ def synth_set():
   return reid.build_crop_set(SYNTH, 16)
 
 
+@pytest.mark.slow
 def test_synthetic_crops_have_the_generator_ids(synth_set):
   cs = synth_set
   assert cs.seq_names == ("synthetic/seed7", "synthetic/seed8")
@@ -60,6 +61,7 @@ def test_synthetic_crops_have_the_generator_ids(synth_set):
   assert cs.centre(16).shape == (len(cs), 16, 16, 3)
 
 
+@pytest.mark.slow
 def test_pk_sampler_is_deterministic_and_groups_one_sequence(synth_set):
   s = reid.PKSampler(synth_set, SYNTH.source_weights, num_ids=8, per_id=3, groups=2, seed=5)
   a, b = s.indices(11), s.indices(11)
@@ -71,6 +73,7 @@ def test_pk_sampler_is_deterministic_and_groups_one_sequence(synth_set):
   assert np.all(seqs == seqs[:, :1])  # each group from one sequence
 
 
+@pytest.mark.slow
 def test_verification_pairs_labels_and_gap(synth_set):
   pairs, labels = reid.verification_pairs(synth_set, 200, 300, seed=0, min_frame_gap=6)
   cs = synth_set

@@ -213,6 +213,7 @@ def test_weights_round_trip(tmp_path):
     siamese.load_weights(tmp_path / "w")
 
 
+@pytest.mark.slow
 def test_default_weights_load_and_embed():
   params, cfg = siamese.load_default()
   s = cfg.crop_size

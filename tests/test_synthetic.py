@@ -29,6 +29,7 @@ def scenes():
   return [synthetic.simulate(SceneConfig(seed=s, moving_camera=s % 2 == 1)) for s in SEEDS]
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_different_seed_differs(tmp_path):
   cfg = SceneConfig(seed=7, num_frames=30)
   a = synthetic.generate_sequence(tmp_path / "a", cfg)
@@ -75,6 +76,7 @@ def test_files_match_memory_and_layout(default_seq):
   assert not list(default_seq.rglob("*.tmp"))  # no temporary files left behind
 
 
+@pytest.mark.slow
 def test_shorter_rerun_removes_stale_frames(tmp_path):
   seq = synthetic.generate_sequence(tmp_path, SceneConfig(num_frames=12))
   synthetic.generate_sequence(tmp_path, SceneConfig(num_frames=8))
@@ -174,6 +176,7 @@ def test_visibility_hand_built():
   np.testing.assert_allclose(vis, [0.5], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_visibility_against_pixel_mask():
   rng = np.random.default_rng(0)
   W, H = 60, 40
@@ -193,6 +196,7 @@ def test_visibility_against_pixel_mask():
     np.testing.assert_allclose(vis, expect, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_render_tracks_sheet_and_video(default_seq, tmp_path):
   rows = np.loadtxt(default_seq / "gt/gt.txt", delimiter=",")[:, :6]
   sheet = render_tracks(default_seq, rows, tmp_path / "sheet.jpg")

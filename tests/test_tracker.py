@@ -233,6 +233,7 @@ def test_lifecycle_confirm_coast_delete():
   assert 1 not in late and len(late) == 3
 
 
+@pytest.mark.slow
 def test_reidentify_within_max_age():
   cfg = TrackerConfig(n_init=3, max_age=30, capacity=8)
   frames = _line_frames(30, miss={(k, 0) for k in range(10, 15)})
@@ -240,6 +241,7 @@ def test_reidentify_within_max_age():
   assert set(rows[rows[:, 0] == 30, 1].astype(int)) == {1, 2, 3}
 
 
+@pytest.mark.slow
 def test_capacity_grows_never_drops():
   cfg = TrackerConfig(n_init=1, capacity=4, min_det_bucket=4)
   rng = np.random.default_rng(0)

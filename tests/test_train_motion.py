@@ -73,6 +73,7 @@ def test_sampler_is_deterministic_per_step(windows):
     tracklets.WindowSampler(windows, (("kitti", 1.0),), seed=0)
 
 
+@pytest.mark.slow
 def test_one_training_step(tmp_path, windows):
   cfg = tiny_config(num_steps=1, log_every=1)
   before = lstm.init_params(cfg.model, jax.random.key(cfg.seed))
