@@ -8,7 +8,19 @@ For each sequence it runs what a newcomer runs, ``mot-jax track SEQ --detector h
 prints one markdown table: detection precision and recall at IoU 0.5 of the det.txt rows with
 score >= t for several t (each row scored as a track of its own by the MOTChallenge evaluator,
 so matching and the gt's ignore flags are those of ``mot-jax eval``), and the tracks' MOTA, IDF1
-and HOTA (``mot-jax eval``). Measured numbers and run times: README (Track your own video).
+and HOTA (``mot-jax eval``).
+
+Measured (default HOG settings, kalman config, opencv-python-headless 4.14.0.94; on the shared
+2 cores at load ~15, so wall times are inflated, CPU times are the HOG+tracking process's):
+
+| sequence | P/R @ 0.4 | P/R @ 0.5 | P/R @ 0.6 | P/R @ 0.7 | MOTA | IDF1 | HOTA | IDsw |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|
+| PETS09-S2L1 | 44.8 / 62.3 | 64.5 / 56.9 | 79.5 / 50.1 | 90.6 / 42.0 | 28.3 | 35.7 | 26.6 | 50 |
+| TUD-Campus | 35.5 / 63.2 | 49.8 / 56.5 | 63.1 / 49.6 | 80.7 / 36.2 | 24.0 | 48.4 | 33.0 | 6 |
+
+PETS09-S2L1: 795 frames, 217 s CPU (0.27 s a frame for HOG at 768x576). Its people are 64-127
+px tall (5th-95th percentile of the gt), below the 96 px that fill HOG's window, so
+``--detector-set min_height=64`` should find more of them (not measured: 2.25x the time).
 """
 
 from __future__ import annotations
