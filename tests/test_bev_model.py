@@ -240,6 +240,7 @@ def test_tracker_contract_shapes_and_birth():
     np.testing.assert_allclose(a, b, atol=1e-5)  # the heading's wrap rounds differently
 
 
+@pytest.mark.slow
 def test_heading_flip_is_corrected():
   """A detection whose heading is off by pi updates the track like the unflipped one."""
   cfg = _small_config()

@@ -412,6 +412,7 @@ def test_hull_area_degenerate_cases_match_shapely():
   assert got["zero size, identical segment"] == 0.0
 
 
+@pytest.mark.slow
 def test_giou3d_hand_values():
   # Unit cubes with a 1 m gap along x: I = 0, U = 2, C = 3 x 1 x 1, GIoU = -(3 - 2) / 3.
   a = _box(0.0, 0.0, 1.0, 1.0, 0.0, y=0.0, h=1.0)
@@ -447,6 +448,7 @@ def test_giou3d_matrix_matches_oracle():
   assert boxes3d.giou3d_matrix_np(a[:0], b).shape == (0, 23)
 
 
+@pytest.mark.slow
 def test_giou3d_degenerate_cases_finite_and_match_oracle():
   names, a, b = _degenerate_batch()
   with jax.debug_nans(True):

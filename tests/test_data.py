@@ -134,6 +134,7 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
   assert [p.name for p in tmp_path.iterdir()] == ["seq.txt"]
 
 
+@pytest.mark.slow
 def test_real_motchallenge(data):
   for seq_dir in sorted((data / "MOT17" / "train").glob("MOT17-*")):
     s = mc.load_sequence(seq_dir, need_gt=True)

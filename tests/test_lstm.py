@@ -315,6 +315,7 @@ def test_fused_update_or_init_equals_init_and_update():
       np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_cell_step_equals_flax_module():
   """The concatenated-weight cell is exactly AnchorLSTM.apply (the module that owns the params)."""
   for head_hidden in (32, 0):

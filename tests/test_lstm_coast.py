@@ -282,6 +282,7 @@ def test_true_deltas_box_norm():
     tracklets.true_deltas(win, "height")
 
 
+@pytest.mark.slow
 def test_jitter_floor_adds_noise_at_confidence_one_and_default_is_unchanged():
   from mot_jax.data import tracklets
   boxes = jnp.tile(jnp.asarray([100.0, 100.0, 40.0, 80.0]), (512, 21, 1))

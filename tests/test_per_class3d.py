@@ -66,6 +66,7 @@ def test_gate_above_one_only_for_giou():
   assert cfg.tracker.iou_gate == 1.2
 
 
+@pytest.mark.slow
 def test_giou_gate_admits_a_near_miss_that_iou_cannot():
   """A track whose detection jumps 1 m ahead of its prediction (disjoint boxes, IoU 0): the IoU
   tracker loses it and starts a second identity; the GIoU gate (AB3DMOT's) keeps one."""

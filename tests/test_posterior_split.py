@@ -63,6 +63,7 @@ def test_kalman_3d_split_equals_posterior_with_orientation_correction(steps):
 
 
 @pytest.mark.parametrize("steps", [0, 3])
+@pytest.mark.slow
 def test_lstm_with_a_filter_reports_the_filters_posterior(steps):
   """observe "filtered" / coast_mode "kalman": the LSTM's filtered box is its Kalman
   filter's posterior, split at the gain like the Kalman tracker's; without a filter the
