@@ -156,6 +156,7 @@ def test_kalman3d_orientation_correction_cases():
     assert abs(got[1] - got[0]) <= np.pi / 2 + 1e-6
 
 
+@pytest.mark.slow
 def test_kalman3d_vmaps_and_unmatched_keeps_prediction():
   model = kalman3d.make_kalman3d_motion_model()
   boxes = jnp.asarray(np.stack([d for d in _detections() if d is not None][:4]), jnp.float32)
@@ -196,6 +197,7 @@ def _track(n=6, seed=0):
 
 
 @pytest.mark.parametrize("head_hidden", [4, 0])
+@pytest.mark.slow
 def test_packed_step_matches_the_flax_module(head_hidden):
   cfg = dataclasses.replace(_small_config(), head_hidden=head_hidden,
                             features=bev_lstm.FEATURES)
@@ -210,6 +212,7 @@ def test_packed_step_matches_the_flax_module(head_hidden):
   assert got[1].shape == (5, 3, 7)
 
 
+@pytest.mark.slow
 def test_tracker_contract_shapes_and_birth():
   cfg = _small_config()
   params = bev_lstm.init_params(cfg, jax.random.key(0))
@@ -237,6 +240,7 @@ def test_tracker_contract_shapes_and_birth():
     np.testing.assert_allclose(a, b, atol=1e-5)  # the heading's wrap rounds differently
 
 
+@pytest.mark.slow
 def test_heading_flip_is_corrected():
   """A detection whose heading is off by pi updates the track like the unflipped one."""
   cfg = _small_config()
@@ -257,6 +261,7 @@ def test_heading_flip_is_corrected():
   np.testing.assert_allclose(d, 2 * np.pi - 6.2, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_rollout_births_on_first_seen_frame_and_is_causal():
   cfg = _small_config()
   params = bev_lstm.init_params(cfg, jax.random.key(0))
@@ -282,6 +287,7 @@ def test_rollout_births_on_first_seen_frame_and_is_causal():
   np.testing.assert_allclose(ms.logits, out["logits"][3], atol=1e-5)
 
 
+@pytest.mark.slow
 def test_resolve_data_scales_and_weights_roundtrip(tmp_path):
   rng = np.random.default_rng(0)
   targets = rng.normal(0, [0.3, 0.05, 0.6, 0.0, 0.0, 0.0, 0.05], (5000, 7))
@@ -325,6 +331,7 @@ def test_default_weights_load_and_predict():
 from mot_jax.data import kitti, tracklets3d  # noqa: E402
 
 
+@pytest.mark.slow
 def test_kitti_tracklets3d_and_scene_windows(data):
   label = data / tracklets3d.LABEL_DIR / "0001.txt"
   tracks = tracklets3d.kitti_tracklets3d(label)
@@ -359,6 +366,7 @@ def test_kitti_tracklets3d_and_scene_windows(data):
     tracklets3d.make_scene_windows(tracks, 10, 5, max_objects=2)
 
 
+@pytest.mark.slow
 def test_augment_keeps_clean_windows_exact():
   boxes = jnp.asarray(np.tile(_track(11)[None, None], (64, 3, 1, 1)))
   valid = jnp.ones((64, 3, 11), bool)

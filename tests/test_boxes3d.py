@@ -94,6 +94,7 @@ def test_corner_convention():
   np.testing.assert_allclose(c3[:, 4:, 1], (boxes[:, 1] - boxes[:, 3])[:, None].repeat(4, 1))
 
 
+@pytest.mark.slow
 def test_random_pairs_match_shapely():
   rng = np.random.default_rng(1)
   near_a, near_b = _random_boxes(rng, 2000), _random_boxes(rng, 2000)
@@ -162,6 +163,7 @@ def _degenerate_pairs():
 DEGENERATE = _degenerate_pairs()
 
 
+@pytest.mark.slow
 def test_degenerate_cases_match_shapely():
   names = list(DEGENERATE)
   a = np.stack([DEGENERATE[n][0] for n in names])
@@ -185,6 +187,7 @@ def _vertical_overlap_oracle(a, b):
   return max(0.0, min(a[1], b[1]) - max(a[1] - a[3], b[1] - b[3]))
 
 
+@pytest.mark.slow
 def test_iou_matrices_match_shapely():
   rng = np.random.default_rng(2)
   a = _f32(_random_boxes(rng, 17, spread=3.0))
@@ -212,6 +215,7 @@ def test_iou_matrices_match_shapely():
   assert boxes3d.bev_iou_matrix_np(a, np.zeros((0, 7))).shape == (17, 0)
 
 
+@pytest.mark.slow
 def test_iou3d_vertical_extent_is_above_the_bottom():
   # y is the bottom of the box (y down): a box at y = 1 with h = 1 spans [0, 1].
   a = _box(0, 0, 2, 2, 0.0, y=1.0, h=1.0)
@@ -235,6 +239,7 @@ def _generic64():
   return a, b
 
 
+@pytest.mark.slow
 def test_check_grads_generic():
   with jax.enable_x64(True):
     a, b = _generic64()
@@ -260,6 +265,7 @@ def test_check_grads_generic_second_order():
                 modes=("fwd", "rev"), eps=1e-6, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_gradient_direction():
   # Moving b towards a's centre increases the overlap; growing a partly-overlapping box too.
   a, b = _box(0.0, 0.0, 2.0, 4.0, 0.0), _box(3.0, 0.0, 2.0, 4.0, 0.2)
@@ -284,6 +290,7 @@ def _check_finite(names, run, a, b):
   return np.asarray(val)
 
 
+@pytest.mark.slow
 def test_finite_values_and_gradients_at_degenerate_cases():
   """Jitted, as the tracker and the loss call it: values and gradients finite."""
   names, a, b = _degenerate_batch()
@@ -308,6 +315,7 @@ def test_no_nan_in_any_primitive_at_degenerate_cases():
     _check_finite(names, jax.vmap(jax.value_and_grad(boxes3d.iou3d, argnums=(0, 1))), a, b)
 
 
+@pytest.mark.slow
 def test_broadcasting_matches_vmap():
   rng = np.random.default_rng(3)
   a = _random_boxes(rng, 5).astype(np.float32)
@@ -404,6 +412,7 @@ def test_hull_area_degenerate_cases_match_shapely():
   assert got["zero size, identical segment"] == 0.0
 
 
+@pytest.mark.slow
 def test_giou3d_hand_values():
   # Unit cubes with a 1 m gap along x: I = 0, U = 2, C = 3 x 1 x 1, GIoU = -(3 - 2) / 3.
   a = _box(0.0, 0.0, 1.0, 1.0, 0.0, y=0.0, h=1.0)
@@ -421,6 +430,7 @@ def test_giou3d_hand_values():
       1.0, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_giou3d_matrix_matches_oracle():
   rng = np.random.default_rng(12)
   a = _f32(_random_boxes(rng, 17, spread=4.0))
@@ -438,6 +448,7 @@ def test_giou3d_matrix_matches_oracle():
   assert boxes3d.giou3d_matrix_np(a[:0], b).shape == (0, 23)
 
 
+@pytest.mark.slow
 def test_giou3d_degenerate_cases_finite_and_match_oracle():
   names, a, b = _degenerate_batch()
   with jax.debug_nans(True):

@@ -61,6 +61,7 @@ def test_k_folds_partition_the_sequences_and_depend_on_the_seed():
     _sweep_of(seqs, 1)
 
 
+@pytest.mark.slow
 def test_fold_config_trains_on_the_others_and_keys_by_content(tmp_path):
   from mot_jax import config_utils
   from mot_jax.data import kitti as kitti_io
@@ -234,6 +235,7 @@ def _two_long_ids(gt, start):
   return int(a), int(b)
 
 
+@pytest.mark.slow
 def test_identity_view_and_events_for_a_swap_a_second_id_and_a_lost_track(syn_seq):
   gt, n = syn_seq.gt, syn_seq.info.seq_length
   perfect = _trace("gt", gt.frame, gt.ids, gt.boxes)
@@ -293,6 +295,7 @@ def test_divergences_split_runs_at_winner_changes():
   assert diagnose_2d.divergences(a, b, 1) == [(1, 1, 1), (2, 2, 1), (3, 4, 0), (6, 6, 1)]
 
 
+@pytest.mark.slow
 def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
   from mot_jax import runner
   from mot_jax.data import motchallenge as mc
@@ -318,6 +321,7 @@ def test_trace_matches_tracker_run_and_records_predictions(syn_seq, tmp_path):
   del mc
 
 
+@pytest.mark.slow
 def test_trace_records_which_detection_each_track_took(syn_seq):
   # Reporting the detection itself (output=detection; the association is the same), each
   # reported row's box is the det.txt row its track took or was born from: the trace must name

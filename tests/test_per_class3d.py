@@ -71,6 +71,7 @@ def test_gate_above_one_only_for_giou():
   assert class_config(cfg, "pedestrian").settings("giou3d").gate == 1.9
 
 
+@pytest.mark.slow
 def test_giou_gate_admits_a_near_miss_that_iou_cannot():
   """A track whose detection jumps 1 m ahead of its prediction (disjoint boxes, IoU 0): the IoU
   tracker loses it and starts a second identity; the GIoU gate (AB3DMOT's) keeps one."""
@@ -89,6 +90,7 @@ def test_giou_gate_admits_a_near_miss_that_iou_cannot():
   assert len(np.unique(ids(giou))) == 1
 
 
+@pytest.mark.slow
 def test_track3d_per_class_override_changes_only_that_class(data, tmp_path):
   root = data / "KITTI"
   out_a, out_b = tmp_path / "a", tmp_path / "b"
