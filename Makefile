@@ -1,6 +1,6 @@
 # mot_jax: every target creates/updates the virtual environment it needs.
 #   make demo        synthetic scene -> track -> evaluate -> contact sheet + video (no download)
-#   make test        the full test suite (what .ci/run calls; prints its 15 slowest tests)
+#   make test        the full test suite on 2 workers (what .ci/run calls; prints its 15 slowest)
 #   make test-fast   the fast tier (not slow-marked): every module, under 3 minutes on 2 cores
 #   make lock        regenerate requirements/*.txt (pinned, hashed) from pyproject.toml with uv
 #   make test-floors the fast tier on the oldest versions pyproject.toml allows (.venv-floors)
@@ -65,8 +65,11 @@ setup-mobilenet: $(MOBILENET)
 demo: $(STAMP)
 	$(BIN)/mot-jax demo --out runs/demo
 
+# Two worker processes (pytest-xdist), each test file on one worker: the suite is mostly
+# single-threaded Python and XLA compilation, so two cores run it in about half the time.
+TEST_WORKERS ?= 2
 test: $(STAMP) $(MOBILENET)
-	$(BIN)/python -m pytest -q -rs --durations=15
+	$(BIN)/python -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 # Everyday tier: the tests not marked slow; --module-coverage (tests/conftest.py) fails it when a
 # mot_jax module has no function called by one of them.

@@ -172,8 +172,14 @@ def _stage_unread(cfg: Config, st: Stage) -> dict[str, str]:
                          f"not read: stage {st.name!r} takes tentative tracks only and "
                          f"tracker.n_init=1 confirms every track at birth")
   if st.tracks == "tentative":
-    return {"max_since_update": f"not read: stage {st.name!r} takes tentative tracks only "
-                                f"(max_since_update limits confirmed ones)"}
+    out = {"max_since_update": f"not read: stage {st.name!r} takes tentative tracks only "
+                               f"(max_since_update limits confirmed ones)"}
+    if st.matcher == "cascade" and cfg.tracker.delete_tentative_on_miss:
+      out["matcher"] = (f"not read as 'cascade': the cascade orders tracks by frames since "
+                        f"their last match, and the tentative tracks of stage {st.name!r} are "
+                        f"all one frame old (tracker.delete_tentative_on_miss=True); it is "
+                        f"'hungarian' there")
+    return out
   return {}
 
 

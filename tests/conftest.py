@@ -69,8 +69,9 @@ def pytest_configure(config):
   import tempfile
   import jax
   cache = os.environ.get("MOT_JAX_TEST_JAX_CACHE")
-  if not cache:
+  if not cache:  # made by the main process; pytest-xdist's workers inherit it and share it
     cache = _made_cache[0] = tempfile.mkdtemp(prefix="mot_jax_jit_")
+    os.environ["MOT_JAX_TEST_JAX_CACHE"] = cache
   jax.config.update("jax_compilation_cache_dir", cache)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)

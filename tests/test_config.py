@@ -56,9 +56,10 @@ def _walk(n=12, jump=6):
 
 
 def test_a_part_registered_from_a_test_file_plugs_in(toy_part):
+  # n_init=1 confirms at birth, so the cascade sees every track and the tentative-only
+  # stage 'iou' is unread (and refused if set)
   over = ["tracker.n_init=1", "stages.cascade.cost=toy_centre",
-          "stages.cascade.gates=toy_centre", "stages.iou.cost=toy_centre",
-          "stages.iou.gates=toy_centre"]
+          "stages.cascade.gates=toy_centre"]
   cfg = load_config("kalman", over)
   lines = config_lines(cfg)
   assert "toy_centre.scale=100.0" in lines and "toy_centre.gate=0.5" in lines
@@ -99,8 +100,8 @@ def test_keys_no_chosen_part_reads_are_refused(config, override, message):
 
 
 def test_keys_that_were_silently_ignored_now_take_effect(synthetic_seq):
-  """The LSTM's own Kalman filter reads kalman.*; the 3D filter reads kalman3d.*; stage 2's age
-  is read without an appearance cost too."""
+  """The LSTM's own Kalman filter reads kalman.*; the 3D filter reads kalman3d.* (the stage keys:
+  tests/test_every_key.py)."""
   from mot_jax.data import motchallenge as mc
   seq = mc.load_sequence(synthetic_seq)
   size = (seq.info.im_width, seq.info.im_height)
@@ -111,9 +112,6 @@ def test_keys_that_were_silently_ignored_now_take_effect(synthetic_seq):
   base = rows("lstm")
   assert not np.array_equal(base, rows("lstm", "kalman.std_weight_position=0.5"))
   assert not np.array_equal(base, rows("lstm", "kalman.min_height=300"))
-  kalman = rows("kalman")
-  assert not np.array_equal(kalman, rows("kalman", "stages.iou.max_since_update=0",
-                                         "tracker.max_age=3"))
 
 
 def test_kalman3d_filter_reads_its_settings():
@@ -145,7 +143,7 @@ def test_config_show_lists_the_keys_and_the_stages(capsys):
   assert "# stages" in out and "cascade: confirmed tracks" in out
   summary = stage_summary(load_config("kalman"))
   assert summary[0].startswith("cascade: confirmed tracks x high-score detections, cost iou")
-  assert summary[1].startswith("iou: confirmed (matched <= 1 frames ago) + tentative tracks")
+  assert summary[1].startswith("iou: tentative tracks x high-score detections, cost iou")
 
 
 def test_unknown_key_lists_close_matches_not_every_key():

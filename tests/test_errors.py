@@ -308,7 +308,7 @@ def test_case8_config_files_of_the_wrong_shape(tmp_path, capsys):
   j.write_text("[1, 2]")
   p = tmp_path / "dict.py"
   p.write_text("def get_config():\n  return {'tracker': {'max_age': 5}}\n")
-  for cfg, want in ((j, f"{j}: expected a JSON object"), (p, "must return a mot_jax.config.")):
+  for cfg, want in ((j, f"{j}: expected a JSON object"), (p, "get_config() must return a")):
     rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--config", cfg)
     assert rc == 2 and want in error_line(err, "track")
 
@@ -488,17 +488,8 @@ def test_case9_version_and_config_show(capsys):
   assert "tracker.max_age=7" in out.splitlines() and "motion='lstm'" in out.splitlines()
 
 
-def test_case9_ablation_cache_depends_on_the_whole_config():
-  sys.path.insert(0, str(REPO / "experiments"))
-  try:
-    ablate = _script("ablate_2d")
-  finally:
-    sys.path.remove(str(REPO / "experiments"))
-  a, b = ablate.variant_configs(100), ablate.variant_configs(200)
-  assert ablate.variant_dir("w", 0, a[0]) != ablate.variant_dir("w", 0, b[0])
-  assert ablate.variant_dir("w", 0, a[0]) == ablate.variant_dir("w", 0, ablate.variant_configs(
-      100)[0])
-  assert len({ablate.variant_dir("w", i, c) for i, c in enumerate(a)}) == len(a)
+# case 9 (the ablation cache keyed by the whole config): the sweep cache's key,
+# tests/test_sweep.py::test_cache_key_changes_exactly_when_it_should
 
 
 @pytest.mark.slow

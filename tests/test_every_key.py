@@ -12,6 +12,7 @@ because a key did nothing is a wrong result; this test is what keeps it from hap
 from __future__ import annotations
 
 import dataclasses
+import functools
 import shutil
 
 import jax
@@ -145,22 +146,33 @@ def alternative(key: str, value, weights: dict):
   raise AssertionError(f"no alternative value for {key}={value!r}")
 
 
+def _frames_out(tracker, frames, size):
+  """The tracker's output frame by frame (rounded rows), lazily: a comparison stops at the
+  first frame that differs, so a key that takes effect costs a few frames, not the scene."""
+  state = tracker.init(size)
+  for f in frames:
+    state, tracks = tracker.step(state, *f)
+    yield np.round(tracks.rows(), 3)
+
+
 def _run2d(cfg, frames):
-  tracker = build_tracker(cfg)
-  res = tracker.run(frames, (SCENE.width, SCENE.height))
-  return np.round(res.rows(), 3)
+  yield from _frames_out(build_tracker(cfg), frames, (SCENE.width, SCENE.height))
 
 
 def _run3d(cfg, scene):
   per_class, size = scene
-  trackers = kr.build_class_trackers(cfg)
-  return [np.round(trackers[c].run(f, image_size=size).rows(), 3) for c, f in per_class.items()]
+  for c, f in per_class.items():  # one class at a time: later classes only if needed
+    yield from _frames_out(build_tracker(class_config(cfg, c)), f, size)
 
 
-def _same(a, b) -> bool:
-  if isinstance(a, list):
-    return all(_same(x, y) for x, y in zip(a, b))
-  return a.shape == b.shape and np.array_equal(a, b)
+def _same(base: list, got) -> bool:
+  """Whether the lazily produced output ``got`` equals ``base`` (stops at the first change)."""
+  n = 0
+  for a, b in zip(base, got):
+    if a.shape != b.shape or not np.array_equal(a, b):
+      return False
+    n += 1
+  return n == len(base)
 
 
 def _keys(cfg):
@@ -176,12 +188,39 @@ def _keys(cfg):
   return keys
 
 
-def check_every_key(name, run):
+# Cheapest first. A key is tried on the first config that has it with its value: the configs
+# share parts (kalman.* reads the same in kalman and kalman_deepsort), and trying each
+# (key, value) once keeps this test to minutes; the unread rules stay per config (active_keys).
+ORDER_2D = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman_mobilenet",
+            "lstm_mobilenet", "kalman_deepsort")
+ORDER_3D = ("kalman3d", "bev_lstm")
+
+
+@functools.cache
+def _plan(order):
+  seen, plan = set(), {}
+  for name in order:
+    keys = _keys(load_config(name))
+    plan[name] = {k: v for k, v in keys.items() if (k, repr(v)) not in seen}
+    seen |= {(k, repr(v)) for k, v in keys.items()}
+  return plan
+
+
+def test_the_key_plan_covers_every_named_config():
+  assert set(ORDER_2D) | set(ORDER_3D) == set(NAMED_CONFIGS)
+  for order in (ORDER_2D, ORDER_3D):
+    plan = _plan(order)
+    tried = {(k, repr(v)) for keys in plan.values() for k, v in keys.items()}
+    for name in order:
+      assert {(k, repr(v)) for k, v in _keys(load_config(name)).items()} <= tried, name
+
+
+def check_every_key(name, run, keys):
   base_cfg = load_config(name)
-  base = run(base_cfg)
-  assert sum(len(r) for r in (base if isinstance(base, list) else [base])) > 20, name
+  base = list(run(base_cfg))
+  assert sum(len(r) for r in base) > 20, name
   problems = []
-  for key, value in _keys(base_cfg).items():
+  for key, value in keys.items():
     if key.endswith(".enabled") and value is False:
       continue
     alts = run.alternative(key, value)
@@ -190,7 +229,9 @@ def check_every_key(name, run):
     for alt in alts if isinstance(alts, list) else [alts]:
       over = f"{key}={alt!r}" if not isinstance(alt, str) else f"{key}={alt}"
       try:
-        got = run(load_config(name, [over]))
+        cfg = load_config(name, [over])
+        got = run(cfg)
+        same = _same(base, got)
       except ConfigError as e:
         text = str(e)
         if key == "geometry" and "works with geometry" in text or any(u in text for u in UNREAD):
@@ -199,7 +240,6 @@ def check_every_key(name, run):
           continue  # an alternative this checkout does not have
         problems.append(f"{over}: refused for another reason: {text}")
         break
-      same = _same(base, got)
       if neutral:
         if not same:
           problems.append(f"{over}: a capacity changed the output")
@@ -213,29 +253,26 @@ def check_every_key(name, run):
   assert not problems, f"config {name}:\n  " + "\n  ".join(problems)
 
 
-NAMES_2D = [n for n in NAMED_CONFIGS if n not in ("kalman3d", "bev_lstm")]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES_2D)
+@pytest.mark.parametrize("name", ORDER_2D)
 def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d,
                                                                    other_weights):
   def run(cfg):
     return _run2d(cfg, scene2d)
 
   run.alternative = lambda key, value: alternative(key, value, other_weights)
-  check_every_key(name, run)
+  check_every_key(name, run, _plan(ORDER_2D)[name])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["kalman3d", "bev_lstm"])
+@pytest.mark.parametrize("name", ORDER_3D)
 def test_every_key_of_a_3d_config_changes_the_output_or_is_refused(name, scene3d,
                                                                    other_weights):
   def run(cfg):
     return _run3d(cfg, scene3d)
 
   run.alternative = lambda key, value: alternative(key, value, other_weights)
-  check_every_key(name, run)
+  check_every_key(name, run, _plan(ORDER_3D)[name])
 
 
 def test_every_part_key_of_another_part_is_refused_on_each_config():

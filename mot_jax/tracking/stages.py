@@ -188,6 +188,8 @@ class StagePlan:
     self.keys = list(dict.fromkeys(s.cell_key for s in stages))
     self.stage_cell = [self.keys.index(s.cell_key) for s in stages]
     self.uses_low = any(s.band != "high" for s in stages)
+    self._row_fns = [self._row_fn(s) for s in stages]
+    self._no_cols = [None] * len(stages)
     # Union of participation for the shortcut, grouped by (cell rule, band): one pass per group.
     groups: dict = {}
     for i, s in enumerate(stages):
@@ -220,21 +222,31 @@ class StagePlan:
     return out
 
   @staticmethod
-  def _rows(s: CompiledStage, conf, tsu):
-    """[L] bool: the live rows that stage ``s`` takes (before earlier stages' matches)."""
+  def _row_fn(s: CompiledStage):
+    """``(conf [L] bool, tsu [L] int) -> [L] bool``: the live rows stage ``s`` takes (before
+    earlier stages' matches), specialised once per stage (the frame loop calls it per frame)."""
+    age, depth = s.max_since_update, s.matcher.depth
+    limit = min(age or depth or 0, depth or age or 0)  # both bound the confirmed tracks' age
+    if s.confirmed and s.tentative:
+      if age:
+        return lambda conf, tsu: (conf & (tsu <= age) | ~conf) & (tsu <= depth) \
+            if depth is not None else conf & (tsu <= age) | ~conf
+      if depth is not None:
+        return lambda conf, tsu: tsu <= depth
+      return lambda conf, tsu: np.ones(len(conf), bool)
     if s.confirmed:
-      rows = conf & (tsu <= s.max_since_update) if s.max_since_update else conf
-      if s.tentative:
-        rows = rows | ~conf
-    else:
-      rows = ~conf
-    if s.matcher.depth is not None:
-      rows = rows & (tsu <= s.matcher.depth)
-    return rows
+      if limit:
+        return lambda conf, tsu: conf & (tsu <= limit)
+      return lambda conf, tsu: conf
+    if depth is not None:
+      return lambda conf, tsu: ~conf & (tsu <= depth)
+    return lambda conf, tsu: ~conf
 
   def _cols(self, num_high: int, n: int):
     """Per stage, [n] bool: the detection columns of its band (None: all of them)."""
-    if not self.uses_low or n == num_high:
+    if not self.uses_low:
+      return self._no_cols
+    if n == num_high:
       return [None if s.band != "low" else np.zeros(n, bool) for s in self.stages]
     high = np.zeros(n, bool)
     high[:num_high] = True
@@ -264,7 +276,7 @@ class StagePlan:
     if track_classes is not None:
       same = track_classes[slots][:, None] == det_classes[None, :n]
     cells = self._cells(blocks, slots, n, same)
-    rows = [self._rows(s, conf, tsu) for s in self.stages]
+    rows = [fn(conf, tsu) for fn in self._row_fns]
     cols = self._cols(num_high, n)
     sure = _NO_MATCHES
     live_rows = dets = None
