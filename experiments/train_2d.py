@@ -27,7 +27,8 @@ DEFAULT_CONFIG = str(Path(__file__).parent / "configs" / "lstm_2d.py")
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--config", default=DEFAULT_CONFIG, help="config.py[:variant]")
-  parser.add_argument("--workdir", default="runs/lstm_2d")
+  parser.add_argument("--workdir", default=None,
+                      help="default: runs/lstm_2d, plus the --set overrides in its name")
   parser.add_argument("--data-root", default=None, help="default: $MOT_JAX_DATA or ../shared/data")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="config override, e.g. --set loss.lambda_c=0.5 (repeatable)")
@@ -49,6 +50,8 @@ def run(args) -> None:
   logging.getLogger("absl").setLevel(logging.WARNING)
   config = config_utils.apply_overrides(config_utils.load_config_file(args.config),
                                         lstm.with_explicit_anchors(args.set))
+  config_utils.check_num_steps(config)
+  args.workdir = args.workdir or config_utils.workdir_for("runs/lstm_2d", args.set)
   if args.stop_after is not None and args.stop_after < 1:
     raise ValueError(f"--stop-after must be >= 1, got {args.stop_after}")
   check_output_folder(args.workdir)

@@ -25,7 +25,8 @@ DEFAULT_CONFIG = str(Path(__file__).parent / "configs" / "bev.py")
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--config", default=DEFAULT_CONFIG, help="config.py[:variant]")
-  parser.add_argument("--workdir", default="runs/bev_lstm")
+  parser.add_argument("--workdir", default=None,
+                      help="default: runs/bev_lstm, plus the --set overrides in its name")
   parser.add_argument("--data-root", default=None, help="default: $MOT_JAX_DATA or ../shared/data")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="config override, e.g. --set loss.xi_lr=0.1 (repeatable)")
@@ -43,6 +44,8 @@ def run(args) -> None:
   logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", force=True)
   logging.getLogger("absl").setLevel(logging.WARNING)
   config = config_utils.apply_overrides(config_utils.load_config_file(args.config), args.set)
+  config_utils.check_num_steps(config)
+  args.workdir = args.workdir or config_utils.workdir_for("runs/bev_lstm", args.set)
   if args.stop_after is not None and args.stop_after < 1:
     raise ValueError(f"--stop-after must be >= 1, got {args.stop_after}")
   check_output_folder(args.workdir)

@@ -142,6 +142,29 @@ def apply_overrides(cfg: Any, overrides: Iterable[str]) -> Any:
   return cfg
 
 
+def workdir_for(base: str, overrides: Iterable[str]) -> str:
+  """A training run's default work folder: ``base`` without overrides, else ``base`` plus the
+  overrides in a folder-name form (``runs/lstm_2d`` + ``loss.lambda_c=0.5`` ->
+  ``runs/lstm_2d_loss.lambda_c-0.5``), so that an ablation never resumes (or refuses) another
+  run's checkpoint. Long override lists end in a hash instead."""
+  import hashlib
+  import re
+  items = [o.strip() for o in overrides]
+  if not items:
+    return base
+  slug = re.sub(r"[^A-Za-z0-9._-]+", "-", "_".join(items)).strip("-")
+  if len(slug) > 60:
+    slug = slug[:40] + "-" + hashlib.sha256("\n".join(items).encode()).hexdigest()[:12]
+  return f"{base}_{slug}"
+
+
+def check_num_steps(config: Any) -> None:
+  """A training config's ``num_steps`` is at least 1 (checked before any data is read)."""
+  steps = getattr(config, "num_steps", 1)
+  if not isinstance(steps, int) or steps < 1:
+    raise ConfigError(f"num_steps must be an int >= 1, got {steps!r}")
+
+
 def to_dict(cfg: Any) -> dict:
   """A JSON-ready dict of a nested dataclass config (tuples become lists)."""
   return dataclasses.asdict(cfg)
