@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from mot_jax import errors
+from mot_jax.errors import InputError
 
 DEFINITION = Path(__file__).resolve().parent / "sweeps" / "ablate_2d.py"
 
@@ -26,13 +27,13 @@ def ablation_sweep(steps: int, only=None):
   """The definition at ``steps`` steps, restricted to the entries of indices ``only``."""
   from mot_jax.config_utils import exec_config_module
   if steps < 1:
-    raise ValueError(f"--steps must be >= 1, got {steps}")
+    raise InputError(f"--steps must be >= 1, got {steps}")
   sweep = exec_config_module(DEFINITION).get_sweep(steps)
   if only is not None:
     n = len(sweep.entries)
     bad = sorted(i for i in only if not 0 <= i < n)
     if bad:
-      raise ValueError(f"--only: no variant {bad[0]} (indices 0..{n - 1})")
+      raise InputError(f"--only: no variant {bad[0]} (indices 0..{n - 1})")
     sweep = dataclasses.replace(sweep, entries=tuple(e for i, e in enumerate(sweep.entries)
                                                      if i in only))
   return sweep
@@ -60,7 +61,7 @@ def run(args) -> None:
     try:
       only = {int(i) for i in args.only.split(",")}
     except ValueError:
-      raise ValueError(f"--only {args.only!r}: expected comma-separated variant indices") from None
+      raise InputError(f"--only {args.only!r}: expected comma-separated variant indices") from None
   summary = sweep_run.run_sweep(ablation_sweep(args.steps, only), args.workdir, args.out,
                                 data_root=args.data_root, workers=args.workers)
   print(tables.markdown(summary))

@@ -103,6 +103,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mot_jax import errors
+from mot_jax.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFINITION = ROOT / "experiments" / "sweeps" / "cv_2d.py"
@@ -116,7 +117,7 @@ def cv_sweep(*, steps: int = 300, train_overrides: Sequence[str] = (),
   overrides, the LSTM and Kalman trackers' overrides, the fold models' tracking-time keys
   (added to the definition's own), K folds by sequence instead of leave-one-out."""
   if steps < 1:
-    raise ValueError(f"--steps must be >= 1, got {steps}")
+    raise InputError(f"--steps must be >= 1, got {steps}")
   from mot_jax.sweep import load_sweep
   sweep = load_sweep(DEFINITION)
   lstm, kalman = sweep.entries

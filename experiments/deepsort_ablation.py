@@ -44,6 +44,7 @@ from mot_jax import errors  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
+from mot_jax.errors import InputError
 
 VARIANTS = {
     "Deep SORT as published (nn_budget None)": {},
@@ -168,7 +169,7 @@ def run_ours(seq, dets, feats, overrides=()) -> np.ndarray:
     del image
     f = feats[current["k"]]
     if len(f) != len(boxes):
-      raise ValueError(f"frame {current['k'] + 1}: {len(f)} cached features, {len(boxes)} boxes")
+      raise InputError(f"frame {current['k'] + 1}: {len(f)} cached features, {len(boxes)} boxes")
     return f / np.linalg.norm(f, axis=1, keepdims=True)
 
   extras = dataclasses.replace(term.extras, prepare=prepare, embed=lambda p, x: x,

@@ -56,6 +56,7 @@ from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
 from mot_jax.synthetic import SceneConfig, generate_sequence  # noqa: E402
+from mot_jax.errors import InputError
 
 # Deep SORT's settings (Wojke et al. 2017; the package's defaults).
 DEEPSORT_SETTINGS = dict(max_age=30, n_init=3, max_iou_distance=0.7, max_cosine_distance=0.2)
@@ -109,7 +110,7 @@ class MobileNetV2Embedder:
     ``(x - mean) / std`` per channel: the same float32 operations in the same order.
     """
     if image.size == 0:
-      raise ValueError(f"an empty crop (shape {image.shape}): the detection box lies outside "
+      raise InputError(f"an empty crop (shape {image.shape}): the detection box lies outside "
                        "the image")
     rgb = image[..., ::-1] if self.bgr else image
     resized = cv2.resize(rgb, (INPUT_WIDTH, INPUT_WIDTH))
@@ -146,7 +147,7 @@ def make_deepsort(embedder: str = "auto", **overrides):
     (the DeepSort object, "package" or "replica").
   """
   if embedder not in ("auto", "package", "replica"):
-    raise ValueError(f"embedder must be 'auto', 'package' or 'replica', got {embedder!r}")
+    raise InputError(f"embedder must be 'auto', 'package' or 'replica', got {embedder!r}")
   _, DeepSort = _import_deepsort()
   settings = {**DEEPSORT_SETTINGS, **overrides}
   if embedder != "replica":
@@ -225,7 +226,7 @@ def main():
 
 def run(args) -> None:
   if args.threads < 1:
-    raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    raise InputError(f"--threads must be >= 1, got {args.threads}")
   torch, _ = _import_deepsort()
   torch.set_num_threads(args.threads)
   root = resolve_data_root(args.data_root)

@@ -58,6 +58,7 @@ from scipy.optimize import linear_sum_assignment
 from mot_jax import errors
 from mot_jax.data import motchallenge as mc
 from mot_jax.eval import metrics
+from mot_jax.errors import InputError
 
 IOU = metrics.IOU_THRESHOLD
 CATEGORIES = ("swap", "second id", "coasting drift", "coasting miss", "matched elsewhere",
@@ -140,7 +141,7 @@ def check_same_rows(trace: Trace, path: Path, num_frames: int) -> None:
           np.array_equal(trace.rows.ids[a], got.ids[b]) and
           np.allclose(trace.rows.boxes[a], got.boxes[b], atol=0.006))
   if not same:
-    raise ValueError(f"{path}: the {trace.name} config does not reproduce this result file "
+    raise InputError(f"{path}: the {trace.name} config does not reproduce this result file "
                      f"({len(got.frame)} rows there, {len(trace.rows.frame)} from the re-run); "
                      "pass the config and --set values it was made with")
 
@@ -516,9 +517,9 @@ def main(argv=None) -> int:
   def go():
     from mot_jax import runner
     if args.top < 1:
-      raise ValueError(f"--top must be >= 1, got {args.top}")
+      raise InputError(f"--top must be >= 1, got {args.top}")
     if args.trace_frames < 0:
-      raise ValueError(f"--trace-frames must be >= 0, got {args.trace_frames}")
+      raise InputError(f"--trace-frames must be >= 0, got {args.trace_frames}")
     out = runner.check_output_folder(args.out)
     seq = mc.load_sequence(args.seq_dir, need_gt=True)
     traces = []

@@ -20,6 +20,7 @@ from mot_jax.data.motchallenge import write_atomic
 from mot_jax.data import tracklets
 from mot_jax.eval import prediction as predict_eval
 from mot_jax.motion import lstm
+from mot_jax.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,7 +47,7 @@ def run(args) -> None:
   missing = [str(p) for p in (weights.with_suffix(".msgpack"), weights.with_suffix(".json"))
              if not p.is_file()]
   if missing:
-    raise ValueError(f"--weights {args.weights}: expected PATH.msgpack and PATH.json, missing "
+    raise InputError(f"--weights {args.weights}: expected PATH.msgpack and PATH.json, missing "
                      f"{', '.join(missing)}")
   params, model_cfg = lstm.load_weights(weights)
   held_out = tracklets.load_tracklets(args.data_root, config.data, "val")

@@ -23,6 +23,7 @@ from pathlib import Path
 from mot_jax import config_utils, errors
 from mot_jax.motion import bev_lstm
 from mot_jax.training import train_bev
+from mot_jax.errors import InputError
 
 CONFIG = Path(__file__).parent / "configs" / "bev.py"
 
@@ -60,7 +61,7 @@ def run(args) -> None:
     summary = train_bev.train_and_evaluate(config, workdir, args.data_root,
                                            evaluate_after=False)
     if summary["steps"] < config.num_steps:
-      raise ValueError(f"{workdir}: stopped at step {summary['steps']} of {config.num_steps}")
+      raise InputError(f"{workdir}: stopped at step {summary['steps']} of {config.num_steps}")
     models[variant] = bev_lstm.load_default(workdir / train_bev.WEIGHTS_NAME)
     weights = json.loads((workdir / "loss_weights.json").read_text())
     extra[variant] = {"xi_car_car": weights["xi_car_car"], "xi_abs_max": weights["xi_abs_max"],
@@ -70,10 +71,10 @@ def run(args) -> None:
   for item in args.weights:
     name, sep, path = item.partition("=")
     if not sep or not name or not path:
-      raise ValueError(f"--weights {item!r}: expected NAME=PATH")
+      raise InputError(f"--weights {item!r}: expected NAME=PATH")
     models[name] = bev_lstm.load_default(path)
   if not models:
-    raise ValueError("nothing to evaluate: give --variants and/or --weights")
+    raise InputError("nothing to evaluate: give --variants and/or --weights")
   if config is None:
     config = config_utils.load_config_file(str(CONFIG))
   _, val_tr, _, _ = train_bev.load_data(config, args.data_root)

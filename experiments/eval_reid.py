@@ -44,6 +44,7 @@ from mot_jax.appearance import mobilenet as mobilenet_mod
 from mot_jax.appearance import siamese
 from mot_jax.data import motchallenge, reid, resolve_data_root
 from mot_jax.training import train_siamese
+from mot_jax.errors import InputError
 
 TEST_SEQS = {"PETS09-S2L1": 2, "TUD-Campus": 1}  # sequence -> frame step
 
@@ -126,7 +127,7 @@ def parse_mobilenet_spec(spec: str) -> mobilenet_mod.MobileNetConfig:
     blocks = int(rest[0]) if rest else mobilenet_mod.NUM_BLOCKS
     stripes = int(rest[1]) if len(rest) > 1 else 1
   except ValueError:
-    raise ValueError(f"--mobilenet-flax: expected HxW[:BLOCKS[:STRIPES]][@clip] like 128x64:19, "
+    raise InputError(f"--mobilenet-flax: expected HxW[:BLOCKS[:STRIPES]][@clip] like 128x64:19, "
                      f"got {spec!r}") from None
   extra = {"interpolation": "linear", "window": "clip"} if at else {}
   return mobilenet_mod.MobileNetConfig(crop_height=h, crop_width=w, num_blocks=blocks,

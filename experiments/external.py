@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from mot_jax.data import motchallenge as mc
+from mot_jax.errors import InputError
 
 # SORT as in the paper (Bewley et al. 2016): max_age 1, min_hits 3, IoU threshold 0.3.
 SORT_PAPER = dict(lost_track_buffer=1, minimum_consecutive_frames=3, minimum_iou_threshold=0.3)
@@ -35,7 +36,7 @@ def make(name: str, frame_rate: float, score_threshold: float, **kwargs):
     return trackers.ByteTrackTracker(frame_rate=frame_rate, **kwargs)
   if name == "ocsort":
     return trackers.OCSORTTracker(frame_rate=frame_rate, **kwargs)
-  raise ValueError(f"unknown external tracker {name!r}")
+  raise InputError(f"unknown external tracker {name!r}")
 
 
 def run_external(name: str, frames, frame_rate: float, score_threshold: float, **kwargs):

@@ -20,6 +20,7 @@ from mot_jax import config_utils, errors
 from mot_jax.motion import lstm
 from mot_jax.runner import check_output_file, check_output_folder
 from mot_jax.training import train_motion
+from mot_jax.errors import InputError
 
 DEFAULT_CONFIG = str(Path(__file__).parent / "configs" / "lstm_2d.py")
 
@@ -53,13 +54,13 @@ def run(args) -> None:
   config_utils.check_num_steps(config)
   args.workdir = args.workdir or config_utils.workdir_for("runs/lstm_2d", args.set)
   if args.stop_after is not None and args.stop_after < 1:
-    raise ValueError(f"--stop-after must be >= 1, got {args.stop_after}")
+    raise InputError(f"--stop-after must be >= 1, got {args.stop_after}")
   check_output_folder(args.workdir)
   export = Path(args.export).with_suffix("") if args.export else None
   if export is not None:
     check_output_file(export.with_suffix(".msgpack"))
   elif args.export_set:
-    raise ValueError("--export-set changes the exported JSON: it needs --export")
+    raise InputError("--export-set changes the exported JSON: it needs --export")
   config_utils.apply_overrides(config.model, args.export_set)  # bad keys fail before training
   summary = train_motion.train_and_evaluate(config, args.workdir, args.data_root,
                                             stop_after=args.stop_after)

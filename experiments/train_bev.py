@@ -18,6 +18,7 @@ from pathlib import Path
 from mot_jax import config_utils, errors
 from mot_jax.runner import check_output_file, check_output_folder
 from mot_jax.training import train_bev
+from mot_jax.errors import InputError
 
 DEFAULT_CONFIG = str(Path(__file__).parent / "configs" / "bev.py")
 
@@ -47,7 +48,7 @@ def run(args) -> None:
   config_utils.check_num_steps(config)
   args.workdir = args.workdir or config_utils.workdir_for("runs/bev_lstm", args.set)
   if args.stop_after is not None and args.stop_after < 1:
-    raise ValueError(f"--stop-after must be >= 1, got {args.stop_after}")
+    raise InputError(f"--stop-after must be >= 1, got {args.stop_after}")
   check_output_folder(args.workdir)
   export = Path(args.export).with_suffix("") if args.export else None
   if export is not None:

@@ -28,7 +28,7 @@ import argparse
 import sys
 
 from mot_jax import __version__
-from mot_jax.errors import run_reported
+from mot_jax.errors import InputError, run_reported
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -169,21 +169,21 @@ def _add_kitti_args(p: argparse.ArgumentParser, required: bool) -> None:
 def _track(args) -> None:
   if args.kitti_root:
     if args.seqs:
-      raise ValueError("give either SEQ_DIRs or --kitti-root, not both")
+      raise InputError("give either SEQ_DIRs or --kitti-root, not both")
     if args.detector or args.render:
-      raise ValueError("--detector and --render apply to SEQ_DIRs and videos, not --kitti-root")
+      raise InputError("--detector and --render apply to SEQ_DIRs and videos, not --kitti-root")
     if args.workers != 1:
-      raise ValueError("--workers applies to SEQ_DIRs; KITTI sequences are tracked in one "
+      raise InputError("--workers applies to SEQ_DIRs; KITTI sequences are tracked in one "
                        "process")
     from mot_jax import kitti_runner
     kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out, args.config,
                                args.set, three_d=False, pin=not args.no_pin)
     return
   if not args.seqs:
-    raise ValueError("expected SEQ_DIR arguments (or --kitti-root ROOT --seqs LIST)")
+    raise InputError("expected SEQ_DIR arguments (or --kitti-root ROOT --seqs LIST)")
   from mot_jax import runner
   if args.detector_set and not args.detector:
-    raise ValueError("--detector-set needs --detector")
+    raise InputError("--detector-set needs --detector")
   runner.detect_track_command(args.seqs, args.out, args.detector, args.detector_set,
                               args.config, args.set, render=args.render, workers=args.workers,
                               pin=not args.no_pin, progress=not args.no_progress)
@@ -198,13 +198,13 @@ def _track3d(args) -> None:
 def _eval(args) -> None:
   if args.kitti_root:
     if args.gt:
-      raise ValueError("give either --gt SEQ_DIRs or --kitti-root, not both")
+      raise InputError("give either --gt SEQ_DIRs or --kitti-root, not both")
     from mot_jax import kitti_runner
     kitti_runner.eval_command(args.kitti_root, args.kitti_seqs, args.results, args.json,
                               three_d=False, allow_missing=args.allow_missing)
     return
   if not args.gt:
-    raise ValueError("expected --gt SEQ_DIR ... (or --kitti-root ROOT --seqs LIST)")
+    raise InputError("expected --gt SEQ_DIR ... (or --kitti-root ROOT --seqs LIST)")
   from mot_jax import runner
   runner.eval_command(args.gt, args.results, args.json, allow_missing=args.allow_missing)
 

@@ -81,12 +81,13 @@ def _spec_of(part: str) -> registry.PartSpec:
 
 
 def _used_specs(cfg: Config) -> list[registry.PartSpec]:
-  """The registered parts a config uses: geometry, motion, output, then every enabled stage's
-  cost terms and matchers (first use first)."""
+  """The registered parts a config uses: geometry, motion, output, then the cost terms and
+  matchers of every stage that can match (enabled, and with tracks to take; first use
+  first)."""
   specs = [registry.get("geometry", cfg.geometry), registry.get("motion", cfg.motion),
            registry.get("output", cfg.output)]
   for st in cfg.stages:
-    if st.enabled:
+    if st.enabled and "cost" not in _stage_unread(cfg, st):  # a stage that can match
       specs += [registry.get("cost", t) for t in st.terms]
       specs.append(registry.get("matcher", st.matcher))
   return list(dict.fromkeys(specs))
@@ -158,6 +159,9 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
     out["low_score_threshold"] = "read only by stages with detections 'low' or 'all'"
   if cfg.geometry == "box3d":
     out["class_aware"] = "not read in 3D: mot-jax track3d runs one tracker per class"
+  if cfg.tracker.n_init == 1:
+    out["delete_tentative_on_miss"] = ("not read: tracker.n_init=1 confirms every track at "
+                                       "birth, so no track is tentative")
   return out
 
 
@@ -168,9 +172,12 @@ def _stage_unread(cfg: Config, st: Stage) -> dict[str, str]:
     return dict.fromkeys(every, f"not read: stage {st.name!r} is disabled "
                                 f"(stages.{st.name}.enabled=false)")
   if st.tracks == "tentative" and cfg.tracker.n_init == 1:
-    return dict.fromkeys([f for f in every if f != "tracks"],
+    return dict.fromkeys([f for f in _fields(st)[1:] if f != "tracks"],
                          f"not read: stage {st.name!r} takes tentative tracks only and "
                          f"tracker.n_init=1 confirms every track at birth")
+  if st.tracks == "all" and cfg.tracker.n_init == 1:
+    return {"tracks": f"not read as 'all': tracker.n_init=1 confirms every track at birth, so "
+                      f"stage {st.name!r} takes the confirmed tracks ('all' is 'confirmed')"}
   if st.tracks == "tentative":
     out = {"max_since_update": f"not read: stage {st.name!r} takes tentative tracks only "
                                f"(max_since_update limits confirmed ones)"}
@@ -493,7 +500,11 @@ def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
   ctx = registry.BuildContext(settings=dict(cfg.parts), tracker=cfg.tracker)
 
   def build(kind, name):
-    return registry.get(kind, name).build(cfg.parts.get(name), ctx)
+    spec = registry.get(kind, name)
+    # A term of a stage that cannot match (tentative tracks only under tracker.n_init=1) is
+    # built on its defaults: no key of it is read.
+    settings = cfg.parts[name] if name in cfg.parts else spec.default_settings()
+    return spec.build(settings, ctx)
 
   geometry = build("geometry", cfg.geometry)
   ctx = dataclasses.replace(ctx, geometry=geometry)

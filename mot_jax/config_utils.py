@@ -6,7 +6,7 @@ match the type of the field's current value: bool for bool (True/False, or true/
 JSON), int for int (not bool), float for float (ints accepted), str for str, tuple for tuple
 (lists accepted, elements checked against the current elements' type when there are any),
 anything for a field that is currently None.
-An unknown key fails with the list of valid keys.
+An unknown key fails with its close matches and the keys of its group.
 """
 
 from __future__ import annotations
@@ -99,18 +99,33 @@ def _coerce(key: str, current: Any, value: Any) -> Any:
   return value
 
 
+def _key_hint(full_key: str, root: Any) -> str:
+  """The close matches of an unknown key and the keys of the deepest group it names that
+  exists (not all the config's keys: a training config has ~60)."""
+  keys = config_keys(root)
+  close = difflib.get_close_matches(full_key, keys, n=3, cutoff=0.6)
+  out = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
+  parts = full_key.split(".")[:-1]
+  while parts and not any(k.startswith(".".join(parts) + ".") for k in keys):
+    parts.pop()
+  if parts:
+    group = ".".join(parts)
+    return out + f"the keys of {group!r}: " + ", ".join(k for k in keys
+                                                        if k.startswith(group + "."))
+  groups = sorted({k.split(".")[0] for k in keys if "." in k})
+  return out + (f"the groups: {', '.join(groups)}; the top-level keys: "
+                f"{', '.join(k for k in keys if '.' not in k)}")
+
+
 def _set(cfg: Any, path: list[str], value: Any, full_key: str, root: Any) -> Any:
   names = {f.name for f in dataclasses.fields(cfg)}
   if path[0] not in names:
-    keys = config_keys(root)
-    close = difflib.get_close_matches(full_key, keys, n=1)
-    hint = f"did you mean {close[0]!r}? " if close else ""
-    raise ConfigError(f"unknown config key {full_key!r}; {hint}valid keys: {', '.join(keys)}")
+    raise ConfigError(f"unknown config key {full_key!r}; {_key_hint(full_key, root)}")
   current = getattr(cfg, path[0])
   if len(path) > 1:
     if not dataclasses.is_dataclass(current):
       raise ConfigError(f"unknown config key {full_key!r}: {path[0]!r} is a value, not a group; "
-                        f"valid keys: {', '.join(config_keys(root))}")
+                        f"{_key_hint(full_key, root)}")
     return dataclasses.replace(cfg, **{path[0]: _set(current, path[1:], value, full_key, root)})
   if dataclasses.is_dataclass(current):
     raise ConfigError(f"{full_key!r} is a config group; set one of its fields: "
@@ -130,7 +145,7 @@ def apply_overrides(cfg: Any, overrides: Iterable[str]) -> Any:
   """Returns ``cfg`` with each ``"a.b=value"`` override applied, left to right.
 
   Raises:
-    ConfigError: malformed override, unknown key (the message lists the valid keys), a value
+    ConfigError: malformed override, unknown key (the message gives its close matches and its group), a value
       of the wrong type, or a value the config's own validation rejects.
   """
   for item in overrides:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from mot_jax.errors import InputError
 
 PAD_MODES = ("edge", "constant")
 WINDOWS = ("pad", "clip")
@@ -47,25 +48,25 @@ def crop_and_resize(image: np.ndarray, boxes_xywh: np.ndarray, size: int | tuple
   """
   image = np.asarray(image)
   if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-    raise ValueError(f"crop_and_resize: expected an [H, W, 3] uint8 image, got "
+    raise InputError(f"crop_and_resize: expected an [H, W, 3] uint8 image, got "
                      f"{image.shape} {image.dtype}")
   boxes = np.asarray(boxes_xywh, np.float64).reshape(-1, 4)
   if not np.all(np.isfinite(boxes)):
-    raise ValueError("crop_and_resize: boxes must be finite")
+    raise InputError("crop_and_resize: boxes must be finite")
   hw = (size, size) if isinstance(size, (int, np.integer)) else tuple(size)
   if len(hw) != 2 or not all(isinstance(v, (int, np.integer)) and v >= 1 for v in hw):
-    raise ValueError(f"crop_and_resize: size must be an int >= 1 or (height, width) ints >= 1, "
+    raise InputError(f"crop_and_resize: size must be an int >= 1 or (height, width) ints >= 1, "
                      f"got {size!r}")
   if pad not in PAD_MODES:
-    raise ValueError(f"crop_and_resize: pad must be one of {PAD_MODES}, got {pad!r}")
+    raise InputError(f"crop_and_resize: pad must be one of {PAD_MODES}, got {pad!r}")
   if interpolation not in INTERPOLATIONS:
-    raise ValueError(f"crop_and_resize: interpolation must be one of {tuple(INTERPOLATIONS)}, "
+    raise InputError(f"crop_and_resize: interpolation must be one of {tuple(INTERPOLATIONS)}, "
                      f"got {interpolation!r}")
   flag = INTERPOLATIONS[interpolation]
   if window not in WINDOWS:
-    raise ValueError(f"crop_and_resize: window must be one of {WINDOWS}, got {window!r}")
+    raise InputError(f"crop_and_resize: window must be one of {WINDOWS}, got {window!r}")
   if margin < 0:
-    raise ValueError(f"crop_and_resize: margin must be >= 0, got {margin}")
+    raise InputError(f"crop_and_resize: margin must be >= 0, got {margin}")
   out = np.full((len(boxes), int(hw[0]), int(hw[1]), 3), fill, np.uint8)
   if not len(boxes):
     return out

@@ -222,7 +222,7 @@ def _link(target: Path, link: Path) -> None:
   if link.is_symlink() or link.is_file():
     link.unlink()
   elif link.is_dir():
-    raise ValueError(f"{link}: expected a link to {target}, found a folder; remove it")
+    raise InputError(f"{link}: expected a link to {target}, found a folder; remove it")
   try:
     link.symlink_to(target.resolve(), target_is_directory=target.is_dir())
   except OSError:
@@ -239,14 +239,14 @@ def check_destination(source: str | os.PathLike, dest: str | os.PathLike) -> Pat
   """
   source, dest = Path(source), Path(dest)
   if dest.exists() and source.exists() and dest.resolve() == source.resolve():
-    raise ValueError(f"{dest}: the detections folder would be the sequence folder itself "
+    raise InputError(f"{dest}: the detections folder would be the sequence folder itself "
                      f"(its det/det.txt would be overwritten): choose another --out")
   ini = dest / "seqinfo.ini"
   if ini.is_file() and not ini.read_text(errors="replace").startswith(MADE_BY):
-    raise ValueError(f"{dest}: a sequence folder that mot-jax track --detector did not write "
+    raise InputError(f"{dest}: a sequence folder that mot-jax track --detector did not write "
                      f"(its det/det.txt would be overwritten): choose another --out")
   if dest.exists() and not dest.is_dir():
-    raise ValueError(f"{dest}: expected a folder for the detections, got a file")
+    raise InputError(f"{dest}: expected a folder for the detections, got a file")
   return dest
 
 

@@ -74,11 +74,11 @@ class MotJaxWarning(UserWarning):
   """Something the user should know that does not stop the run (e.g. an empty det.txt)."""
 
 
-#: What counts as a user-facing failure: bad input or config (ValueError, which includes
-#: DataFormatError and config_utils.ConfigError), files and folders (OSError), a training run
-#: that diverged (FloatingPointError) and RunError. Anything else is a bug and keeps its
-#: traceback.
-USER_ERRORS = (ValueError, OSError, FloatingPointError, RunError)
+#: What counts as a user-facing failure: the project's own errors (MotJaxError: InputError,
+#: ConfigError, DataFormatError, RunError), files and folders (OSError) and a training run that
+#: diverged (FloatingPointError). Anything else, a ValueError from inside NumPy or JAX
+#: included, is a bug and keeps its traceback.
+USER_ERRORS = (MotJaxError, OSError, FloatingPointError)
 
 
 def warn(message: str) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from mot_jax.data import kitti
 from mot_jax.data.motchallenge import write_atomic
-from mot_jax.errors import DataFormatError
+from mot_jax.errors import DataFormatError, InputError
 from mot_jax.runner import TrackStats
 
 CLASSES_2D = ("Car", "Pedestrian")  # RRC detects these two
@@ -185,7 +185,7 @@ def check_root(root) -> Path:
   root = Path(root)
   need = root / "tracking" / "training" / "label_02"
   if not need.is_dir():
-    raise ValueError(f"--kitti-root {root}: expected a KITTI folder with tracking/training/"
+    raise InputError(f"--kitti-root {root}: expected a KITTI folder with tracking/training/"
                      f"label_02 (the layout of ../shared/data/KITTI)")
   return root
 
@@ -197,7 +197,7 @@ def kitti_config(config_name: str, overrides=(), *, three_d: bool):
   cfg = load_config(config_name, overrides)
   if (cfg.geometry == "box3d") != three_d:
     want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
-    raise ValueError(f"--config {config_name}: expected {want} for this command")
+    raise InputError(f"--config {config_name}: expected {want} for this command")
   return cfg if three_d else load_config(config_name, ["tracker.class_aware=True"]
                                          + list(overrides))
 
@@ -241,7 +241,7 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
   root = check_root(root)
   names = parse_seqs(root, seqs)
   if len(set(names)) != len(names):
-    raise ValueError(f"--seqs: a sequence is given twice in {names}")
+    raise InputError(f"--seqs: a sequence is given twice in {names}")
   cfg = kitti_config(config_name, overrides, three_d=three_d)
   check_inputs(root, names, three_d)
   out = check_output_folder(out_dir)
@@ -263,10 +263,10 @@ def eval_command(root, seqs, results_dir, json_path=None, *, three_d: bool,
   names = parse_seqs(root, seqs)
   results = Path(results_dir)
   if not results.is_dir():
-    raise ValueError(f"{results}: no such results folder")
+    raise InputError(f"{results}: no such results folder")
   missing = [s for s in names if not (results / f"{s}.txt").is_file()]
   if missing and not allow_missing:
-    raise ValueError(f"{results}: no result file for sequence(s) {', '.join(missing)} "
+    raise InputError(f"{results}: no result file for sequence(s) {', '.join(missing)} "
                      f"(--allow-missing scores them as empty)")
   if json_path:
     check_output_file(json_path)

@@ -24,7 +24,7 @@ import pkgutil
 from collections.abc import Callable
 from typing import Any
 
-from mot_jax.errors import ConfigError
+from mot_jax.errors import ConfigError, InputError
 
 KINDS = ("geometry", "motion", "cost", "matcher", "output")
 # Packages whose module NAME registers the part NAME of that kind (imported on first use).
@@ -93,10 +93,10 @@ def register(spec: PartSpec) -> PartSpec:
   """Registers (or replaces) a part; returns it. A part's name is its settings' key prefix, so
   two parts with settings cannot share a name across kinds."""
   if spec.kind not in KINDS:
-    raise ValueError(f"part kind must be one of {KINDS}, got {spec.kind!r}")
+    raise InputError(f"part kind must be one of {KINDS}, got {spec.kind!r}")
   for (kind, name), other in _REGISTRY.items():
     if name == spec.name and kind != spec.kind and (other.settings or spec.settings):
-      raise ValueError(f"part name {spec.name!r} is taken by the {kind} part: its settings "
+      raise InputError(f"part name {spec.name!r} is taken by the {kind} part: its settings "
                        f"would share the key prefix {spec.name}.*")
   _REGISTRY[(spec.kind, spec.name)] = spec
   return spec

@@ -28,7 +28,7 @@ import numpy as np
 from mot_jax import errors
 from mot_jax.cpu_affinity import single_core
 from mot_jax.data import motchallenge as mc
-from mot_jax.errors import RunError
+from mot_jax.errors import InputError, RunError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,14 +166,14 @@ def load_sequences(seq_dirs: Sequence[str | os.PathLike], *, need_det: bool = Tr
       overwrite each other).
   """
   if not seq_dirs:
-    raise ValueError("no sequence folders given")
+    raise InputError("no sequence folders given")
   seqs, seen = [], {}
   for d in seq_dirs:
     seq = mc.load_sequence(d, need_det=need_det, need_gt=need_gt)
     if seq.name in seen:
       other = seen[seq.name]
       same = Path(other).resolve() == Path(d).resolve()
-      raise ValueError(f"{d}: given twice" if same else
+      raise InputError(f"{d}: given twice" if same else
                        f"{d} and {other} are both sequence {seq.name!r} (the name in their "
                        f"seqinfo.ini): their results would overwrite each other")
     seen[seq.name] = d
@@ -200,9 +200,9 @@ def _check_creatable(path: Path, what: str) -> None:
   writable folder."""
   base = _nearest_existing(path.parent)
   if not base.is_dir():
-    raise ValueError(f"{path}: cannot create the {what}: {base} is a file, not a folder")
+    raise InputError(f"{path}: cannot create the {what}: {base} is a file, not a folder")
   if not os.access(base, os.W_OK | os.X_OK):
-    raise ValueError(f"{path}: cannot create the {what}: {base} is not writable")
+    raise InputError(f"{path}: cannot create the {what}: {base} is not writable")
 
 
 def check_output_folder(path: str | os.PathLike) -> Path:
@@ -215,9 +215,9 @@ def check_output_folder(path: str | os.PathLike) -> Path:
   path = Path(path)
   if path.exists():
     if not path.is_dir():
-      raise ValueError(f"{path}: expected an output folder, got a file")
+      raise InputError(f"{path}: expected an output folder, got a file")
     if not os.access(path, os.W_OK | os.X_OK):
-      raise ValueError(f"{path}: the output folder is not writable")
+      raise InputError(f"{path}: the output folder is not writable")
   else:
     _check_creatable(path, "output folder")
   return path
@@ -231,12 +231,12 @@ def check_output_file(path: str | os.PathLike) -> Path:
   """
   path = Path(path)
   if path.is_dir():
-    raise ValueError(f"{path}: expected a file name, got a folder")
+    raise InputError(f"{path}: expected a file name, got a folder")
   if path.parent.exists():
     if not path.parent.is_dir():
-      raise ValueError(f"{path}: {path.parent} is a file, not a folder")
+      raise InputError(f"{path}: {path.parent} is a file, not a folder")
     if not os.access(path.parent, os.W_OK | os.X_OK):
-      raise ValueError(f"{path}: its folder {path.parent} is not writable")
+      raise InputError(f"{path}: its folder {path.parent} is not writable")
   else:
     _check_creatable(path.parent, "folder")
   return path
@@ -256,7 +256,7 @@ class _Staging:
     self.names = [f"{n}.txt" for n in names]
     for n in self.names:
       if (self.out / n).is_dir():
-        raise ValueError(f"{self.out / n}: expected a result file, got a folder")
+        raise InputError(f"{self.out / n}: expected a result file, got a folder")
     self.created = []
     p = self.out
     while not p.exists():
@@ -272,7 +272,7 @@ class _Staging:
         self.tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=real))
     except OSError as e:
       self._remove_created()
-      raise ValueError(f"{self.out}: cannot write the output folder ({errors.message(e)})") from e
+      raise InputError(f"{self.out}: cannot write the output folder ({errors.message(e)})") from e
 
   def __enter__(self) -> _Staging:
     return self
@@ -396,7 +396,7 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
   """
   from mot_jax.config import build_tracker, describe, load_config
   if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-    raise ValueError(f"workers (--workers) must be an integer >= 1, got {workers!r}")
+    raise InputError(f"workers (--workers) must be an integer >= 1, got {workers!r}")
   cfg = load_config(config_name, overrides)
   tracker = build_tracker(cfg)  # loads the weights: a bad file fails here, before any work
   seqs = load_sequences(seq_dirs, score_threshold=cfg.tracker.det_score_threshold)
@@ -514,7 +514,7 @@ def eval_command(gt_dirs, results_dir, json_path=None, print_table=True, *,
   from mot_jax.eval import metrics
   results = Path(results_dir)
   if not results.is_dir():
-    raise ValueError(f"{results}: expected a results folder, got a file" if results.exists()
+    raise InputError(f"{results}: expected a results folder, got a file" if results.exists()
                      else f"{results}: no such results folder")
   if json_path:
     check_output_file(json_path)
@@ -552,7 +552,7 @@ def result_file(results: str | os.PathLike, seq_dir: str | os.PathLike,
   if results.is_file():
     return results
   if not results.is_dir():
-    raise ValueError(f"{results}: no such results folder or file")
+    raise InputError(f"{results}: no such results folder or file")
   for name in (info.name, Path(seq_dir).name):
     if (results / f"{name}.txt").is_file():
       return results / f"{name}.txt"
@@ -565,7 +565,7 @@ def render_command(seq_dir, results, out_path, *, max_frames: int | None = None,
   """Draws a result file's tracks on a sequence's frames: an H.264 .mp4 or a contact sheet."""
   from mot_jax import visualize
   if max_frames is not None and max_frames < 1:
-    raise ValueError(f"--max-frames must be >= 1, got {max_frames}")
+    raise InputError(f"--max-frames must be >= 1, got {max_frames}")
   visualize.check_render_path(out_path)
   check_output_file(out_path)
   info = mc.read_seqinfo(seq_dir)
@@ -646,19 +646,19 @@ def detect_track_command(sources, out_dir, detector=None, detector_overrides=(),
   out = check_output_folder(out_dir)
   if render is not None:
     if len(sources) != 1:
-      raise ValueError(f"--render draws one sequence, got {len(sources)}")
+      raise InputError(f"--render draws one sequence, got {len(sources)}")
     check_output_file(visualize.check_render_path(render))
   seq_dirs = [Path(s) for s in sources]
   if detector is None:
     for s in seq_dirs:
       if s.is_file() and s.suffix.lower() in mc.VIDEO_EXTS:
-        raise ValueError(f"{s}: a video file needs a detector (--detector hog), or make it a "
+        raise InputError(f"{s}: a video file needs a detector (--detector hog), or make it a "
                          f"sequence folder with your own det/det.txt (README, Your own data)")
   else:
     detect = detectors.make_detector(detector, detector_overrides)
     names = [detectors.source_name(s) for s in seq_dirs]
     if len(set(names)) < len(names):
-      raise ValueError(f"two sources have the same sequence name ({', '.join(names)}): their "
+      raise InputError(f"two sources have the same sequence name ({', '.join(names)}): their "
                        f"results would overwrite each other")
     dests = [detectors.check_destination(s, out / n) for s, n in zip(seq_dirs, names)]
     for s, d in zip(seq_dirs, dests):

@@ -25,7 +25,7 @@ import numpy as np
 
 from mot_jax import errors
 from mot_jax.data.motchallenge import FrameSource, file_mode, read_seqinfo, write_atomic
-from mot_jax.errors import RunError
+from mot_jax.errors import InputError, RunError
 
 _SHEET_EXTS = (".jpg", ".jpeg", ".png")
 OUTPUT_EXTS = (".mp4",) + _SHEET_EXTS
@@ -35,7 +35,7 @@ def check_render_path(out_path: str | os.PathLike) -> Path:
   """Checks the output name's extension (.mp4 for a video, .jpg/.jpeg/.png for a sheet)."""
   out_path = Path(out_path)
   if out_path.suffix.lower() not in OUTPUT_EXTS:
-    raise ValueError(f"{out_path}: expected a .mp4 (video), .jpg or .png (contact sheet) "
+    raise InputError(f"{out_path}: expected a .mp4 (video), .jpg or .png (contact sheet) "
                      f"file name")
   return out_path
 
@@ -117,16 +117,16 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   if tracks.size == 0:
     tracks = np.zeros((0, 6))
   if tracks.ndim != 2 or tracks.shape[1] < 6:
-    raise ValueError(f"tracks: expected rows frame,id,x,y,w,h ([N, >=6]), got {tracks.shape}")
+    raise InputError(f"tracks: expected rows frame,id,x,y,w,h ([N, >=6]), got {tracks.shape}")
   if every < 1:
-    raise ValueError(f"every: expected >= 1, got {every}")
+    raise InputError(f"every: expected >= 1, got {every}")
   ext = check_render_path(out_path).suffix.lower()
 
   info = read_seqinfo(seq_dir)
   source = FrameSource(seq_dir, info)  # img1/ or the sequence's video file
   rate = info.frame_rate
   if not 1 <= first_frame <= info.seq_length:
-    raise ValueError(f"first frame: expected 1..{info.seq_length} (seqLength of {seq_dir}), got "
+    raise InputError(f"first frame: expected 1..{info.seq_length} (seqLength of {seq_dir}), got "
                      f"{first_frame}")
   frames = list(range(first_frame, info.seq_length + 1))[::every]
   if max_frames is not None:
@@ -173,7 +173,7 @@ def write_video(out_path: str | os.PathLike, images, fps: float) -> Path:
   """
   out_path = Path(out_path)
   if out_path.suffix.lower() != ".mp4":
-    raise ValueError(f"{out_path}: expected a .mp4 file name")
+    raise InputError(f"{out_path}: expected a .mp4 file name")
   out_path.parent.mkdir(parents=True, exist_ok=True)
   _write_video(out_path, images, fps)
   return out_path

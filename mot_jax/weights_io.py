@@ -19,6 +19,7 @@ import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
+from mot_jax.errors import InputError
 
 
 def save(path: str | os.PathLike, params, doc: dict) -> None:
@@ -40,7 +41,7 @@ def read_doc(path: str | os.PathLike) -> dict:
     raise FileNotFoundError(f"{path}: no such weights file (expected PATH.json beside "
                             f"PATH.msgpack)") from None
   except json.JSONDecodeError as e:
-    raise ValueError(f"{path}:{e.lineno}: expected JSON ({e.msg})") from None
+    raise InputError(f"{path}:{e.lineno}: expected JSON ({e.msg})") from None
 
 
 def load_params(path: str | os.PathLike, init_params: Callable[[jax.Array], Any]) -> Any:
@@ -51,7 +52,7 @@ def load_params(path: str | os.PathLike, init_params: Callable[[jax.Array], Any]
   params = flax.serialization.from_bytes(template, path.with_suffix(".msgpack").read_bytes())
   for (kp, a), b in zip(jax.tree_util.tree_leaves_with_path(params), jax.tree.leaves(template)):
     if a.shape != b.shape:
-      raise ValueError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "
+      raise InputError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "
                        f"the config expects {b.shape}")
   return jax.tree.map(jnp.asarray, params)
 

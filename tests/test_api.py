@@ -105,3 +105,44 @@ def test_inline_cpu_dispatch_only_before_jax_starts():
           "import jax.numpy as jnp; assert float(jnp.ones(2).sum()) == 2.0")
   r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
   assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("boxes, scores, first_line", [
+    (np.ones((4, 3)), np.ones(3), "boxes: expected shape [n, 4] (x, y, w, h per row), got [4, 3]"),
+    (np.ones((2, 5)), np.ones(2), "boxes: expected shape [n, 4] (x, y, w, h per row), got [2, 5]"),
+    (np.ones((2, 4)), np.ones(3), "boxes has 2 rows but scores has 3 entries"),
+    (np.ones((2, 4)), np.ones((2, 1)), "scores: expected shape [n], got [2, 1]"),
+    ([[1, 2, np.nan, 4]], [0.9], "detection 0: box [1.0, 2.0, nan, 4.0] / score 0.9 is not finite"),
+    ([[1, 2, 3, 4]], [np.inf], "detection 0: box [1.0, 2.0, 3.0, 4.0] / score inf is not finite"),
+    ([[1, 2, 3, 4], [1, 2, -3, 4]], [0.9, 0.9],
+     "detection 1: box [1.0, 2.0, -3.0, 4.0] has a size (w, h) <= 0"),
+])
+def test_step_checks_its_inputs(boxes, scores, first_line):
+  """Tracker.step refuses wrong shapes, non-finite values and empty boxes with the project's
+  InputError (never a silent reshape or a dropped row)."""
+  from mot_jax.errors import InputError
+  tracker = mot_jax.make_tracker("kalman")
+  state = tracker.init(image_size=(640, 480))
+  state, _ = tracker.step(state, np.zeros((0, 4)), np.zeros(0))  # empty frames are fine
+  state, _ = tracker.step(state, [], [])
+  with pytest.raises(InputError) as e:
+    tracker.step(state, boxes, scores)
+  assert str(e.value).startswith(first_line), str(e.value)
+
+
+@pytest.mark.slow
+def test_step_checks_the_image_of_an_appearance_tracker():
+  from mot_jax.errors import InputError
+  tracker = mot_jax.make_tracker("kalman_appearance")
+  state = tracker.init(image_size=(64, 48))
+  boxes, scores = np.array([[10, 10, 8, 16.0]]), np.array([0.9])
+  state, _ = tracker.step(state, boxes, scores, image=np.zeros((48, 64, 3), np.uint8))
+  for image, first in [(np.zeros((10, 10, 3), np.uint8),
+                        "image: 10x10 pixels, but the tracker was set up with init(image_size=(64, 48))"),
+                       (np.zeros((48, 64, 3), np.float32),
+                        "image: expected an [H, W, 3] uint8 BGR array, got ndarray [48, 64, 3] float32"),
+                       (np.zeros((48, 64), np.uint8),
+                        "image: expected an [H, W, 3] uint8 BGR array, got ndarray [48, 64] uint8")]:
+    with pytest.raises(InputError) as e:
+      tracker.step(state, boxes, scores, image=image)
+    assert str(e.value) == first

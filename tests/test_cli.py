@@ -94,11 +94,13 @@ def test_console_script_and_demo(tmp_path):
   assert (tmp_path / "demo" / "metrics.json").is_file()
 
 
-def test_pinning_is_scoped_and_covers_every_thread():
+def test_pinning_is_scoped_and_covers_every_thread(tmp_path, monkeypatch):
   import os
   import threading
   import jax.numpy as jnp
   from mot_jax import cpu_affinity
+  # core claims of our own: runs on the other test worker hold theirs in the shared folder
+  monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
   if not hasattr(os, "sched_getaffinity"):
     pytest.skip("no CPU affinity on this platform")
   jnp.zeros(3).block_until_ready()  # the runtime's threads exist before the block

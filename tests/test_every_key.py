@@ -47,11 +47,24 @@ def scene2d():
 
 
 @pytest.fixture(scope="module")
-def scene3d(data):
-  root = data / "KITTI"
-  seq = kr.load_sequence(root, "0012")
-  per_class = {c: list(kr.pointrcnn_frames(root, seq, (c,)))[:60] for c in kr.CLASSES_3D}
-  return per_class, seq.image_size
+def scene3d():
+  """Per class, a crowded synthetic ground-plane scene (the 2D scene's walkers on a 24 m x
+  13.5 m patch, 20 px to the metre, box footprints from the 2D boxes): KITTI's sequences have
+  too few objects of a class in a few dozen frames for the matching rules to compete."""
+  per_class = {}
+  for c, name in enumerate(kr.CLASSES_3D):
+    scene = synthetic.simulate(dataclasses.replace(SCENE, seed=(11, 13, 15)[c], num_frames=30,
+                                                   num_objects=12))
+    frames = []
+    for k in range(1, 31):
+      _, d = scene.frame_slice(k)
+      b = scene.det_box[d] / 20.0
+      n = len(b)
+      box7 = np.column_stack([b[:, 0] + b[:, 2] / 2, np.full(n, 1.6), 5.0 + b[:, 1] + b[:, 3] / 2,
+                              np.full(n, 1.6), b[:, 2], b[:, 3], np.zeros(n)])
+      frames.append((box7, scene.det_score[d], np.full(n, c)))
+    per_class[name] = frames
+  return per_class, (SCENE.width, SCENE.height)
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +111,7 @@ def alternative(key: str, value, weights: dict):
       "crop_window": {"pad": "clip", "clip": "pad"},
   }
   if key in weights or field == "weights":
-    return weights[key.split("per_class.")[-1].split(".", 2)[-1] if key.startswith("per_class")
-                   else key]
+    return weights[key.split(".", 2)[-1] if key.startswith("per_class.") else key]
   if key in table:
     return table[key][value]
   if field in table:
@@ -159,10 +171,17 @@ def _run2d(cfg, frames):
   yield from _frames_out(build_tracker(cfg), frames, (SCENE.width, SCENE.height))
 
 
-def _run3d(cfg, scene):
+def _run3d(cfg, scene, base=None):
+  """The class trackers' outputs, one class after the other (later ones only if needed); a
+  class whose tracker config equals ``base``'s (the config of that class, its output) gives
+  ``base``'s output without running (a per_class key changes one class only)."""
   per_class, size = scene
-  for c, f in per_class.items():  # one class at a time: later classes only if needed
-    yield from _frames_out(build_tracker(class_config(cfg, c)), f, size)
+  for c, f in per_class.items():
+    one = class_config(cfg, c)
+    if base is not None and base[c][0] == one:
+      yield from base[c][1]
+    else:
+      yield from _frames_out(build_tracker(one), f, size)
 
 
 def _same(base: list, got) -> bool:
@@ -215,6 +234,13 @@ def test_the_key_plan_covers_every_named_config():
       assert {(k, repr(v)) for k, v in _keys(load_config(name)).items()} <= tried, name
 
 
+def _n_init(cfg, key: str) -> int:
+  """tracker.n_init of the tracker that reads ``key`` (a class's in 3D)."""
+  if key.startswith("per_class."):
+    cfg = class_config(cfg, key.split(".")[1])
+  return cfg.tracker.n_init
+
+
 def check_every_key(name, run, keys):
   base_cfg = load_config(name)
   base = list(run(base_cfg))
@@ -222,6 +248,10 @@ def check_every_key(name, run, keys):
   problems = []
   for key, value in keys.items():
     if key.endswith(".enabled") and value is False:
+      continue
+    if key.endswith(".tracks") and value == "tentative" and _n_init(base_cfg, key) == 1:
+      # The switch of a stage that cannot match (no tentative tracks under n_init=1): what it
+      # does once switched depends on the stage's other keys, each checked on its own.
       continue
     alts = run.alternative(key, value)
     neutral = key in NEUTRAL or key.split(".", 2)[-1] in NEUTRAL
@@ -238,6 +268,8 @@ def check_every_key(name, run, keys):
           break  # refused: no part of this config reads it
         if "no matcher part named" in text:
           continue  # an alternative this checkout does not have
+        if key.split(".")[-2] in text or key in text:
+          break  # refused, saying why (a setting this value contradicts)
         problems.append(f"{over}: refused for another reason: {text}")
         break
       if neutral:
@@ -268,8 +300,12 @@ def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d
 @pytest.mark.parametrize("name", ORDER_3D)
 def test_every_key_of_a_3d_config_changes_the_output_or_is_refused(name, scene3d,
                                                                    other_weights):
+  base_cfg = load_config(name)
+  base = {c: (class_config(base_cfg, c), list(_run3d(class_config(base_cfg, c), (
+      {c: frames}, scene3d[1])))) for c, frames in scene3d[0].items()}
+
   def run(cfg):
-    return _run3d(cfg, scene3d)
+    return _run3d(cfg, scene3d, base)
 
   run.alternative = lambda key, value: alternative(key, value, other_weights)
   check_every_key(name, run, _plan(ORDER_3D)[name])
@@ -287,5 +323,6 @@ def test_every_part_key_of_another_part_is_refused_on_each_config():
       field = dataclasses.fields(spec.settings)[0]
       default = getattr(spec.settings(), field.name)
       value = "x" if isinstance(default, str) else default
-      with pytest.raises(ConfigError, match=f"read by the {spec.kind} part '{spec.name}'"):
+      with pytest.raises(ConfigError, match=f"read by the {spec.kind} part '{spec.name}'|"
+                                            f"every class tracker that reads it sets its own"):
         load_config(name, [f"{spec.name}.{field.name}={value!r}"])

@@ -13,8 +13,9 @@ from conftest import REPO
 def test_every_named_config_loads(name):
   """Each shipped config resolves (what `mot-jax config show NAME` prints), under its name."""
   from mot_jax.config import config_lines, load_config
-  lines = config_lines(load_config(name))
-  assert lines[0] == f"name={name!r}" and len(lines) > 10
+  cfg = load_config(name)
+  lines = config_lines(cfg)
+  assert cfg.name == name and lines[0].startswith("geometry=") and len(lines) > 10
 
 
 def test_train_bev_builds_its_model_config_from_windows():

@@ -51,12 +51,12 @@ def test_per_class_errors_name_the_key():
   with pytest.raises(ConfigError, match="giou3d.gate is read by the cost part 'giou3d'"):
     load_config("bev_lstm", ["per_class.pedestrian.stages.main.cost=iou3d",
                              "per_class.pedestrian.stages.main.gates=iou3d",
-                             "per_class.pedestrian.stages.recent.cost=iou3d",
-                             "per_class.pedestrian.stages.recent.gates=iou3d",
+                             "per_class.pedestrian.stages.tentative.cost=iou3d",
+                             "per_class.pedestrian.stages.tentative.gates=iou3d",
                              "per_class.cyclist.stages.main.cost=iou3d",
                              "per_class.cyclist.stages.main.gates=iou3d",
-                             "per_class.cyclist.stages.recent.cost=iou3d",
-                             "per_class.cyclist.stages.recent.gates=iou3d", "giou3d.gate=1.0"])
+                             "per_class.cyclist.stages.tentative.cost=iou3d",
+                             "per_class.cyclist.stages.tentative.gates=iou3d", "giou3d.gate=1.0"])
 
 
 def test_gate_above_one_only_for_giou():
@@ -84,8 +84,9 @@ def test_giou_gate_admits_a_near_miss_that_iou_cannot():
     tracker = kr.build_class_trackers(cfg, ("Car",))["Car"]
     return tracker.run(frames, image_size=(1242, 375)).ids
 
-  giou = [f"per_class.car.stages.{s}.{f}=giou3d" for s in ("main", "recent")
-          for f in ("cost", "gates")] + ["per_class.car.giou3d.gate=1.4"]
+  # the Car tracker confirms at birth (n_init=1): its one read stage is 'main'
+  giou = [f"per_class.car.stages.main.{f}=giou3d" for f in ("cost", "gates")] + [
+      "per_class.car.giou3d.gate=1.4"]
   assert len(np.unique(ids(["per_class.car.iou3d.gate=0.99"]))) == 2
   assert len(np.unique(ids(giou))) == 1
 

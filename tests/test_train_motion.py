@@ -109,6 +109,35 @@ def test_checkpoint_resume_continues_and_matches(tmp_path, windows):
     tm.train(other, other.model, tmp_path / "b", windows)
 
 
+@pytest.mark.slow
+def test_ctrl_c_checkpoints_the_steps_done_and_the_rerun_resumes(tmp_path, windows, monkeypatch):
+  """SIGINT while a step runs: that step finishes, is logged and checkpointed (though
+  checkpoint_every is far away), KeyboardInterrupt follows; the rerun resumes from it and
+  ends where an uninterrupted run ends."""
+  import os
+  import signal
+  cfg = tiny_config(checkpoint_every=500)
+  straight, _ = tm.train(cfg, cfg.model, tmp_path / "a", windows)
+  batch = tracklets.WindowSampler.batch
+
+  def interrupting(self, step, size):
+    if step == 2:
+      os.kill(os.getpid(), signal.SIGINT)
+    return batch(self, step, size)
+
+  monkeypatch.setattr(tracklets.WindowSampler, "batch", interrupting)
+  with pytest.raises(KeyboardInterrupt):
+    tm.train(cfg, cfg.model, tmp_path / "b", windows)
+  monkeypatch.setattr(tracklets.WindowSampler, "batch", batch)
+  assert sorted(int(p.name) for p in (tmp_path / "b" / "checkpoints").iterdir()
+                if p.name.isdigit()) == [3]
+  resumed, summary = tm.train(cfg, cfg.model, tmp_path / "b", windows)
+  assert summary["steps"] == 6
+  assert [r["step"] for r in tm.read_metrics(tmp_path / "b")] == [2, 3, 4, 6]
+  for a, b in zip(jax.tree.leaves(resumed), jax.tree.leaves(straight)):
+    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+
+
 def test_orbax_round_trip_into_abstract_state(tmp_path):
   cfg = tiny_config()
   trainer = tm.Trainer(cfg, cfg.model)
@@ -143,7 +172,9 @@ def test_overrides():
                                            "loss.reg_mask=true", "batch_size=16"])
   assert new.loss.lambda_c == 0.5 and new.model.anchors == (-0.1, 0.0, 0.1)
   assert new.loss.reg_mask == "true" and new.batch_size == 16
-  with pytest.raises(config_utils.ConfigError, match="valid keys: .*loss.lambda_c"):
+  with pytest.raises(config_utils.ConfigError, match=r"unknown config key 'loss.lambda_x'; did "
+                     r"you mean 'loss.lambda_r' or 'loss.lambda_c'\? the keys of 'loss': "
+                     r"loss.lambda_c, loss.lambda_r, loss.huber_delta, loss.reg_mask$"):
     config_utils.apply_overrides(cfg, ["loss.lambda_x=1"])
   with pytest.raises(config_utils.ConfigError, match="expected an int"):
     config_utils.apply_overrides(cfg, ["batch_size=1.5"])

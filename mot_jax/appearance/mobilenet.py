@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import crops
-from mot_jax.errors import ConfigError
+from mot_jax.errors import ConfigError, InputError
 
 SETUP_COMMAND = "python data_prep/convert_mobilenetv2.py"
 WEIGHTS_NAME = "mobilenetv2_imagenet.npz"
@@ -249,9 +249,9 @@ def check_state_dict(state: dict[str, np.ndarray]) -> None:
   """Raises ValueError unless ``state`` holds every MobileNetV2 tensor with its shape."""
   for key, shape in _expected_shapes().items():
     if key not in state:
-      raise ValueError(f"MobileNetV2 state dict: missing {key}")
+      raise InputError(f"MobileNetV2 state dict: missing {key}")
     if tuple(np.shape(state[key])) != shape:
-      raise ValueError(f"MobileNetV2 state dict: {key} has shape {np.shape(state[key])}, "
+      raise InputError(f"MobileNetV2 state dict: {key} has shape {np.shape(state[key])}, "
                        f"expected {shape}")
 
 
@@ -338,7 +338,7 @@ def embed(params, config: MobileNetConfig, crops) -> jax.Array:
   """
   want = (config.crop_height, config.crop_width, 3)
   if crops.ndim != 4 or tuple(crops.shape[1:]) != want:
-    raise ValueError(f"mobilenet.embed: expected crops [N, {want[0]}, {want[1]}, 3] "
+    raise InputError(f"mobilenet.embed: expected crops [N, {want[0]}, {want[1]}, 3] "
                      f"(mobilenet.crop_height x crop_width), got {tuple(crops.shape)}")
   return pool(config, feature_map(params, config, crops))
 

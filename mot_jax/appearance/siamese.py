@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mot_jax import config_utils, weights_io
+from mot_jax.errors import InputError
 
 UPDATE_MODES = ("occlusion", "replace", "fixed")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "siamese.msgpack"
@@ -79,7 +80,7 @@ class SiameseConfig:
 
   def __post_init__(self):
     def fail(key, valid, value):
-      raise ValueError(f"SiameseConfig.{key}: expected {valid}, got {value!r}")
+      raise InputError(f"SiameseConfig.{key}: expected {valid}, got {value!r}")
 
     if not isinstance(self.crop_size, int) or self.crop_size < 8:
       fail("crop_size", "an int >= 8", self.crop_size)
@@ -169,7 +170,7 @@ def embed(params, config: SiameseConfig, crops) -> jax.Array:
   """
   s = config.crop_size
   if crops.ndim != 4 or crops.shape[1:] != (s, s, 3):
-    raise ValueError(f"embed: expected crops of shape [N, {s}, {s}, 3] (SiameseConfig.crop_size "
+    raise InputError(f"embed: expected crops of shape [N, {s}, {s}, 3] (SiameseConfig.crop_size "
                      f"= {s}), got {tuple(crops.shape)}")
   feats = _module(config).apply({"params": params}, normalise_pixels(crops))
   return jax.vmap(unit_norm)(feats)
@@ -209,7 +210,7 @@ def xcorr(template_a, template_b, radius: int = 1) -> jax.Array:
     [2r + 1, 2r + 1] float32.
   """
   if template_a.shape != template_b.shape:
-    raise ValueError(f"xcorr: templates differ in shape {template_a.shape} vs "
+    raise InputError(f"xcorr: templates differ in shape {template_a.shape} vs "
                      f"{template_b.shape}")
   n = (2 * radius + 1) ** 2
   raw = jnp.einsum("hwc,shwc->s", template_a, _shifts(template_b, radius))
@@ -268,7 +269,7 @@ def update_template(track, det, gamma, mode: str = "occlusion", fixed_gamma: flo
   elif mode == "fixed":
     g = jnp.asarray(fixed_gamma, jnp.float32)
   else:
-    raise ValueError(f"update_template: mode must be one of {UPDATE_MODES}, got {mode!r}")
+    raise InputError(f"update_template: mode must be one of {UPDATE_MODES}, got {mode!r}")
   return g * track + (1.0 - g) * det
 
 
@@ -302,7 +303,7 @@ def save_weights(path: str | os.PathLike, params, config: SiameseConfig,
 
 def _parse_doc(path, doc: dict) -> SiameseConfig:
   if not isinstance(doc, dict) or "config" not in doc:
-    raise ValueError(f"{Path(path).with_suffix('.json')}: expected a JSON object with a "
+    raise InputError(f"{Path(path).with_suffix('.json')}: expected a JSON object with a "
                      f"'config' key")
   return config_utils.from_dict(SiameseConfig, doc["config"])
 

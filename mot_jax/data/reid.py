@@ -38,7 +38,7 @@ import numpy as np
 from mot_jax import synthetic
 from mot_jax.crops import crop_and_resize
 from mot_jax.data import kitti, motchallenge, resolve_data_root
-from mot_jax.errors import DataFormatError
+from mot_jax.errors import DataFormatError, InputError
 
 SOURCES = ("mot17", "mot15", "kitti", "synthetic")
 KITTI_SKIP_TYPES = ("DontCare", "Misc")
@@ -89,16 +89,16 @@ class DataConfig:
   def __post_init__(self):
     unknown = [s for s, _ in self.source_weights if s not in SOURCES]
     if unknown:
-      raise ValueError(f"DataConfig.source_weights: unknown sources {unknown}; valid: {SOURCES}")
+      raise InputError(f"DataConfig.source_weights: unknown sources {unknown}; valid: {SOURCES}")
     if any(w < 0 for _, w in self.source_weights):
-      raise ValueError("DataConfig.source_weights: weights must be >= 0")
+      raise InputError("DataConfig.source_weights: weights must be >= 0")
     for key in ("synthetic_frame_step", "mot15_frame_step", "synthetic_frames"):
       if getattr(self, key) < 1:
-        raise ValueError(f"DataConfig.{key}: expected an int >= 1, got {getattr(self, key)}")
+        raise InputError(f"DataConfig.{key}: expected an int >= 1, got {getattr(self, key)}")
     if not 0.0 <= self.min_visibility <= 1.0:
-      raise ValueError(f"DataConfig.min_visibility: expected [0, 1], got {self.min_visibility}")
+      raise InputError(f"DataConfig.min_visibility: expected [0, 1], got {self.min_visibility}")
     if not 0.0 <= self.margin <= 1.0:
-      raise ValueError(f"DataConfig.margin: expected [0, 1], got {self.margin}")
+      raise InputError(f"DataConfig.margin: expected [0, 1], got {self.margin}")
 
   def stored_size(self, crop_size: int) -> int:
     """S0, the side of the stored crops for network crops of side ``crop_size``."""
@@ -338,7 +338,7 @@ class PKSampler:
   def __init__(self, crops: CropSet, source_weights: tuple[tuple[str, float], ...],
                num_ids: int, per_id: int, groups: int, seed: int):
     if num_ids % groups:
-      raise ValueError(f"num_ids ({num_ids}) must be divisible by groups ({groups})")
+      raise InputError(f"num_ids ({num_ids}) must be divisible by groups ({groups})")
     self.num_ids, self.per_id, self.groups, self.seed = num_ids, per_id, groups, seed
     counts = np.bincount(crops.ids, minlength=crops.num_ids)
     self.members = [np.nonzero(crops.ids == i)[0] for i in range(crops.num_ids)]
@@ -356,7 +356,7 @@ class PKSampler:
       if len(self.seq_ids[si]) and weights.get(name, 0.0) > 0:
         w[si] = weights[name] / len(usable)
     if w.sum() <= 0:
-      raise ValueError("PKSampler: no sequence with an identity of >= 2 crops has a positive "
+      raise InputError("PKSampler: no sequence with an identity of >= 2 crops has a positive "
                        "source weight")
     self.seq_weights = w / w.sum()
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from mot_jax.boxes import xywh_to_cxcywh, xyxy_to_cxcywh
 from mot_jax.data import kitti, motchallenge, resolve_data_root
+from mot_jax.errors import InputError
 
 # KITTI image sizes vary slightly by sequence (1224..1242 x 370..376); only sequence 0001 has
 # PNGs here, so the usual 1242 x 375 is used for every sequence. Deltas are normalised by it,
@@ -155,7 +156,7 @@ def load_tracklets(data_root: str | os.PathLike | None, cfg: DataConfig,
     {"mot17": [...], "mot15": [...], "kitti": [...]} (sources with no sequences are absent).
   """
   if split not in ("train", "val"):
-    raise ValueError(f"split must be 'train' or 'val', got {split!r}")
+    raise InputError(f"split must be 'train' or 'val', got {split!r}")
   root = resolve_data_root(data_root)
   out: dict[str, list[Tracklet]] = {}
   for source, seqs in (("mot17", getattr(cfg, f"mot17_{split}")),
@@ -203,7 +204,7 @@ def make_windows(tracklets: dict[str, list[Tracklet]], window_len: int,
         sizes.append(tr.image_size)
         srcs.append(si)
   if not boxes:
-    raise ValueError("no tracklets to cut into windows")
+    raise InputError("no tracklets to cut into windows")
   return Windows(boxes=np.asarray(boxes, np.float32), valid=np.asarray(valid, bool),
                  image_size=np.asarray(sizes, np.float32), source=np.asarray(srcs, np.int32),
                  sources=sources)
@@ -216,7 +217,7 @@ def true_deltas(windows: Windows, norm: str = "image") -> np.ndarray:
   the step's first box instead (``LSTMConfig.delta_norm``).
   """
   if norm not in ("image", "box"):
-    raise ValueError(f"model.delta_norm must be 'image' or 'box', got {norm!r}")
+    raise InputError(f"model.delta_norm must be 'image' or 'box', got {norm!r}")
   if norm == "image":
     d = np.diff(windows.boxes, axis=1) / np.tile(windows.image_size, 2)[:, None, :]
   else:
@@ -238,13 +239,13 @@ class WindowSampler:
     w = dict(weights)
     unknown = set(windows.sources) - set(w)
     if unknown:
-      raise ValueError(f"no sampling weight for sources {sorted(unknown)}; "
+      raise InputError(f"no sampling weight for sources {sorted(unknown)}; "
                        f"data.source_weights has {sorted(w)}")
     counts = np.bincount(windows.source, minlength=len(windows.sources))
     per_source = np.asarray([w[s] for s in windows.sources], np.float64)
     p = per_source[windows.source] / counts[windows.source]
     if not p.sum() > 0:
-      raise ValueError("data.source_weights gives every window zero weight")
+      raise InputError("data.source_weights gives every window zero weight")
     self.cdf = np.cumsum(p / p.sum())
     self.windows = windows
     self.seed = seed

@@ -30,6 +30,7 @@ import numpy as np
 
 from mot_jax.data import kitti, resolve_data_root
 from mot_jax.data.tracklets import split_runs
+from mot_jax.errors import InputError
 
 CLASSES = ("Car", "Van", "Truck", "Pedestrian", "Cyclist", "Tram", "Misc")
 CLASS_ALIASES = {"Person": "Pedestrian", "Person_sitting": "Pedestrian"}
@@ -40,7 +41,7 @@ def class_index(kitti_type: str) -> int:
   """Index into :data:`CLASSES` of a KITTI type (ValueError for DontCare / unknown types)."""
   name = CLASS_ALIASES.get(kitti_type, kitti_type)
   if name not in CLASSES:
-    raise ValueError(f"KITTI type {kitti_type!r} has no 3D class (classes: {CLASSES})")
+    raise InputError(f"KITTI type {kitti_type!r} has no 3D class (classes: {CLASSES})")
   return CLASSES.index(name)
 
 
@@ -101,13 +102,13 @@ class Data3DConfig:
 
   def __post_init__(self):
     if self.window_len < 1 or self.window_stride < 1:
-      raise ValueError(f"data.window_len and data.window_stride must be >= 1, got "
+      raise InputError(f"data.window_len and data.window_stride must be >= 1, got "
                        f"{self.window_len}, {self.window_stride}")
     if self.min_len < 2:
-      raise ValueError(f"data.min_len must be >= 2 (one prediction), got {self.min_len}")
+      raise InputError(f"data.min_len must be >= 2 (one prediction), got {self.min_len}")
     for name in ("p_clean", "p_drop", "p_gap"):
       if not 0 <= getattr(self, name) <= 1:
-        raise ValueError(f"data.{name} must be in [0, 1], got {getattr(self, name)}")
+        raise InputError(f"data.{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 def kitti_tracklets3d(label_path: str | os.PathLike, min_len: int = 2) -> list[Tracklet3D]:
@@ -178,11 +179,11 @@ def make_scene_windows(tracklets: list[Tracklet3D], window_len: int, stride: int
       if objs:
         windows.append((seq, s, objs))
   if not windows:
-    raise ValueError("no tracklets to cut into scene windows")
+    raise InputError("no tracklets to cut into scene windows")
   most = max(len(o) for _, _, o in windows)
   k = max_objects or most
   if most > k:
-    raise ValueError(f"a window holds {most} objects, more than data.max_objects={k} "
+    raise InputError(f"a window holds {most} objects, more than data.max_objects={k} "
                      "(0 = size to the data)")
   n = len(windows)
   boxes = np.zeros((n, k, n_frames, 7), np.float32)

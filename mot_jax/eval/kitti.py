@@ -55,7 +55,7 @@ from scipy.optimize import linear_sum_assignment
 
 from mot_jax.data.kitti import KittiLabels, read_labels
 from mot_jax.data.table import read_lines, split_fields
-from mot_jax.errors import DataFormatError
+from mot_jax.errors import DataFormatError, InputError
 from mot_jax.eval import metrics as _metrics
 
 EVALUATOR_NAME = "mot_jax.eval.kitti (follows TrackEval 1.3.0 Kitti2DBox)"
@@ -276,7 +276,7 @@ def preprocess_2d(gt: KittiLabels, res: KittiResults, num_frames: int, cls: str)
     counts holds num_frames and the num_* totals.
   """
   if cls not in CLASSES:
-    raise ValueError(f"classes: KITTI 2D evaluates {CLASSES}, got {cls!r}")
+    raise InputError(f"classes: KITTI 2D evaluates {CLASSES}, got {cls!r}")
   g_type = np.char.lower(np.asarray(gt.type, str))
   g_dc = g_type == "dontcare"
   g_part = ~g_dc & (gt.ids >= 0) & np.isin(g_type, (cls,) + DISTRACTORS[cls])
@@ -379,11 +379,11 @@ def evaluate_kitti_2d(kitti_root: str | os.PathLike, seqs: Sequence[str],
   classes = tuple(c.lower() for c in classes)
   bad = [c for c in classes if c not in CLASSES]
   if bad or not classes:
-    raise ValueError(f"classes: KITTI 2D evaluates a non-empty subset of {CLASSES}, got "
+    raise InputError(f"classes: KITTI 2D evaluates a non-empty subset of {CLASSES}, got "
                      f"{tuple(classes)}")
   seqs = [str(s).zfill(4) for s in seqs]
   if len(set(seqs)) != len(seqs):
-    raise ValueError(f"seqs: a sequence is given twice in {seqs}")
+    raise InputError(f"seqs: a sequence is given twice in {seqs}")
   per_seq = {c: {} for c in classes}
   for seq in seqs:
     gt, res, num_frames = load_sequence(kitti_root, seq, results_dir)

@@ -78,7 +78,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from mot_jax.data.kitti import KittiLabels
-from mot_jax.errors import DataFormatError
+from mot_jax.errors import DataFormatError, InputError
 from mot_jax.eval import kitti as _k2d
 
 EVALUATOR_NAME = ("mot_jax.eval.kitti3d (follows AB3DMOT scripts/KITTI/evaluate.py, commit "
@@ -430,11 +430,11 @@ def evaluate_kitti_3d(kitti_root: str | os.PathLike, seqs: Sequence[str],
   classes = tuple(c.lower() for c in classes)
   bad = [c for c in classes if c not in CLASSES]
   if bad or not classes:
-    raise ValueError(f"classes: KITTI 3D evaluates a non-empty subset of {CLASSES}, got "
+    raise InputError(f"classes: KITTI 3D evaluates a non-empty subset of {CLASSES}, got "
                      f"{tuple(classes)}")
   seqs = [str(s).zfill(4) for s in seqs]
   if len(set(seqs)) != len(seqs):
-    raise ValueError(f"seqs: a sequence is given twice in {seqs}")
+    raise InputError(f"seqs: a sequence is given twice in {seqs}")
   loaded = [_k2d.load_sequence(kitti_root, seq, results_dir) for seq in seqs]
   out = {}
   for c in classes:

@@ -42,7 +42,7 @@ from scipy.optimize import linear_sum_assignment
 
 from mot_jax.data.motchallenge import (GroundTruth, TrackRows, read_gt, read_results,
                                        read_seqinfo)
-from mot_jax.errors import DataFormatError, MotJaxWarning
+from mot_jax.errors import DataFormatError, InputError, MotJaxWarning
 
 EVALUATOR_NAME = "mot_jax.eval.metrics (follows TrackEval 1.3.0 MOTChallenge2DBox)"
 
@@ -95,19 +95,19 @@ def _check_rows(name: str, frame: np.ndarray, ids: np.ndarray, num_frames: int,
   # The readers check the same per line; this names the file for rows built in memory.
   where = f"{path}: " if path else ""
   if frame.size and (frame.min() < 1 or frame.max() > num_frames):
-    raise ValueError(f"{where}{name} has frames outside 1..{num_frames} "
+    raise InputError(f"{where}{name} has frames outside 1..{num_frames} "
                      f"(got {frame.min()}..{frame.max()})")
   order = np.lexsort((ids, frame))
   f, i = frame[order], ids[order]
   dup = np.nonzero((f[1:] == f[:-1]) & (i[1:] == i[:-1]))[0]
   if dup.size:
-    raise ValueError(f"{where}{name} repeats track id {i[dup[0]]} in frame {f[dup[0]]} (ids "
+    raise InputError(f"{where}{name} repeats track id {i[dup[0]]} in frame {f[dup[0]]} (ids "
                      "must be unique per frame)")
 
 
 def _resolve_benchmark(gt: GroundTruth, benchmark: str) -> str:
   if benchmark not in BENCHMARKS:
-    raise ValueError(f"benchmark must be one of {BENCHMARKS}, got {benchmark!r}")
+    raise InputError(f"benchmark must be one of {BENCHMARKS}, got {benchmark!r}")
   if benchmark == "auto":
     return "MOT17" if np.any(np.asarray(gt.cls) != PEDESTRIAN) else "MOT15"
   return benchmark
@@ -126,7 +126,7 @@ def _preprocess(gt: GroundTruth, hyp: TrackRows, num_frames: int, benchmark: str
   if not mot15:
     bad = np.setdiff1d(np.unique(g_cls), VALID_CLASSES)
     if bad.size:
-      raise ValueError(f"ground truth has invalid MOTChallenge classes {bad.tolist()} "
+      raise InputError(f"ground truth has invalid MOTChallenge classes {bad.tolist()} "
                        "(valid: 1..13); evaluate it with benchmark='MOT15' to skip classes")
   distractors = MOT20_DISTRACTOR_CLASSES if benchmark == "MOT20" else DISTRACTOR_CLASSES
   g_distractor = np.isin(g_cls, distractors)
@@ -407,7 +407,7 @@ def evaluate_folders(gt_seq_dirs: Sequence[str | os.PathLike], results_dir: str 
     seq_dir = Path(seq_dir)
     info = read_seqinfo(seq_dir)
     if info.name in seen:
-      raise ValueError(f"{seq_dir}: given twice" if seen[info.name].resolve() == seq_dir.resolve()
+      raise InputError(f"{seq_dir}: given twice" if seen[info.name].resolve() == seq_dir.resolve()
                        else f"{seq_dir} and {seen[info.name]} are both sequence {info.name!r} "
                        "(the name in their seqinfo.ini)")
     seen[info.name] = seq_dir

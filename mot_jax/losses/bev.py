@@ -77,6 +77,7 @@ from jax.scipy.special import erf, i0e
 
 from mot_jax import boxes3d
 from mot_jax.motion.lstm import huber
+from mot_jax.errors import InputError
 
 PARAM_NAMES = ("x", "y", "z", "h", "w", "l")  # p in (C, S) of eq. 7; theta (ry) is separate
 PENALTY_MODES = ("none", "fixed", "dual", "minimise")
@@ -105,27 +106,27 @@ class BEVLossConfig:
 
   def __post_init__(self):
     if self.num_classes < 1:
-      raise ValueError(f"loss.num_classes must be >= 1, got {self.num_classes}")
+      raise InputError(f"loss.num_classes must be >= 1, got {self.num_classes}")
     if not 0 < self.alpha_init < self.alpha_max:
-      raise ValueError(f"loss.alpha_init must be in (0, loss.alpha_max={self.alpha_max}), got "
+      raise InputError(f"loss.alpha_init must be in (0, loss.alpha_max={self.alpha_max}), got "
                        f"{self.alpha_init}")
     if not self.delta_floor > 0:
-      raise ValueError(f"loss.delta_floor must be > 0, got {self.delta_floor}")
+      raise InputError(f"loss.delta_floor must be > 0, got {self.delta_floor}")
     if not self.delta_init > self.delta_floor:
-      raise ValueError(f"loss.delta_init must be > loss.delta_floor={self.delta_floor}, got "
+      raise InputError(f"loss.delta_init must be > loss.delta_floor={self.delta_floor}, got "
                        f"{self.delta_init}")
     if self.penalty not in PENALTY_MODES:
-      raise ValueError(f"loss.penalty must be one of {PENALTY_MODES}, got {self.penalty!r}")
+      raise InputError(f"loss.penalty must be one of {PENALTY_MODES}, got {self.penalty!r}")
     if self.penalty_weight < 0:
-      raise ValueError(f"loss.penalty_weight must be >= 0, got {self.penalty_weight}")
+      raise InputError(f"loss.penalty_weight must be >= 0, got {self.penalty_weight}")
     if not self.xi_max > 0 or self.xi_lr < 0:
-      raise ValueError(f"loss.xi_max must be > 0 and loss.xi_lr >= 0, got {self.xi_max}, "
+      raise InputError(f"loss.xi_max must be > 0 and loss.xi_lr >= 0, got {self.xi_max}, "
                        f"{self.xi_lr}")
     if self.penalty_reference not in ("zero", "gt"):
-      raise ValueError(f"loss.penalty_reference must be 'zero' or 'gt', got "
+      raise InputError(f"loss.penalty_reference must be 'zero' or 'gt', got "
                        f"{self.penalty_reference!r}")
     if self.pair_budget < 0:
-      raise ValueError(f"loss.pair_budget must be >= 0 (0 = all pairs), got "
+      raise InputError(f"loss.pair_budget must be >= 0 (0 = all pairs), got "
                        f"{self.pair_budget}")
 
 
@@ -312,7 +313,7 @@ def total_loss(cfg: BEVLossConfig, params: dict, q_pred, q_gt, cls, mask, boxes_
   args = [boxes_pred.reshape((-1, f, k, 7)), cls.reshape((-1, f, k)), mask.reshape((-1, f, k))]
   if cfg.penalty_reference == "gt":
     if boxes_true is None:
-      raise ValueError("loss.penalty_reference='gt' needs the true boxes (boxes_true)")
+      raise InputError("loss.penalty_reference='gt' needs the true boxes (boxes_true)")
     args.append(jnp.asarray(boxes_true).reshape((-1, f, k, 7)))
   pen, stats = jax.vmap(pen_fn)(*args)
   pen = jnp.sum(pen)
@@ -340,7 +341,7 @@ def dual_ascent(learning_rate: float, max_abs: float | None = None
 
   def update(updates, state, params=None):
     if params is None:
-      raise ValueError("dual_ascent needs params (for its projection)")
+      raise InputError("dual_ascent needs params (for its projection)")
 
     def step(g, p):
       new = p + learning_rate * g

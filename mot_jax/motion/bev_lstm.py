@@ -43,6 +43,7 @@ import numpy as np
 
 from mot_jax import config_utils, registry, weights_io
 from mot_jax.contracts import MotionModel
+from mot_jax.errors import InputError
 
 PARAM_NAMES = ("x", "y", "z", "h", "w", "l", "ry")
 FEATURES = ("delta", "conf", "missed", "size", "position")
@@ -74,21 +75,21 @@ class BEVLSTMConfig:
   def __post_init__(self):
     bad = set(self.features) - set(FEATURES)
     if bad or "delta" not in self.features:
-      raise ValueError(f"model.features must include 'delta' and come from {FEATURES}, got "
+      raise InputError(f"model.features must include 'delta' and come from {FEATURES}, got "
                        f"{self.features}")
     if self.anchor_mode not in ("fixed", "quantile", "kmeans"):
-      raise ValueError(f"model.anchor_mode must be 'fixed', 'quantile' or 'kmeans', got "
+      raise InputError(f"model.anchor_mode must be 'fixed', 'quantile' or 'kmeans', got "
                        f"{self.anchor_mode!r}")
     if self.point_estimate not in ("argmax", "mean"):
-      raise ValueError(f"model.point_estimate must be 'argmax' or 'mean', got "
+      raise InputError(f"model.point_estimate must be 'argmax' or 'mean', got "
                        f"{self.point_estimate!r}")
     if self.anchor_table and any(len(r) != 7 for r in self.anchor_table):
-      raise ValueError("model.anchor_table must be [P][7]")
+      raise InputError("model.anchor_table must be [P][7]")
     if self.delta_scale and (len(self.delta_scale) != 7 or min(self.delta_scale) <= 0):
-      raise ValueError(f"model.delta_scale must be 7 positive numbers (or () to resolve), got "
+      raise InputError(f"model.delta_scale must be 7 positive numbers (or () to resolve), got "
                        f"{self.delta_scale}")
     if self.hidden_size < 1 or self.head_hidden < 0 or self.num_anchors < 1:
-      raise ValueError("model.hidden_size and model.num_anchors must be >= 1, "
+      raise InputError("model.hidden_size and model.num_anchors must be >= 1, "
                        "model.head_hidden >= 0")
 
   @property
@@ -105,12 +106,12 @@ class BEVLSTMConfig:
     if self.anchor_table:
       return np.asarray(self.anchor_table, np.float32)
     if self.anchor_mode != "fixed":
-      raise ValueError(f"anchor_mode={self.anchor_mode!r} needs resolve_data_scales first")
+      raise InputError(f"anchor_mode={self.anchor_mode!r} needs resolve_data_scales first")
     return np.tile(np.asarray(self.anchors, np.float32)[:, None], (1, 7))
 
   def scale_array(self) -> np.ndarray:
     if not self.delta_scale:
-      raise ValueError("model.delta_scale is not resolved (resolve_data_scales)")
+      raise InputError("model.delta_scale is not resolved (resolve_data_scales)")
     return np.asarray(self.delta_scale, np.float32)
 
   @property
@@ -411,7 +412,7 @@ def targets(config: BEVLSTMConfig, last_box, true_next):
 def make_bev_lstm_motion_model(params, config: BEVLSTMConfig) -> MotionModel:
   """The tracker-facing motion model (:mod:`mot_jax.motion.base`) on packed weights."""
   if not config.resolved:
-    raise ValueError("the BEV LSTM config has unresolved delta_scale / anchors")
+    raise InputError("the BEV LSTM config has unresolved delta_scale / anchors")
   return MotionModel(name="bev_lstm", params=pack_params(config, params),
                      init=functools.partial(init, config),
                      predict=functools.partial(predict, config),

@@ -64,6 +64,7 @@ import numpy as np
 from mot_jax import config_utils, registry, weights_io
 from mot_jax.contracts import MotionModel
 from mot_jax.motion import kalman
+from mot_jax.errors import InputError
 
 PARAM_NAMES = ("cx", "cy", "w", "h")
 FEATURES = ("delta", "conf", "missed", "size", "position")
@@ -122,26 +123,26 @@ class LSTMConfig:
   def __post_init__(self):
     bad = set(self.features) - set(FEATURES)
     if bad or "delta" not in self.features:
-      raise ValueError(f"features must include 'delta' and come from {FEATURES}, got "
+      raise InputError(f"features must include 'delta' and come from {FEATURES}, got "
                        f"{self.features}")
     if self.anchor_mode not in ("fixed", "quantile", "kmeans"):
-      raise ValueError(f"anchor_mode must be 'fixed', 'quantile' or 'kmeans', got "
+      raise InputError(f"anchor_mode must be 'fixed', 'quantile' or 'kmeans', got "
                        f"{self.anchor_mode!r}")
     if self.point_estimate not in ("argmax", "mean"):
-      raise ValueError(f"point_estimate must be 'argmax' or 'mean', got "
+      raise InputError(f"point_estimate must be 'argmax' or 'mean', got "
                        f"{self.point_estimate!r}")
     if self.anchor_table and any(len(r) != 4 for r in self.anchor_table):
-      raise ValueError("anchor_table must be [P][4]")
+      raise InputError("anchor_table must be [P][4]")
     if self.coast_mode not in COAST_MODES:
-      raise ValueError(f"model.coast_mode must be one of {COAST_MODES}, got "
+      raise InputError(f"model.coast_mode must be one of {COAST_MODES}, got "
                        f"{self.coast_mode!r}")
     if self.delta_norm not in DELTA_NORMS:
-      raise ValueError(f"model.delta_norm must be one of {DELTA_NORMS}, got "
+      raise InputError(f"model.delta_norm must be one of {DELTA_NORMS}, got "
                        f"{self.delta_norm!r}")
     if self.observe not in OBSERVATIONS:
-      raise ValueError(f"model.observe must be one of {OBSERVATIONS}, got {self.observe!r}")
+      raise InputError(f"model.observe must be one of {OBSERVATIONS}, got {self.observe!r}")
     if self.coast_after < 1:
-      raise ValueError(f"model.coast_after must be >= 1 (missed frames predicted by the LSTM "
+      raise InputError(f"model.coast_after must be >= 1 (missed frames predicted by the LSTM "
                        f"before the fallback), got {self.coast_after!r}")
 
   @property
@@ -158,7 +159,7 @@ class LSTMConfig:
     if self.anchor_table:
       return np.asarray(self.anchor_table, np.float32)
     if self.anchor_mode != "fixed":
-      raise ValueError(f"anchor_mode={self.anchor_mode!r} needs resolve_anchors(config, "
+      raise InputError(f"anchor_mode={self.anchor_mode!r} needs resolve_anchors(config, "
                        "deltas) first")
     return np.tile(np.asarray(self.anchors, np.float32)[:, None], (1, 4))
 
@@ -178,7 +179,7 @@ class LossConfig:
 
   def __post_init__(self):
     if self.reg_mask not in ("pred", "true"):
-      raise ValueError(f"reg_mask must be 'pred' or 'true', got {self.reg_mask!r}")
+      raise InputError(f"reg_mask must be 'pred' or 'true', got {self.reg_mask!r}")
 
 
 def with_explicit_anchors(overrides: list[str]) -> list[str]:
@@ -394,7 +395,7 @@ def features(config: LSTMConfig, delta_px, conf, missed, box, image_size, last_b
     last_box: [4] the box the delta starts from (needed with ``delta_norm="box"``).
   """
   if config.delta_norm != "image" and last_box is None:
-    raise ValueError(f"features: delta_norm={config.delta_norm!r} needs last_box")
+    raise InputError(f"features: delta_norm={config.delta_norm!r} needs last_box")
   wh = delta_unit(config, last_box, image_size)
   delta = jnp.clip(delta_px / wh * config.target_scale, -config.input_clip, config.input_clip)
   # Confidences are trained in [0, 1]; clip so an unnormalised detector score cannot push

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mot_jax.errors import ConfigError
+from mot_jax.errors import ConfigError, InputError
 
 #: Metrics where smaller is better (selection and tie-breaks flip their sign).
 LOWER_IS_BETTER = ("IDsw", "FP", "FN", "Frag", "ML", "MLR", "center_err_1", "center_err_5",
@@ -69,7 +69,7 @@ def score_cell(kind: str, name: str, path: str, results_dir: Path) -> dict:
 def pool(kind: str, cells: Sequence[Mapping]) -> dict:
   """The pooled metrics of several cells of one entry (each ``{"metrics", "dir", "seq"}``)."""
   if not cells:
-    raise ValueError("pool: no cells")
+    raise InputError("pool: no cells")
   if kind == "mot":
     from mot_jax.eval import metrics
     return metrics.combine([c["metrics"] for c in cells])
@@ -82,7 +82,7 @@ def pool(kind: str, cells: Sequence[Mapping]) -> dict:
   if kind == "kitti3d":
     return _pool_3d(cells)
   if len(cells) != 1:
-    raise ValueError("a training result does not pool")
+    raise InputError("a training result does not pool")
   return cells[0]["metrics"]
 
 

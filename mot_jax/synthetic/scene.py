@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from mot_jax.errors import InputError
 
 
 # Streams spawned from SeedSequence(seed): keep the order fixed so that files stay reproducible.
@@ -97,7 +98,7 @@ class SceneConfig:
     ]
     for ok, what in checks:
       if not ok:
-        raise ValueError(f"SceneConfig: expected {what}")
+        raise InputError(f"SceneConfig: expected {what}")
 
 
 @dataclasses.dataclass(frozen=True)

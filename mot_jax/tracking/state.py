@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from mot_jax.contracts import MotionModel, SlotExtras
 from mot_jax.tracking.lifecycle import TrackTable
 from mot_jax.tracking.types import Association, Detections
+from mot_jax.errors import InputError
 
 Extras = dict[str, SlotExtras]  # the cost terms' per-slot extras, by term name
 
@@ -112,7 +113,7 @@ def grow_slots(slots: SlotState, model: MotionModel, extras: Extras, capacity: i
                ctx) -> SlotState:
   """The slots with ``capacity`` rows: the old ones first, free ones after."""
   if capacity <= slots.capacity:
-    raise ValueError(f"capacity must grow: {capacity} <= {slots.capacity}")
+    raise InputError(f"capacity must grow: {capacity} <= {slots.capacity}")
   new = _slot_block(model, extras, capacity - slots.capacity, dummy_box, ctx)
   cat = lambda a, b: jnp.concatenate([a, b], axis=0)
   grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}
@@ -122,7 +123,7 @@ def grow_slots(slots: SlotState, model: MotionModel, extras: Extras, capacity: i
 def grow_dets(slots: SlotState, extras: Extras, det_capacity: int, dummy_box) -> SlotState:
   """The slots with room for ``det_capacity`` detections per frame (old rows first)."""
   if det_capacity <= slots.det_capacity:
-    raise ValueError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")
+    raise InputError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")
   new = _det_block(extras, det_capacity - slots.det_capacity, dummy_box)
   cat = lambda a, b: jnp.concatenate([a, b], axis=0)
   grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}

@@ -48,6 +48,60 @@ from mot_jax.tracking.types import (Association, Detections, Frame, Results, Ste
                                     Tracks)
 
 
+def check_step_inputs(geometry: Geometry, boxes, scores, classes):
+  """The API's input contract for one frame, checked: ``boxes`` [n, B] (B the geometry's width;
+  an empty frame may be [0] or [0, B]), ``scores`` [n], ``classes`` [n] ints or None, all
+  finite, and every size field (w, h, l) > 0. Returns float32 boxes / scores and int classes.
+
+  Raises:
+    InputError: naming the argument, its shape or the first bad row.
+  """
+  b_dim = geometry.box_dim
+  scores = np.asarray(scores, np.float32)
+  if scores.ndim != 1:
+    raise InputError(f"scores: expected shape [n], got {list(scores.shape)}")
+  n = len(scores)
+  boxes = np.asarray(boxes, np.float32)
+  if boxes.size == 0 and n == 0:
+    boxes = boxes.reshape(0, b_dim)
+  if boxes.ndim != 2 or boxes.shape[1] != b_dim:
+    raise InputError(f"boxes: expected shape [n, {b_dim}] ({', '.join(geometry.user_fields)}"
+                     f" per row), got {list(boxes.shape)}")
+  if len(boxes) != n:
+    raise InputError(f"boxes has {len(boxes)} rows but scores has {n} entries")
+  if classes is not None:
+    classes = np.asarray(classes)
+    if classes.shape != (n,) or (n and not np.issubdtype(classes.dtype, np.integer)):
+      raise InputError(f"classes: expected [n={n}] ints, got {list(classes.shape)} "
+                       f"{classes.dtype}")
+  if n:
+    bad = ~(np.isfinite(boxes).all(axis=1) & np.isfinite(scores))
+    if bad.any():
+      i = int(np.flatnonzero(bad)[0])
+      raise InputError(f"detection {i}: box {np.round(boxes[i], 3).tolist()} / score "
+                       f"{float(scores[i]):.4g} is not finite ({int(bad.sum())} such rows)")
+    sizes = [k for k, f in enumerate(geometry.user_fields) if f in ("w", "h", "l")]
+    bad = (boxes[:, sizes] <= 0).any(axis=1)
+    if bad.any():
+      i = int(np.flatnonzero(bad)[0])
+      names = ", ".join(geometry.user_fields[k] for k in sizes)
+      raise InputError(f"detection {i}: box {np.round(boxes[i], 3).tolist()} has a size "
+                       f"({names}) <= 0 ({int(bad.sum())} such rows)")
+  return boxes, scores, classes
+
+
+def check_image(image, image_size) -> None:
+  """``image`` is an [H, W, 3] uint8 BGR frame of the size given to :meth:`Tracker.init`."""
+  shape = getattr(image, "shape", None)
+  if (shape is None or len(shape) != 3 or shape[2] != 3
+      or getattr(image, "dtype", None) != np.uint8):
+    raise InputError(f"image: expected an [H, W, 3] uint8 BGR array, got "
+                     f"{type(image).__name__} {list(shape) if shape is not None else ''} "
+                     f"{getattr(image, 'dtype', '')}".rstrip())
+  if image_size is not None and (shape[1], shape[0]) != tuple(image_size):
+    raise InputError(f"image: {shape[1]}x{shape[0]} pixels, but the tracker was set up with "
+                     f"init(image_size=({image_size[0]}, {image_size[1]}))")
+
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """The frame loop's own settings (``tracker.*``; Deep SORT's names where they exist):
@@ -294,11 +348,8 @@ class Tracker:
     """Host: bands by score, convert to the internal layout, order (high, low, occluder-only
     rows), pad. Returns (packed, view, number of high rows, number of low rows)."""
     cfg = self.cfg
-    scores = np.asarray(scores, np.float32).reshape(-1)
+    boxes, scores, classes = check_step_inputs(self.geometry, boxes, scores, classes)
     n = len(scores)
-    boxes = np.asarray(boxes, np.float32).reshape(n, self.geometry.box_dim)
-    if classes is not None:
-      classes = np.asarray(classes).reshape(-1)
     high = scores >= cfg.det_score_threshold
     m_high, m_low = n, 0
     if not high.all():  # high rows first, then the low band, then (appearance) occluder rows
@@ -343,7 +394,7 @@ class Tracker:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     feats = None
     if self.extras:
-      feats = self._features(dets, image, d)
+      feats = self._features(dets, image, d, state.ctx)
     slots, out = self._step(self.step_params, slots, pending.packed, packed, feats, state.ctx)
     out = self._layout(d).unpack(_fetch(out))
 
@@ -399,7 +450,7 @@ class Tracker:
     return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls.take(slots).astype(np.int64))
 
-  def _features(self, dets, image, d):
+  def _features(self, dets, image, d, ctx):
     """Stage 1 of the appearance pipeline: per-detection features {term: [D, ...]}."""
     # Only matchable detections need features; occluder-only rows (eq. 6) get zeros.
     n = int(dets.valid.sum())
@@ -410,6 +461,9 @@ class Tracker:
       names = ", ".join(n for n, ex in self.extras.items() if ex.needs_image)
       raise InputError(f"the {names} cost term reads the frame's pixels: pass image= to "
                        f"step() (an [H, W, 3] uint8 BGR frame)")
+    if needs and n:  # 2D: ctx is init()'s image_size (W, H)
+      size = np.asarray(ctx) if self.geometry.name == "box2d" else None
+      check_image(image, None if size is None or size.shape != (2,) else size.astype(int))
     feats = {}
     user_boxes = self.geometry.to_user(dets.boxes[:n])
     b = det_bucket(n, 1) if n else 1

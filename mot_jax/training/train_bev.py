@@ -38,7 +38,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-import orbax.checkpoint as ocp
 
 from mot_jax import boxes3d
 from mot_jax.data import tracklets as tracklets2d
@@ -48,6 +47,7 @@ from mot_jax.motion import bev_lstm, kalman3d
 from mot_jax.motion.base import MotionModel
 from mot_jax.training import train_motion
 from mot_jax.training.train_motion import OptimConfig, TrainState
+from mot_jax.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -75,12 +75,12 @@ class BEVTrainConfig:
 
   def __post_init__(self):
     if self.loss.num_classes != len(tracklets3d.CLASSES):
-      raise ValueError(f"loss.num_classes must be {len(tracklets3d.CLASSES)} (the classes "
+      raise InputError(f"loss.num_classes must be {len(tracklets3d.CLASSES)} (the classes "
                        f"{tracklets3d.CLASSES}), got {self.loss.num_classes}")
     if self.reg_mask not in ("true", "pred"):
-      raise ValueError(f"reg_mask must be 'true' or 'pred', got {self.reg_mask!r}")
+      raise InputError(f"reg_mask must be 'true' or 'pred', got {self.reg_mask!r}")
     if self.batch_size < 1 or self.num_steps < 0:
-      raise ValueError(f"batch_size must be >= 1 and num_steps >= 0, got {self.batch_size}, "
+      raise InputError(f"batch_size must be >= 1 and num_steps >= 0, got {self.batch_size}, "
                        f"{self.num_steps}")
 
 
@@ -208,12 +208,12 @@ class Trainer:
 
   def __init__(self, config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, devices=None):
     if not model_cfg.resolved:
-      raise ValueError("model config has unresolved delta_scale / anchors (build_model_config)")
+      raise InputError("model config has unresolved delta_scale / anchors (build_model_config)")
     self.config = config
     self.model_cfg = model_cfg
     devices = tuple(jax.devices() if devices is None else devices)
     if config.batch_size % len(devices):
-      raise ValueError(f"batch_size {config.batch_size} is not divisible by the "
+      raise InputError(f"batch_size {config.batch_size} is not divisible by the "
                        f"{len(devices)} devices")
     (self.mesh, self.replicated, self.data_sharding, self.train_step,
      self.eval_step) = _compiled_steps(config, model_cfg, devices)
@@ -307,29 +307,14 @@ def train(config: BEVTrainConfig, model_cfg: bev_lstm.BEVLSTMConfig, workdir: st
   start = int(jax.device_get(state.step))
   (workdir / "model_config.json").write_text(bev_lstm.config_to_json(model_cfg) + "\n")
   end = config.num_steps if stop_after is None else min(stop_after, config.num_steps)
-  pending = []
-  t0 = time.perf_counter()
-  for step in range(start, end):
-    batch = trainer.put_batch(sampler.batch(step, config.batch_size))
-    state, metrics = trainer.train_step(state, batch)
-    pending.append(metrics)
-    done = step + 1
-    if done % config.log_every == 0 or done == end or done % config.checkpoint_every == 0:
-      rows, bad = jax.device_get((pending, state.bad_step))
-      pending = []
-      if bad >= 0:
-        raise FloatingPointError(f"non-finite loss or gradient at step {int(bad)}")
-      row = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
-      if val_batch is not None and (done % config.eval_every == 0 or done == end):
-        val = jax.device_get(trainer.eval_step(state.params, val_batch))
-        row.update({f"val_{k}": float(v) for k, v in val.items()})
-      row["steps_per_s"] = (done - start) / (time.perf_counter() - t0)
-      writer.write(done, row)
-      log.info("step %d: %s", done, " ".join(f"{k}={row[k]:.4g}" for k in (
-          "loss", "ce", "loss_pred", "penalty", "mae_x", "mae_z", "xi_abs_max", "steps_per_s")
-          if k in row))
-    if done % config.checkpoint_every == 0 or done == end:
-      mngr.save(done, args=ocp.args.StandardSave(state))
+  evaluate = None
+  if val_batch is not None:
+    evaluate = lambda st: jax.device_get(trainer.eval_step(st.params, val_batch))  # noqa: E731
+  state, t0 = train_motion.run_steps(
+      config, mngr, writer, state, start, end,
+      lambda step: trainer.put_batch(sampler.batch(step, config.batch_size)), trainer.train_step,
+      evaluate, log_keys=("loss", "ce", "loss_pred", "penalty", "mae_x", "mae_z", "xi_abs_max",
+                          "steps_per_s"))
   return train_motion.finish_run(mngr, state, workdir, t0, plot_metrics)
 
 
@@ -595,7 +580,7 @@ def train_and_evaluate(config: BEVTrainConfig, workdir: str | os.PathLike,
   """
   workdir = Path(workdir)
   if workdir.exists() and not workdir.is_dir():
-    raise ValueError(f"{workdir}: expected a workdir folder, got a file")
+    raise InputError(f"{workdir}: expected a workdir folder, got a file")
   if train_motion.has_checkpoint(workdir):
     train_motion.check_resumable(workdir, config)
   t0 = time.perf_counter()

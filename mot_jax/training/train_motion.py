@@ -13,13 +13,17 @@ the train state is replicated; XLA inserts the gradient all-reduce.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
 import logging
 import math
 import os
+import signal
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +38,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from mot_jax import config_utils
 from mot_jax.data import tracklets
 from mot_jax.motion import lstm
+from mot_jax.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -194,7 +199,7 @@ class Trainer:
     # All devices of all processes: under jax.distributed the mesh spans the hosts.
     devices = tuple(jax.devices() if devices is None else devices)
     if config.batch_size % len(devices):
-      raise ValueError(f"batch_size {config.batch_size} is not divisible by the "
+      raise InputError(f"batch_size {config.batch_size} is not divisible by the "
                        f"{len(devices)} devices")
     (self.mesh, self.replicated, self.data_sharding, self.train_step,
      self.eval_step) = _compiled_steps(config, model_cfg, devices)
@@ -305,7 +310,7 @@ def check_resumable(workdir: str | os.PathLike, config: TrainConfig) -> None:
   if diff:
     shown = ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:4])
     more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
-    raise ValueError(f"{workdir} holds a run with a different config ({shown}{more}): use a new "
+    raise InputError(f"{workdir} holds a run with a different config ({shown}{more}): use a new "
                      "--workdir, or the same settings to resume (only "
                      f"{', '.join(RESUMABLE_FIELDS)} may change)")
 
@@ -369,6 +374,77 @@ def _mean_metrics(rows: list[dict]) -> dict[str, float]:
   return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
 
+@contextlib.contextmanager
+def _ctrl_c_as_flag():
+  """Within the block, the first Ctrl-C (SIGINT) sets the yielded event instead of raising
+  (a KeyboardInterrupt raised inside a JAX or garbage-collector callback is swallowed by
+  Python, and training would run on); a second one raises at once. Main thread only."""
+  flag = threading.Event()
+  if threading.current_thread() is not threading.main_thread():
+    yield flag
+    return
+
+  def handler(signum, frame):
+    if flag.is_set():
+      raise KeyboardInterrupt
+    flag.set()
+    log.warning("Ctrl-C: finishing this step and saving a checkpoint (Ctrl-C again to stop now)")
+
+  previous = signal.signal(signal.SIGINT, handler)
+  try:
+    yield flag
+  finally:
+    signal.signal(signal.SIGINT, previous)
+
+
+def run_steps(config, mngr: ocp.CheckpointManager, writer: MetricWriter, state, start: int,
+              end: int, next_batch: Callable[[int], Any], train_step: Callable,
+              evaluate: Callable[[Any], dict] | None = None,
+              log_keys: tuple[str, ...] | None = None):
+  """The step loop of the three trainers: steps ``start .. end``; every ``log_every`` steps
+  (and at each checkpoint) the mean of the step metrics, plus ``val_*`` from
+  ``evaluate(state)`` every ``eval_every``, goes to ``writer``; a checkpoint every
+  ``checkpoint_every`` steps and at ``end``.
+
+  Ctrl-C finishes the running step, writes its metrics, checkpoints it and raises
+  KeyboardInterrupt: rerunning the same command resumes from that step.
+
+  Raises:
+    FloatingPointError: a non-finite loss or gradient (the state's ``bad_step`` >= 0).
+  Returns:
+    (the final state, the loop's start time for :func:`finish_run`).
+  """
+  pending = []
+  t0 = time.perf_counter()
+  with _ctrl_c_as_flag() as stop:
+    for step in range(start, end):
+      state, metrics = train_step(state, next_batch(step))
+      pending.append(metrics)
+      done = step + 1
+      stopping = stop.is_set()
+      save = done % config.checkpoint_every == 0 or done == end or stopping
+      if done % config.log_every == 0 or save:
+        rows, bad = jax.device_get((pending, state.bad_step))
+        pending = []
+        if bad >= 0:
+          raise FloatingPointError(f"non-finite loss or gradient at step {int(bad)}")
+        row = _mean_metrics(rows)
+        if evaluate is not None and (done % config.eval_every == 0 or done == end):
+          row.update({f"val_{k}": float(v) for k, v in evaluate(state).items()})
+        row["steps_per_s"] = (done - start) / (time.perf_counter() - t0)
+        writer.write(done, row)
+        keys = [k for k in (log_keys or row) if k in row]
+        log.info("step %d: %s", done, " ".join(f"{k}={row[k]:.4g}" for k in keys))
+      if save:
+        mngr.save(done, args=ocp.args.StandardSave(state))
+      if stopping:
+        mngr.wait_until_finished()
+        log.warning("interrupted after step %d: checkpoint saved; rerun the same command to "
+                    "resume", done)
+        raise KeyboardInterrupt
+  return state, t0
+
+
 def train(config: TrainConfig, model_cfg: lstm.LSTMConfig, workdir: str | os.PathLike,
           train_windows: tracklets.Windows, val_windows: tracklets.Windows | None = None, *,
           stop_after: int | None = None, devices=None) -> tuple[Any, dict]:
@@ -403,27 +479,13 @@ def train(config: TrainConfig, model_cfg: lstm.LSTMConfig, workdir: str | os.Pat
   start = int(jax.device_get(state.step))
   (workdir / "model_config.json").write_text(lstm.config_to_json(model_cfg) + "\n")
   end = config.num_steps if stop_after is None else min(stop_after, config.num_steps)
-  pending = []
-  t0 = time.perf_counter()
-  for step in range(start, end):
-    state, metrics = trainer.train_step(state, trainer.put_batch(sampler.batch(step,
-                                                                               config.batch_size)))
-    pending.append(metrics)
-    done = step + 1
-    if done % config.log_every == 0 or done == end or done % config.checkpoint_every == 0:
-      rows, bad = jax.device_get((pending, state.bad_step))
-      pending = []
-      if bad >= 0:
-        raise FloatingPointError(f"non-finite loss or gradient at step {int(bad)}")
-      row = _mean_metrics(rows)
-      if val_batch is not None and (done % config.eval_every == 0 or done == end):
-        val = jax.device_get(trainer.eval_step(state.params, val_batch))
-        row.update({f"val_{k}": v for k, v in val.items()})
-      row["steps_per_s"] = (done - start) / (time.perf_counter() - t0)
-      writer.write(done, row)
-      log.info("step %d: %s", done, " ".join(f"{k}={v:.4g}" for k, v in row.items()))
-    if done % config.checkpoint_every == 0 or done == end:
-      mngr.save(done, args=ocp.args.StandardSave(state))
+  evaluate = None
+  if val_batch is not None:
+    evaluate = lambda st: jax.device_get(trainer.eval_step(st.params, val_batch))  # noqa: E731
+  state, t0 = run_steps(
+      config, mngr, writer, state, start, end,
+      lambda step: trainer.put_batch(sampler.batch(step, config.batch_size)), trainer.train_step,
+      evaluate)
   return finish_run(mngr, state, workdir, t0, plot_metrics)
 
 
@@ -470,7 +532,7 @@ def train_and_evaluate(config: TrainConfig, workdir: str | os.PathLike,
   """
   workdir = Path(workdir)
   if workdir.exists() and not workdir.is_dir():
-    raise ValueError(f"{workdir}: expected a workdir folder, got a file")
+    raise InputError(f"{workdir}: expected a workdir folder, got a file")
   if has_checkpoint(workdir):  # before the data is loaded: a changed config fails at once
     check_resumable(workdir, config)
   t0 = time.perf_counter()

@@ -44,13 +44,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-import orbax.checkpoint as ocp
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mot_jax.appearance import siamese
 from mot_jax.data import reid
 from mot_jax.training import train_motion
 from mot_jax.training.train_motion import OptimConfig
+from mot_jax.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -73,10 +73,10 @@ class AugmentConfig:
   def __post_init__(self):
     for key in ("scale_jitter", "shift_jitter", "brightness", "contrast", "saturation"):
       if not 0.0 <= getattr(self, key) < 1.0:
-        raise ValueError(f"augment.{key}: expected a number in [0, 1), got {getattr(self, key)}")
+        raise InputError(f"augment.{key}: expected a number in [0, 1), got {getattr(self, key)}")
     for key in ("p_gray", "p_occlude", "occlude_max"):
       if not 0.0 <= getattr(self, key) <= 1.0:
-        raise ValueError(f"augment.{key}: expected a number in [0, 1], got {getattr(self, key)}")
+        raise InputError(f"augment.{key}: expected a number in [0, 1], got {getattr(self, key)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,11 +89,11 @@ class LossConfig:
 
   def __post_init__(self):
     if self.kind not in LOSS_KINDS:
-      raise ValueError(f"loss.kind: expected one of {LOSS_KINDS}, got {self.kind!r}")
+      raise InputError(f"loss.kind: expected one of {LOSS_KINDS}, got {self.kind!r}")
     if not self.init_scale > 0:
-      raise ValueError(f"loss.init_scale: expected > 0, got {self.init_scale}")
+      raise InputError(f"loss.init_scale: expected > 0, got {self.init_scale}")
     if not -1.0 < self.init_threshold < 1.0:
-      raise ValueError(f"loss.init_threshold: expected in (-1, 1), got {self.init_threshold}")
+      raise InputError(f"loss.init_threshold: expected in (-1, 1), got {self.init_threshold}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -310,7 +310,7 @@ class Trainer:
     self.config = config
     devices = tuple(jax.devices() if devices is None else devices)
     if config.batch_size % len(devices):
-      raise ValueError(f"batch size {config.batch_size} (num_ids * per_id) is not divisible "
+      raise InputError(f"batch size {config.batch_size} (num_ids * per_id) is not divisible "
                        f"by the {len(devices)} devices")
     (self.mesh, self.replicated, self.data_sharding, self.train_step,
      self.embed) = _compiled_steps(config, devices)
@@ -358,7 +358,7 @@ def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
   labels = np.asarray(labels, bool)
   n_pos, n_neg = int(labels.sum()), int((~labels).sum())
   if n_pos == 0 or n_neg == 0:
-    raise ValueError("roc_auc needs positives and negatives")
+    raise InputError("roc_auc needs positives and negatives")
   order = np.argsort(scores, kind="mergesort")
   ranks = np.empty(len(scores))
   s = scores[order]
@@ -479,29 +479,19 @@ def train(config: TrainConfig, workdir: str | os.PathLike, train_set: reid.CropS
   state = train_motion.restore_or_init(mngr, trainer, jax.random.key(config.seed))
   start = int(jax.device_get(state.step))
   end = config.num_steps if stop_after is None else min(stop_after, config.num_steps)
-  pending = []
-  t0 = time.perf_counter()
-  for step in range(start, end):
+
+  def next_batch(step):
     idx = sampler.indices(step)
-    batch = {"crops": train_set.crops[idx], "labels": train_set.ids[idx].astype(np.int32)}
-    state, metrics = trainer.train_step(state, trainer.put_batch(batch))
-    pending.append(metrics)
-    done = step + 1
-    if done % config.log_every == 0 or done == end or done % config.checkpoint_every == 0:
-      rows, bad = jax.device_get((pending, state.bad_step))
-      pending = []
-      if bad >= 0:
-        raise FloatingPointError(f"non-finite loss or gradient at step {int(bad)}")
-      row = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
-      if val is not None and (done % config.eval_every == 0 or done == end):
-        t = trainer.templates(state.params["net"], val[0])
-        m = verification_metrics(pair_scores(config.model, t, val[1]), val[2])
-        row.update({"val_auc": m["auc"], "val_tmr_at_1pct_fmr": m["tmr_at_1pct_fmr"]})
-      row["steps_per_s"] = (done - start) / (time.perf_counter() - t0)
-      writer.write(done, row)
-      log.info("step %d: %s", done, " ".join(f"{k}={v:.4g}" for k, v in row.items()))
-    if done % config.checkpoint_every == 0 or done == end:
-      mngr.save(done, args=ocp.args.StandardSave(state))
+    return trainer.put_batch({"crops": train_set.crops[idx],
+                              "labels": train_set.ids[idx].astype(np.int32)})
+
+  def evaluate(st):
+    m = verification_metrics(pair_scores(config.model, trainer.templates(st.params["net"],
+                                                                         val[0]), val[1]), val[2])
+    return {"auc": m["auc"], "tmr_at_1pct_fmr": m["tmr_at_1pct_fmr"]}
+
+  state, t0 = train_motion.run_steps(config, mngr, writer, state, start, end, next_batch,
+                                     trainer.train_step, None if val is None else evaluate)
   return train_motion.finish_run(mngr, state, workdir, t0, plot_metrics)
 
 
