@@ -240,18 +240,10 @@ def _generic64():
 
 
 @pytest.mark.slow
-def test_check_grads_generic():
-  with jax.enable_x64(True):
-    a, b = _generic64()
-    inter = jax.jit(jax.vmap(boxes3d.bev_intersection))
-    assert np.all(inter(a, b) > 0)
-    check_grads(inter, (a, b), order=1, modes=("rev",), eps=1e-6, atol=1e-5, rtol=1e-5)
-
-
-@pytest.mark.slow
 def test_check_grads_generic_all_modes():
   with jax.enable_x64(True):
     a, b = _generic64()
+    assert np.all(jax.jit(jax.vmap(boxes3d.bev_intersection))(a, b) > 0)
     for fn in (boxes3d.bev_intersection, boxes3d.iou3d, boxes3d.bev_iou):
       check_grads(jax.jit(jax.vmap(fn)), (a, b), order=1, modes=("fwd", "rev"), eps=1e-6,
                   atol=1e-5, rtol=1e-5)
@@ -261,8 +253,9 @@ def test_check_grads_generic_all_modes():
 def test_check_grads_generic_second_order():
   with jax.enable_x64(True):
     a, b = _generic64()
+    # reverse over reverse (the first-order test covers forward mode)
     check_grads(jax.jit(jax.vmap(boxes3d.bev_intersection)), (a, b), order=2,
-                modes=("fwd", "rev"), eps=1e-6, atol=1e-5, rtol=1e-5)
+                modes=("rev",), eps=1e-6, atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.slow

@@ -56,3 +56,22 @@ def test_kitti_cli_errors(data, tmp_path):
   assert r.returncode == 2 and "expected a 2D config" in r.stderr
   r = _cli("eval", "--kitti-root", root, "--seqs", "0001", "--results", tmp_path)
   assert r.returncode == 2 and "no result file" in r.stderr
+
+
+def test_kitti_sequences_and_configs_refused_up_front(data, tmp_path):
+  """Nothing tracked, nothing written: an empty or unknown --seqs, and a config whose
+  appearance cost would need frames that the KITTI runner does not read."""
+  from mot_jax.errors import InputError
+  root = data / "KITTI"
+  out = tmp_path / "o"
+  with pytest.raises(InputError, match=r"^--seqs: no sequence given"):
+    kr.track_command(root, "", out, "kalman", three_d=False, pin=False)
+  with pytest.raises(InputError, match=r"^--seqs: no KITTI sequence 'foo' in .*label_02 \(it "
+                                       r"has 0000 \.\. 0020\)"):
+    kr.track_command(root, "0001,foo", out, "kalman", three_d=False, pin=False)
+  with pytest.raises(InputError, match=r"^--seqs: no KITTI sequence '0099'"):
+    kr.eval_command(root, "0099", tmp_path, three_d=True)
+  with pytest.raises(InputError, match=r"^--config kalman_appearance: its appearance cost reads "
+                                       r"the frames' pixels"):
+    kr.track_command(root, "0001", out, "kalman_appearance", three_d=False, pin=False)
+  assert not out.exists()
