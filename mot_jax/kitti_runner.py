@@ -173,7 +173,17 @@ def parse_seqs(root, seqs: str | list[str]) -> list[str]:
     if seqs in ("val", "train"):
       return kitti.read_seqmap(Path(root) / "tracking" / "splits" / f"{seqs}.seqmap")
     seqs = [s for s in seqs.split(",") if s.strip()]
-  return [str(s).strip().zfill(4) for s in seqs]
+  names = [str(s).strip() for s in seqs]
+  if not names:
+    raise InputError("--seqs: no sequence given (val, train, or names such as 0001,0006)")
+  labels = Path(root) / "tracking" / "training" / "label_02"
+  have = sorted(p.stem for p in labels.glob("*.txt"))
+  for s in names:
+    if not s.isdigit() or (have and s.zfill(4) not in have):
+      known = f" (it has {have[0]} .. {have[-1]})" if have else ""
+      raise InputError(f"--seqs: no KITTI sequence {s!r} in {labels}{known}; give val, train "
+                       f"or sequence numbers such as 0001,0006")
+  return [s.zfill(4) for s in names]
 
 
 def track_kitti(root, seqs, out_dir, tracker, three_d: bool) -> list[TrackStats]:
@@ -245,8 +255,12 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
   cfg = kitti_config(config_name, overrides, three_d=three_d)
   check_inputs(root, names, three_d)
   out = check_output_folder(out_dir)
-  out.mkdir(parents=True, exist_ok=True)
   tracker = kitti_tracker(cfg, three_d)
+  if any(t.needs_images for t in (tracker.values() if three_d else [tracker])):
+    raise InputError(f"--config {config_name}: its appearance cost reads the frames' pixels, "
+                     f"and KITTI tracking here reads detections only (most sequences come "
+                     f"without frames); use a config without appearance (kalman, lstm)")
+  out.mkdir(parents=True, exist_ok=True)
   with single_core(enable=pin):
     stats = [track_sequence(tracker, root, s, out, three_d) for s in names]
   print(format_speed(stats))

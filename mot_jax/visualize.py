@@ -131,9 +131,16 @@ def render_tracks(seq_dir: str | os.PathLike, tracks: np.ndarray, out_path: str 
   frames = list(range(first_frame, info.seq_length + 1))[::every]
   if max_frames is not None:
     frames = frames[:max_frames]
+  wanted = len(frames)
   frames = [k for k in frames if source.has_frame(k)]
   if not frames:
     raise FileNotFoundError(f"no frames found in {source.image_dir} or a video in {seq_dir}")
+  if len(frames) < wanted and len(tracks):
+    last = int(np.round(tracks[:, 0]).max())
+    if last > frames[-1]:
+      errors.warn(f"{seq_dir}: only {len(frames)} of the {wanted} frames asked for exist "
+                  f"(the last is {frames[-1]}); the tracks go on to frame {last} and are drawn "
+                  f"only where a frame exists")
 
   track_frame = np.round(tracks[:, 0]).astype(np.int64)
   order = np.argsort(track_frame, kind="stable")

@@ -498,3 +498,48 @@ def test_debug_shows_the_traceback(tmp_path, capsys):
   rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--debug")
   assert rc == 2 and "Traceback" in err
   assert err.rstrip("\n").split("\n")[-1].startswith("mot-jax track: error: ")
+
+
+# ------------------------------------------------------------ legal but almost certainly wrong
+
+def test_warns_when_det_stops_long_before_seq_length(tmp_path, capsys):
+  det = "".join(f"{f},-1,{10 + 3 * f},20,30,60,0.9\n" for f in range(1, 7))
+  seq = make_seq(tmp_path, "s", det=det, n=60, gt=False)
+  rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--no-progress")
+  assert rc == 0
+  assert (f"mot-jax track: warning: {seq}: seqinfo.ini says seqLength=60, but det.txt's last "
+          f"detection is in frame 6") in err
+
+
+def test_warns_when_no_track_comes_out_of_many_detections(tmp_path, capsys):
+  seq = make_seq(tmp_path, "s", n=12, gt=False)
+  rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--no-progress", "--set",
+                       "tracker.n_init=20")
+  assert rc == 0 and (tmp_path / "o" / "s.txt").read_text() == ""
+  assert ("mot-jax track: warning: s: no track was output from 12 detections above "
+          "tracker.det_score_threshold") in err
+
+
+def test_eval_warns_when_the_boxes_lie_outside_the_image(tmp_path, capsys):
+  seq = make_seq(tmp_path, "s", n=12)
+  out = tmp_path / "o"
+  out.mkdir()
+  (out / "s.txt").write_text("".join(f"{f},1,{900 + f},700,30,60,1,-1,-1,-1\n"
+                                     for f in range(1, 13)))
+  rc, _, err = run_cli(capsys, "eval", "--gt", seq, "--results", out)
+  assert rc == 0
+  assert (f"mot-jax eval: warning: {out / 's.txt'}: 100% of its boxes lie outside the 160x120 "
+          f"image of s (results of another sequence?)") in err
+
+
+def test_render_warns_when_the_tracks_outrun_the_frames(tmp_path, capsys):
+  seq = synth(tmp_path, "s", frames=12, images=True)
+  for f in range(4, 13):
+    (seq / "img1" / f"{f:06d}.jpg").unlink()
+  out = tmp_path / "o"
+  out.mkdir()
+  (out / "s.txt").write_text("".join(f"{f},1,10,20,30,60,1,-1,-1,-1\n" for f in range(1, 13)))
+  rc, _, err = run_cli(capsys, "render", seq, "--results", out, "--out", tmp_path / "r.jpg")
+  assert rc == 0
+  assert (f"mot-jax render: warning: {seq}: only 3 of the 12 frames asked for exist (the last "
+          f"is 3); the tracks go on to frame 12") in err
