@@ -32,7 +32,7 @@ from mot_jax.tracking.stages import Stage, deepsort_stages, parse_cost
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
-                 "bev_lstm", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
+                 "bev_lstm", "ab3dmot", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
 SELECTIONS = ("geometry", "motion", "output")
 # The classes a 3D config may override (KITTI's PointRCNN classes; mot-jax track3d).
 PER_CLASS_NAMES = ("car", "pedestrian", "cyclist")
@@ -160,8 +160,8 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
   if cfg.geometry == "box3d":
     out["class_aware"] = "not read in 3D: mot-jax track3d runs one tracker per class"
   if cfg.tracker.n_init == 1:
-    out["delete_tentative_on_miss"] = ("not read: tracker.n_init=1 confirms every track at "
-                                       "birth, so no track is tentative")
+    for key in ("delete_tentative_on_miss", "report_tentative_at_start"):
+      out[key] = "not read: tracker.n_init=1 confirms every track at birth, so none is tentative"
   return out
 
 

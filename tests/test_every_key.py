@@ -118,7 +118,7 @@ def alternative(key: str, value, weights: dict):
     return table[field][value]
   if field == "cost":
     return {"iou": "mahalanobis", "mahalanobis": "iou", "siamese": "iou", "mobilenet": "iou",
-            "iou3d": "giou3d", "giou3d": "iou3d"}[value]
+            "iou3d": "giou3d", "giou3d": "iou3d", "centre3d": "giou3d"}[value]
   if field == "gates":
     return ()
   if field == "matcher" and value == "hungarian":
@@ -212,7 +212,7 @@ def _keys(cfg):
 # (key, value) once keeps this test to minutes; the unread rules stay per config (active_keys).
 ORDER_2D = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman_mobilenet",
             "lstm_mobilenet", "kalman_deepsort")
-ORDER_3D = ("kalman3d", "bev_lstm")
+ORDER_3D = ("kalman3d", "bev_lstm", "ab3dmot")
 
 
 @functools.cache
@@ -285,10 +285,13 @@ def check_every_key(name, run, keys):
   assert not problems, f"config {name}:\n  " + "\n  ".join(problems)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ORDER_2D)
-def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d,
-                                                                   other_weights):
+# The MobileNetV2 configs (the slowest: 224x224 crops on CPU) run from
+# tests/test_every_key_mobilenet.py and the 3D ones from tests/test_every_key_3d.py, so that
+# the test workers (pytest-xdist, one file each) share the load.
+MOBILENET_2D = ("kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
+
+
+def check_2d(name, scene2d, other_weights):
   def run(cfg):
     return _run2d(cfg, scene2d)
 
@@ -296,10 +299,7 @@ def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d
   check_every_key(name, run, _plan(ORDER_2D)[name])
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ORDER_3D)
-def test_every_key_of_a_3d_config_changes_the_output_or_is_refused(name, scene3d,
-                                                                   other_weights):
+def check_3d(name, scene3d, other_weights):
   base_cfg = load_config(name)
   base = {c: (class_config(base_cfg, c), list(_run3d(class_config(base_cfg, c), (
       {c: frames}, scene3d[1])))) for c, frames in scene3d[0].items()}
@@ -309,6 +309,13 @@ def test_every_key_of_a_3d_config_changes_the_output_or_is_refused(name, scene3d
 
   run.alternative = lambda key, value: alternative(key, value, other_weights)
   check_every_key(name, run, _plan(ORDER_3D)[name])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in ORDER_2D if n not in MOBILENET_2D])
+def test_every_key_of_a_2d_config_changes_the_output_or_is_refused(name, scene2d,
+                                                                   other_weights):
+  check_2d(name, scene2d, other_weights)
 
 
 def test_every_part_key_of_another_part_is_refused_on_each_config():

@@ -593,6 +593,9 @@ STAGE_LISTS = {
     "appearance": deepsort_stages("app", ("iou",), recent=2),
     "mixed + low": deepsort_stages("0.5*iou+0.5*app", ("iou", "app"))
     + (Stage("low", detections="low", cost="iou", gates=("iou",)),),
+    "greedy + low": (Stage("main", tracks="all", cost="iou", gates=("iou",), matcher="greedy"),
+                     Stage("low", detections="low", cost="app", gates=("iou",),
+                           matcher="greedy")),
     "three": (Stage("a", cost="app", gates=("maha",), matcher="cascade"),
               Stage("b", tracks="all", max_since_update=1, cost="iou", gates=("iou",)),
               Stage("c", tracks="tentative", detections="all", cost="app",
@@ -668,3 +671,48 @@ def test_infinite_float_overrides_round_trip():
   assert load_config("kalman_deepsort").settings("kalman").min_height == float("-inf")
   with pytest.raises(ConfigError, match="kalman.min_height"):
     load_config("kalman", ["kalman.min_height=inf"])
+
+
+def test_greedy_matching_is_ab3dmots_greedy_match():
+  """Against a transcription of AB3DMOT's rule (every cell in ascending cost, taken when its
+  row and column are free, pairs above the threshold rejected after the pass)."""
+  from mot_jax.tracking.association import greedy_matching
+  rng = np.random.default_rng(4)
+  for trial in range(300):
+    t, d = rng.integers(0, 9), rng.integers(0, 9)
+    cost = rng.uniform(0, 2, (t, d))
+    thr = float(rng.uniform(0.2, 1.5))
+    ref, rows, cols = [], set(), set()
+    for k in np.argsort(cost.reshape(-1), kind="stable"):
+      i, j = divmod(int(k), d)
+      if i not in rows and j not in cols:
+        rows.add(i)
+        cols.add(j)
+        if cost[i, j] <= thr:
+          ref.append((i, j))
+    m, ut, ud = greedy_matching(cost, thr, np.arange(t), np.arange(d))
+    assert sorted(map(tuple, m.tolist())) == sorted(ref), trial
+    assert sorted(ut.tolist() + m[:, 0].tolist()) == list(range(t))
+    assert sorted(ud.tolist() + m[:, 1].tolist()) == list(range(d))
+
+
+def test_centre3d_cost_is_the_distance_of_the_centres():
+  from mot_jax.costs.centre3d import centre_distance
+  a = np.array([[0.0, 1.0, 10.0, 1.5, 1.6, 3.9, 0.3]], np.float32)
+  b = np.array([[3.0, 1.0, 14.0, 1.7, 0.6, 0.8, 2.0], [0.0, 1.0, 10.0, 9.0, 9.0, 9.0, 1.0]],
+               np.float32)
+  np.testing.assert_allclose(np.asarray(centre_distance(a, b)), [[5.0, 0.0]], atol=1e-6)
+  with pytest.raises(ConfigError, match=r"centre3d.gate must be in \(0, 100\] metres"):
+    load_config("ab3dmot", ["per_class.cyclist.centre3d.gate=0"])
+
+
+def test_report_tentative_at_start_reports_them_in_the_first_n_init_frames():
+  """AB3DMOT's frame_count <= min_hits: the first n_init frames report tentative tracks."""
+  frames = [(np.array([[100.0 + 2 * k, 50.0, 30.0, 60.0]]), np.array([0.9])) for k in range(6)]
+  def ids_per_frame(overrides):
+    res = build_tracker(load_config("kalman", overrides)).run(frames, (640, 480))
+    return [int(np.sum(res.frame == k + 1)) for k in range(6)]
+  assert ids_per_frame([]) == [0, 0, 1, 1, 1, 1]
+  assert ids_per_frame(["tracker.report_tentative_at_start=true"]) == [1, 1, 1, 1, 1, 1]
+  with pytest.raises(ConfigError, match="report_tentative_at_start is not read: tracker.n_init=1"):
+    load_config("kalman", ["tracker.n_init=1", "tracker.report_tentative_at_start=true"])

@@ -2,8 +2,9 @@
 
 Everything here is NumPy/SciPy on small [tracks, detections] matrices that the jitted step
 computed; nothing here touches the device. The rules are registered as the stage matchers
-``hungarian`` (:func:`min_cost_matching`) and ``cascade`` (:func:`matching_cascade`, depth
-``tracker.max_age``); :mod:`mot_jax.tracking.stages` runs a config's stages with them.
+``hungarian`` (:func:`min_cost_matching`), ``cascade`` (:func:`matching_cascade`, depth
+``tracker.max_age``) and ``greedy`` (:func:`greedy_matching`, AB3DMOT's Pedestrian rule);
+:mod:`mot_jax.tracking.stages` runs a config's stages with them.
 
 Two matching rules (``tracker.matching``), differing only in what the Hungarian step sees in the
 cells that are not admissible (gated by eq. 5, or costlier than the acceptance threshold):
@@ -132,6 +133,45 @@ def matching_cascade(cost: np.ndarray, max_cost: float, time_since_update: np.nd
   return matches, track_idx[left[track_idx]], unmatched_dets
 
 
+def greedy_matching(cost: np.ndarray, max_cost: float, track_idx: np.ndarray,
+                    det_idx: np.ndarray):
+  """AB3DMOT's ``greedy_match``: the pairs of cost[track_idx][:, det_idx] in ascending cost,
+  each taken when its track and its detection are both still free; only pairs with cost <=
+  max_cost count (AB3DMOT rejects the others after the pass, which comes to the same: they
+  sort after every admissible pair). Ties go to the earlier track, then the earlier detection.
+
+  Returns:
+    (matches [M, 2] int (track, det), unmatched_tracks, unmatched_dets) in the indices of the
+    full matrix.
+  """
+  if len(track_idx) == 0 or len(det_idx) == 0:
+    return _NO_MATCHES, track_idx, det_idx
+  sub = _sub(cost, track_idx, det_idx)
+  r, c = np.nonzero(sub <= max_cost)
+  if not len(r):
+    return _NO_MATCHES, track_idx, det_idx
+  order = np.argsort(sub[r, c], kind="stable")
+  free_r, free_c = set(r.tolist()), set(c.tolist())
+  rows, cols = [], []
+  for i, j in zip(r[order].tolist(), c[order].tolist()):
+    if i in free_r and j in free_c:
+      free_r.discard(i)
+      free_c.discard(j)
+      rows.append(i)
+      cols.append(j)
+  matches = _pairs(track_idx[rows], det_idx[cols])
+  t_left = np.ones(len(track_idx), bool)
+  t_left[rows] = False
+  d_left = np.ones(len(det_idx), bool)
+  d_left[cols] = False
+  return matches, track_idx[t_left], det_idx[d_left]
+
+
+def _greedy(cost, max_cost, track_idx, det_idx, time_since_update):
+  del time_since_update
+  return greedy_matching(cost, max_cost, track_idx, det_idx)
+
+
 def _hungarian(cost, max_cost, track_idx, det_idx, time_since_update, *, rule):
   del time_since_update
   return min_cost_matching(cost, max_cost, track_idx, det_idx, rule)
@@ -159,3 +199,7 @@ registry.register(registry.PartSpec(
     kind="matcher", name="cascade", build=_cascade_matcher,
     doc="Deep SORT's matching cascade: one assignment per age level, the most recent first, "
         "up to tracker.max_age"))
+registry.register(registry.PartSpec(
+    kind="matcher", name="greedy",
+    doc="AB3DMOT's greedy matching: admissible pairs in ascending cost, each if both are free",
+    build=lambda settings, ctx: Matcher("greedy", _greedy, picks_cheapest=True)))

@@ -62,7 +62,8 @@ def tick(table: TrackTable) -> TrackTable:
 def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: np.ndarray,
             born_cls: np.ndarray, *, n_init: int, max_age: int,
             output_max_misses: int = 0,
-            delete_tentative_on_miss: bool = True) -> tuple[TrackTable, np.ndarray]:
+            delete_tentative_on_miss: bool = True,
+            report_tentative: bool = False) -> tuple[TrackTable, np.ndarray]:
   """Applies one frame's association to the lifecycle.
 
   Args:
@@ -74,6 +75,8 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
     output_max_misses: confirmed tracks missed for up to this many frames are still reported.
     delete_tentative_on_miss: Deep SORT's rule (True); SORT and AB3DMOT keep a tentative
       track through misses like a confirmed one (False).
+    report_tentative: report the live tentative tracks too (by the same miss rule; AB3DMOT
+      does in the first frames of a sequence).
   Returns:
     (table after this frame, emit [T] bool: the slots reported for this frame).
   """
@@ -89,7 +92,7 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   alive[born] = True
   confirmed = table.confirmed | (hits >= n_init)
   confirmed &= alive
-  emit = confirmed & (tsu <= output_max_misses)
+  emit = (alive if report_tentative else confirmed) & (tsu <= output_max_misses)
   dead = tsu > max_age
   if delete_tentative_on_miss:  # live, unmatched this frame (tick made its tsu >= 1), tentative
     dead |= (tsu > 0) & ~confirmed

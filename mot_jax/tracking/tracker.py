@@ -115,6 +115,9 @@ class TrackerConfig:
   max_age: int = 30  # missed frames before a confirmed track is deleted (the cascade's depth)
   delete_tentative_on_miss: bool = True  # Deep SORT; False: SORT / AB3DMOT
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
+  # AB3DMOT's start of a sequence: in its first n_init frames every live track is reported,
+  # tentative ones too (its ``frame_count <= min_hits``)
+  report_tentative_at_start: bool = False
   class_aware: bool = False  # detections match only tracks of their class (KITTI)
   # "deepsort" or "max_matches": what the optimal matchers see in inadmissible cells
   # (tracking/association.py)
@@ -420,7 +423,9 @@ class Tracker:
                                     dets.classes[unmatched].astype(np.int32), n_init=cfg.n_init,
                                     max_age=cfg.max_age,
                                     output_max_misses=cfg.output_max_misses,
-                                    delete_tentative_on_miss=cfg.delete_tentative_on_miss)
+                                    delete_tentative_on_miss=cfg.delete_tentative_on_miss,
+                                    report_tentative=(cfg.report_tentative_at_start
+                                                      and state.frame < cfg.n_init))
     assoc = Association.build(cap, matches, born_slots, unmatched,
                               table.alive if self._coasting else None)
     tracks = self._report(out, emit, assoc, dets, table)
