@@ -123,7 +123,7 @@ kitti: $(STAMP)
 	    --json runs/kitti2d_$$c.json || exit 1; done
 
 kitti3d: $(STAMP)
-	for c in kalman3d bev_lstm; do \
+	for c in kalman3d bev_lstm ab3dmot; do \
 	  $(BIN)/mot-jax track3d --kitti-root $(KITTI) --seqs val --out runs/kitti3d_$$c --config $$c $(ARGS) && \
 	  $(BIN)/mot-jax eval3d --kitti-root $(KITTI) --seqs val --results runs/kitti3d_$$c \
 	    --json runs/kitti3d_$$c.json || exit 1; done
