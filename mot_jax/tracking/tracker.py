@@ -48,6 +48,13 @@ from mot_jax.tracking.types import (Association, Detections, Frame, Results, Ste
                                     Tracks)
 
 
+@functools.cache
+def _size_columns(fields: tuple[str, ...]) -> slice | list[int]:
+  """The columns of the size fields (w, h, l) of a user layout: a slice when contiguous."""
+  cols = [k for k, f in enumerate(fields) if f in ("w", "h", "l")]
+  return slice(cols[0], cols[-1] + 1) if cols == list(range(cols[0], cols[-1] + 1)) else cols
+
+
 def check_step_inputs(geometry: Geometry, boxes, scores, classes):
   """The API's input contract for one frame, checked: ``boxes`` [n, B] (B the geometry's width;
   an empty frame may be [0] or [0, B]), ``scores`` [n], ``classes`` [n] ints or None, all
@@ -74,17 +81,18 @@ def check_step_inputs(geometry: Geometry, boxes, scores, classes):
     if classes.shape != (n,) or (n and not np.issubdtype(classes.dtype, np.integer)):
       raise InputError(f"classes: expected [n={n}] ints, got {list(classes.shape)} "
                        f"{classes.dtype}")
-  if n:
+  if n and not (np.isfinite(boxes).all() and np.isfinite(scores).all()
+                and (boxes[:, _size_columns(geometry.user_fields)] > 0).all()):
     bad = ~(np.isfinite(boxes).all(axis=1) & np.isfinite(scores))
     if bad.any():
       i = int(np.flatnonzero(bad)[0])
       raise InputError(f"detection {i}: box {np.round(boxes[i], 3).tolist()} / score "
                        f"{float(scores[i]):.4g} is not finite ({int(bad.sum())} such rows)")
-    sizes = [k for k, f in enumerate(geometry.user_fields) if f in ("w", "h", "l")]
+    sizes = _size_columns(geometry.user_fields)
     bad = (boxes[:, sizes] <= 0).any(axis=1)
     if bad.any():
       i = int(np.flatnonzero(bad)[0])
-      names = ", ".join(geometry.user_fields[k] for k in sizes)
+      names = ", ".join(f for f in geometry.user_fields if f in ("w", "h", "l"))
       raise InputError(f"detection {i}: box {np.round(boxes[i], 3).tolist()} has a size "
                        f"({names}) <= 0 ({int(bad.sum())} such rows)")
   return boxes, scores, classes
