@@ -258,6 +258,10 @@ def test_train_2d_command_runs_and_resumes(tmp_path, data):
           "--set", "eval_every=1", "--set", "checkpoint_every=1", "--set", "eval_windows=8",
           "--set", "model.hidden_size=8", "--set", "model.head_hidden=4",
           "--export", str(tmp_path / "export" / "w")]
+  import hashlib
+  committed = sorted((ROOT / "mot_jax" / "weights").iterdir())
+  digest = lambda: [hashlib.sha256(p.read_bytes()).hexdigest() for p in committed]  # noqa: E731
+  before = digest()
   train_2d.main(argv + ["--stop-after", "1"])
   assert [r["step"] for r in tm.read_metrics(tmp_path / "run")] == [1]
   assert not (tmp_path / "export" / "w.msgpack").exists()
@@ -267,6 +271,7 @@ def test_train_2d_command_runs_and_resumes(tmp_path, data):
   assert {"kitti", "mot17"} <= set(ev) and ev["kitti"]["lstm"]["n"] > 1000
   params, cfg = lstm.load_weights(tmp_path / "export" / "w")
   assert cfg.hidden_size == 8 and len(cfg.anchor_table) == cfg.num_anchors
+  assert digest() == before  # the package's weights are untouched
 
 
 @pytest.mark.slow
@@ -283,3 +288,36 @@ def test_export_set_writes_tracking_keys_into_the_exported_json_only(tmp_path):
   assert got_cfg == dataclasses.replace(cfg, coast_mode="kalman", coast_after=2)
   assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(params)))
   assert lstm.load_weights(tmp_path / "run" / "lstm_2d")[1] == cfg  # the run's own file stays
+
+
+def _recipe(makefile: str, target: str) -> str:
+  """The command lines of a Makefile target."""
+  lines = makefile.split(f"\n{target}:", 1)[1].split("\n")[1:]
+  out = []
+  for line in lines:
+    if not line.startswith("\t"):
+      break
+    out.append(line.strip())
+  return " ".join(out)
+
+
+def test_training_targets_never_replace_the_package_weights():
+  """make train-* write runs/ only (whatever ARGS say, short of an explicit --export); the
+  export-* targets are the ones that replace mot_jax/weights/*, with the committed settings."""
+  makefile = (ROOT / "Makefile").read_text()
+  for name, script in (("2d", "train_2d"), ("bev", "train_bev"), ("siamese", "train_siamese")):
+    train = _recipe(makefile, f"train-{name}")
+    assert f"experiments/{script}.py" in train and "--export" not in train, train
+    assert "--workdir" not in train, train  # the workdir follows the --set overrides
+    export = _recipe(makefile, f"export-{name}")
+    assert f"experiments/{script}.py" in export and "--export mot_jax/weights/" in export, export
+  assert "--export-set coast_mode=kalman --export-set coast_after=1" in _recipe(makefile,
+                                                                                "export-2d")
+
+
+def test_the_default_workdir_follows_the_overrides():
+  assert config_utils.workdir_for("runs/lstm_2d", []) == "runs/lstm_2d"
+  assert (config_utils.workdir_for("runs/lstm_2d", ["loss.lambda_c=0.5"])
+          == "runs/lstm_2d_loss.lambda_c-0.5")
+  long = config_utils.workdir_for("runs/x", [f"model.hidden_size={i}" for i in range(20)])
+  assert len(long) < 70 and long != config_utils.workdir_for("runs/x", ["model.hidden_size=1"])
