@@ -2,7 +2,7 @@
 
 Implements "Extending Multi-Object Tracking systems to better exploit appearance and 3D
 information" (Ranasinghe et al.); ../shared/DESIGN.md maps the paper onto the code and
-README.md says which parts are built. The online API is :func:`make_tracker`
+docs/design.md lists the parts. The online API is :func:`make_tracker`
 (:mod:`mot_jax.api`).
 """
 

@@ -464,7 +464,7 @@ def describe(cfg: Config) -> str:
 
 def stage_summary(cfg: Config) -> list[str]:
   """One line per enabled stage: ``NAME: TRACKS x DETECTIONS, cost C, gates G, <= M, MATCHER``
-  (the stage list `mot-jax config show` prints and the README's design section shows)."""
+  (the stage list `mot-jax config show` prints and docs/design.md shows)."""
   lines = []
   for st in cfg.stages:
     if not st.enabled:

@@ -84,8 +84,15 @@ def _example():
 
 def test_example_online_api_equals_cli(clip, cli_run, tmp_path):
   """The example (online API, detections from the user's function) writes a result file and an
-  H.264 video, with the same tracks as the command line (up to det.txt's 2 decimals)."""
-  code = _example().main([str(clip), "--out", str(tmp_path)])
+  H.264 video, with the same tracks as the command line. Its ``detect`` is given the command
+  line's own HOG detections (det.txt) frame by frame: OpenCV's HOG need not return the same
+  windows in two runs on a loaded machine (seen once in 4 full test runs), and this test is
+  about the API, not the detector (test_cli_hog_track_and_render checks that)."""
+  example = _example()
+  det = mc.read_det(cli_run / "my_clip" / "det" / "det.txt", FRAMES)
+  frames = iter(det.split_by_frame(FRAMES))
+  example.detect = lambda frame: next(frames)
+  code = example.main([str(clip), "--out", str(tmp_path)])
   assert code == 0
   ours = mc.read_results(tmp_path / "my_clip.txt", FRAMES)
   ref = mc.read_results(cli_run / "my_clip.txt", FRAMES)

@@ -60,7 +60,7 @@ def get_config(variant: str = "default") -> TrainConfig:
       # ablation (it is worse here: 1-2 IoU points on the held-out sets).
       point_estimate="mean",
       # Deltas in units of the box's own size, not the image's: chosen on pooled
-      # leave-one-sequence-out CV (README, "Does it track better?"; issue 10).
+      # leave-one-sequence-out CV (docs/results/lstm.md; issue 10).
       delta_norm="box",
       # Feed the LSTM the posterior of a Kalman filter run on the matched boxes, not the raw
       # detection: chosen on the same CV (issue 10; detection jitter, not motion, is what
@@ -83,7 +83,7 @@ def get_config(variant: str = "default") -> TrainConfig:
       batch_size=512,
       # 300 steps: the schedule the leave-one-sequence-out CV validated (its folds train 300);
       # 1000 steps was no better there, and the 3000-step model of the same design tracked
-      # worse on MOT15 (README, "Does it track better?"), though it predicts gt tracklets better.
+      # worse on MOT15 (docs/results/lstm.md), though it predicts gt tracklets better.
       num_steps=300,
       log_every=50,
       eval_every=250,

@@ -16,8 +16,8 @@ best entry of each by IDF1 (ties: fewer IDsw, then the earlier entry) is chosen 
 reported on another: on TUD-Campus for PETS09-S2L1 and the other way round (2-fold by
 sequence), and on the selection scenes for both videos (the named configs' defaults).
 
-Expected (README, "Tracking"): 92 entries, about 60 min with 2 workers on 2 cores; the chosen
-settings as the README lists them. :func:`get_sweep` with ``subset=True``
+Expected (docs/results/appearance.md): 92 entries, about 60 min with 2 workers on 2 cores; the chosen
+settings as docs/results/appearance.md lists them. :func:`get_sweep` with ``subset=True``
 (experiments/sweeps/appearance_select_subset.py) is the documented 3-entry Siamese subset
 of the full grid's three Siamese choices (:data:`SIAMESE_CHOICES`), a check that the sweep
 makes and reports them as the full grid did.
@@ -71,7 +71,7 @@ def entries():
                                     "gallery_size": 100})
 
 
-# The full grid's Siamese choices (README, "Tracking"): on TUD-Campus, on PETS09-S2L1, on the
+# The full grid's Siamese choices (docs/results/appearance.md): on TUD-Campus, on PETS09-S2L1, on the
 # selection scenes. A sub-grid that holds them makes the same choices (each is the best of a
 # superset, ties going to the earlier entry in the same order).
 SIAMESE_CHOICES = (("mahalanobis", 1, 0.0, 1, "detections"),

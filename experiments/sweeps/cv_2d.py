@@ -12,7 +12,7 @@ Kalman filter coasts from the first missed frame) and with ``kalman``, and score
 mot_jax.eval.metrics. Pooled rows (all, MOT17, MOT15) give d = LSTM - Kalman with a paired
 bootstrap 95 % interval over the folds (2,000 resamples, seed 0).
 
-Expected (README, "Does it track better?", the committed design's row): d HOTA +0.1
+Expected (docs/results/lstm.md, the committed design's row): d HOTA +0.1
 [-0.3, +0.6], d IDF1 +0.1 [-0.5, +0.7], d IDsw +21 [-20, +59], 6 / 13 folds better. Run time:
 about 20-25 min on 2 shared cores (13 trainings of 300 steps); a rerun with only tracker
 changes reuses the trained models.

@@ -19,6 +19,6 @@ def get_config() -> Config:
   # The committed weights carry a Kalman filter beside the LSTM (observe "filtered", coast_mode
   # "kalman" in lstm_2d.json), which reads kalman.*: report its posterior (as the kalman
   # tracker does) and match with Deep SORT's rule. Both chosen on pooled leave-one-sequence-out
-  # CV (experiments/cv_2d.py; README, "Does it track better?"), over "fused" / "detection"
+  # CV (experiments/cv_2d.py; docs/results/lstm.md), over "fused" / "detection"
   # output and "max_matches".
   return Config(name="lstm", motion="lstm", output="posterior", stages=deepsort_stages())
