@@ -292,6 +292,22 @@ def test_case7_training_errors_are_one_line(tmp_path, capsys):
   assert rc == 2 and "Traceback" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("script", ["train_2d", "train_bev", "train_siamese"])
+@pytest.mark.parametrize("argv, first_line", [
+    (["--set", "num_steps=0"], "error: num_steps must be an int >= 1, got 0"),
+    (["--data-root", "/no/such/root"], "error: data root /no/such/root does not exist"),
+])
+def test_case7_every_trainer_refuses_before_reading_data(tmp_path, capsys, script, argv,
+                                                         first_line):
+  """Each trainer: one line, exit 2, nothing written (the workdir is not created)."""
+  work = tmp_path / "w"
+  rc = _script(script).main(["--workdir", str(work)] + argv)
+  err = capsys.readouterr().err
+  assert rc == 2 and "Traceback" not in err and err.count("\n") == 1, err
+  assert err.startswith(f"{script}.py: {first_line}"), err
+  assert not work.exists()
+
+
 # ----------------------------------------------------------------------------- case 8
 
 def test_case8_bool_words_in_set():
