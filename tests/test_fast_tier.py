@@ -33,3 +33,15 @@ def test_train_bev_builds_its_model_config_from_windows():
       loss=BEVLossConfig(num_classes=len(tracklets3d.CLASSES), pair_budget=4))
   model_cfg = train_bev.build_model_config(cfg, windows)
   assert model_cfg.resolved and len(model_cfg.anchor_table) == 3
+
+
+def test_run_sweep_refuses_a_sequence_that_matches_nothing_before_any_work(tmp_path):
+  """The sweep entry point (its cells run in tests/test_sweep.py, slow): a definition whose
+  sequences match nothing is refused before a folder is made."""
+  from mot_jax import sweep
+  from mot_jax.errors import MotJaxError
+  definition = sweep.Sweep(name="empty", kind="mot", sequences=("MOT17/train/nothing-*",),
+                           entries=(sweep.Entry("kalman", config="kalman"),))
+  with pytest.raises(MotJaxError, match="nothing-"):
+    sweep.run_sweep(definition, tmp_path / "w", tmp_path / "o", data_root=tmp_path)
+  assert not (tmp_path / "o").exists() and not (tmp_path / "w").exists()
