@@ -14,8 +14,10 @@ from __future__ import annotations
 import ast
 import dataclasses
 import difflib
+import hashlib
 import importlib.util
 import os
+import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -145,8 +147,8 @@ def apply_overrides(cfg: Any, overrides: Iterable[str]) -> Any:
   """Returns ``cfg`` with each ``"a.b=value"`` override applied, left to right.
 
   Raises:
-    ConfigError: malformed override, unknown key (the message gives its close matches and its group), a value
-      of the wrong type, or a value the config's own validation rejects.
+    ConfigError: malformed override, unknown key (the message gives its close matches and its
+      group), a value of the wrong type, or a value the config's own validation rejects.
   """
   for item in overrides:
     key, sep, text = item.partition("=")
@@ -162,8 +164,6 @@ def workdir_for(base: str, overrides: Iterable[str]) -> str:
   overrides in a folder-name form (``runs/lstm_2d`` + ``loss.lambda_c=0.5`` ->
   ``runs/lstm_2d_loss.lambda_c-0.5``), so that an ablation never resumes (or refuses) another
   run's checkpoint. Long override lists end in a hash instead."""
-  import hashlib
-  import re
   items = [o.strip() for o in overrides]
   if not items:
     return base

@@ -122,8 +122,7 @@ def warn_if_suspicious(tracker, seq, res) -> None:
   if last < length - max(10, length // 10):
     errors.warn(f"{seq.root}: seqinfo.ini says seqLength={length}, but det.txt's last "
                 f"detection is in frame {last}")
-  threshold = getattr(getattr(tracker, "cfg", None), "det_score_threshold", 0.5)
-  confident = int(np.sum(seq.det.scores >= threshold))
+  confident = int(np.sum(seq.det.scores >= tracker.cfg.det_score_threshold))
   if len(res.ids) == 0 and confident >= 10:
     errors.warn(f"{seq.name}: no track was output from {confident} detections above "
                 f"tracker.det_score_threshold; check the config's values (mot-jax config show "
@@ -539,8 +538,6 @@ def eval_command(gt_dirs, results_dir, json_path=None, print_table=True, *,
   if json_path:
     check_output_file(json_path)
   per_seq, combined = metrics.evaluate_folders(gt_dirs, results, allow_missing=allow_missing)
-  for d in gt_dirs:
-    warn_outside_image(d, results)
   table = metrics.format_table(per_seq, combined)
   if print_table:
     print(f"Evaluator: {metrics.EVALUATOR_NAME}\n")
@@ -549,25 +546,6 @@ def eval_command(gt_dirs, results_dir, json_path=None, print_table=True, *,
     data = {"evaluator": metrics.EVALUATOR_NAME, "sequences": per_seq, "combined": combined}
     mc.write_atomic(json_path, json.dumps(to_jsonable(data), indent=1))
   return per_seq, combined
-
-
-def warn_outside_image(seq_dir, results: Path) -> None:
-  """Warns when most of a result file's boxes lie outside its sequence's image (results of
-  another sequence, or of other image coordinates, scored against this ground truth)."""
-  info = mc.read_seqinfo(seq_dir)
-  path = results / f"{info.name}.txt"
-  if not path.is_file():
-    return
-  rows = mc.read_results(path, info.seq_length)
-  b = np.asarray(rows.boxes, np.float64)
-  if len(b) < 10:
-    return
-  outside = ((b[:, 0] + b[:, 2] < 0) | (b[:, 0] > info.im_width) | (b[:, 1] + b[:, 3] < 0)
-             | (b[:, 1] > info.im_height))
-  if outside.mean() > 0.25:
-    errors.warn(f"{path}: {100 * outside.mean():.0f}% of its boxes lie outside the "
-                f"{info.im_width}x{info.im_height} image of {info.name} (results of another "
-                f"sequence?)")
 
 
 def to_jsonable(x):

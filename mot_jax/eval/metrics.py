@@ -430,12 +430,27 @@ def evaluate_folders(gt_seq_dirs: Sequence[str | os.PathLike], results_dir: str 
     gt = read_gt(seq_dir / "gt" / "gt.txt", info.seq_length)
     if path.is_file():
       hyp = read_results(path, info.seq_length)
+      _warn_if_outside_image(path, hyp, info)
     else:
       warnings.warn(f"no result file {path} for sequence {info.name}: evaluating it as an "
                     "empty hypothesis", MotJaxWarning, stacklevel=2)
       hyp = _empty_rows(os.fspath(path))
     per_seq[info.name] = evaluate_sequence(gt, hyp, info.seq_length, benchmark=benchmark)
   return per_seq, combine(per_seq)
+
+
+def _warn_if_outside_image(path: Path, hyp: TrackRows, info) -> None:
+  """Warns when most of a result file's boxes lie outside its sequence's image (results of
+  another sequence, or of other image coordinates, scored against this ground truth)."""
+  b = np.asarray(hyp.boxes, np.float64)
+  if len(b) < 10:
+    return
+  outside = ((b[:, 0] + b[:, 2] < 0) | (b[:, 0] > info.im_width) | (b[:, 1] + b[:, 3] < 0)
+             | (b[:, 1] > info.im_height))
+  if outside.mean() > 0.25:
+    warnings.warn(f"{path}: {100 * outside.mean():.0f}% of its boxes lie outside the "
+                  f"{info.im_width}x{info.im_height} image of {info.name} (results of another "
+                  f"sequence?)", MotJaxWarning, stacklevel=3)
 
 
 TABLE_COLUMNS = ("MOTA", "MOTP", "IDF1", "HOTA", "MT", "ML", "IDsw", "FP", "FN", "Frag")

@@ -225,17 +225,19 @@ class StagePlan:
   def _row_fn(s: CompiledStage):
     """``(conf [L] bool, tsu [L] int) -> [L] bool``: the live rows stage ``s`` takes (before
     earlier stages' matches), specialised once per stage (the frame loop calls it per frame)."""
-    age, depth = s.max_since_update, s.matcher.depth
-    limit = min(age or depth or 0, depth or age or 0)  # both bound the confirmed tracks' age
+    age, depth = s.max_since_update, s.matcher.depth  # 0 / None: no bound
     if s.confirmed and s.tentative:
+      if age and depth is not None:
+        return lambda conf, tsu: ((tsu <= age) | ~conf) & (tsu <= depth)
       if age:
-        return lambda conf, tsu: (conf & (tsu <= age) | ~conf) & (tsu <= depth) \
-            if depth is not None else conf & (tsu <= age) | ~conf
+        return lambda conf, tsu: (tsu <= age) | ~conf
       if depth is not None:
         return lambda conf, tsu: tsu <= depth
       return lambda conf, tsu: np.ones(len(conf), bool)
     if s.confirmed:
-      if limit:
+      bounds = [b for b in (age or None, depth) if b is not None]
+      if bounds:  # both bound the confirmed tracks' age
+        limit = min(bounds)
         return lambda conf, tsu: conf & (tsu <= limit)
       return lambda conf, tsu: conf
     if depth is not None:

@@ -27,7 +27,6 @@ import jax.numpy as jnp
 from mot_jax.contracts import MotionModel, SlotExtras
 from mot_jax.tracking.lifecycle import TrackTable
 from mot_jax.tracking.types import Association, Detections
-from mot_jax.errors import InputError
 
 Extras = dict[str, SlotExtras]  # the cost terms' per-slot extras, by term name
 
@@ -64,6 +63,8 @@ class TrackerState:
   ctx: Any  # per-sequence context for the motion model (2D: image size [2])
   next_id: int = flax.struct.field(pytree_node=False, default=1)
   frame: int = flax.struct.field(pytree_node=False, default=0)  # frames stepped so far
+  # 2D: the frames' (W, H), on the host (init's image_size; ctx holds it on the device)
+  image_size: tuple[int, int] | None = flax.struct.field(pytree_node=False, default=None)
 
   @property
   def capacity(self) -> int:
@@ -113,7 +114,7 @@ def grow_slots(slots: SlotState, model: MotionModel, extras: Extras, capacity: i
                ctx) -> SlotState:
   """The slots with ``capacity`` rows: the old ones first, free ones after."""
   if capacity <= slots.capacity:
-    raise InputError(f"capacity must grow: {capacity} <= {slots.capacity}")
+    raise ValueError(f"capacity must grow: {capacity} <= {slots.capacity}")
   new = _slot_block(model, extras, capacity - slots.capacity, dummy_box, ctx)
   cat = lambda a, b: jnp.concatenate([a, b], axis=0)
   grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}
@@ -123,7 +124,7 @@ def grow_slots(slots: SlotState, model: MotionModel, extras: Extras, capacity: i
 def grow_dets(slots: SlotState, extras: Extras, det_capacity: int, dummy_box) -> SlotState:
   """The slots with room for ``det_capacity`` detections per frame (old rows first)."""
   if det_capacity <= slots.det_capacity:
-    raise InputError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")
+    raise ValueError(f"detection capacity must grow: {det_capacity} <= {slots.det_capacity}")
   new = _det_block(extras, det_capacity - slots.det_capacity, dummy_box)
   cat = lambda a, b: jnp.concatenate([a, b], axis=0)
   grown = {k: jax.tree.map(cat, getattr(slots, k), v) for k, v in new.items()}

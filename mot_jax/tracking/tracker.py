@@ -110,6 +110,7 @@ def check_image(image, image_size) -> None:
     raise InputError(f"image: {shape[1]}x{shape[0]} pixels, but the tracker was set up with "
                      f"init(image_size=({image_size[0]}, {image_size[1]}))")
 
+
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """The frame loop's own settings (``tracker.*``; Deep SORT's names where they exist):
@@ -351,8 +352,13 @@ class Tracker:
     cfg = self.cfg
     slots = empty_slots(self.model, self.extras, cfg.capacity, cfg.min_det_bucket, self._dummy,
                         ctx)
+    # 2D: the frames' (W, H) on the host, read once here (ctx is that size, on the device), for
+    # the check of the images that appearance terms read.
+    size = None
+    if self.geometry.name == "box2d" and np.shape(ctx) == (2,):
+      size = tuple(int(v) for v in np.asarray(ctx))
     return TrackerState(slots=slots, table=lifecycle.TrackTable.empty(cfg.capacity),
-                        pending=Association.none(cfg.capacity), ctx=ctx)
+                        pending=Association.none(cfg.capacity), ctx=ctx, image_size=size)
 
   # ------------------------------------------------------------------ one frame
   def _detections(self, boxes, scores, classes, det_capacity):
@@ -405,7 +411,7 @@ class Tracker:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     feats = None
     if self.extras:
-      feats = self._features(dets, image, d, state.ctx)
+      feats = self._features(dets, image, d, state.image_size)
     slots, out = self._step(self.step_params, slots, pending.packed, packed, feats, state.ctx)
     out = self._layout(d).unpack(_fetch(out))
 
@@ -439,7 +445,8 @@ class Tracker:
     tracks = self._report(out, emit, assoc, dets, table)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
-                             next_id=next_id, frame=state.frame + 1)
+                             next_id=next_id, frame=state.frame + 1,
+                             image_size=state.image_size)
     return new_state, tracks
 
   def _report(self, out, emit, assoc, dets, table) -> Tracks:
@@ -463,7 +470,7 @@ class Tracker:
     return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls.take(slots).astype(np.int64))
 
-  def _features(self, dets, image, d, ctx):
+  def _features(self, dets, image, d, image_size):
     """Stage 1 of the appearance pipeline: per-detection features {term: [D, ...]}."""
     # Only matchable detections need features; occluder-only rows (eq. 6) get zeros.
     n = int(dets.valid.sum())
@@ -474,9 +481,8 @@ class Tracker:
       names = ", ".join(n for n, ex in self.extras.items() if ex.needs_image)
       raise InputError(f"the {names} cost term reads the frame's pixels: pass image= to "
                        f"step() (an [H, W, 3] uint8 BGR frame)")
-    if needs and n:  # 2D: ctx is init()'s image_size (W, H)
-      size = np.asarray(ctx) if self.geometry.name == "box2d" else None
-      check_image(image, None if size is None or size.shape != (2,) else size.astype(int))
+    if needs and n:
+      check_image(image, image_size)
     feats = {}
     user_boxes = self.geometry.to_user(dets.boxes[:n])
     b = det_bucket(n, 1) if n else 1
