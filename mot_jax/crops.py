@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+
 from mot_jax.errors import InputError
 
 PAD_MODES = ("edge", "constant")

@@ -19,6 +19,7 @@ import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
+
 from mot_jax.errors import InputError
 
 
@@ -49,7 +50,12 @@ def load_params(path: str | os.PathLike, init_params: Callable[[jax.Array], Any]
   path = Path(path).with_suffix("")
   template = jax.eval_shape(init_params, jax.random.key(0))
   template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
-  params = flax.serialization.from_bytes(template, path.with_suffix(".msgpack").read_bytes())
+  file = path.with_suffix(".msgpack")
+  try:
+    params = flax.serialization.from_bytes(template, file.read_bytes())
+  except (ValueError, TypeError, KeyError) as e:  # msgpack's decode errors are ValueErrors
+    raise InputError(f"{file}: not a weights file of this model (it does not decode: "
+                     f"{type(e).__name__}: {e})") from None
   for (kp, a), b in zip(jax.tree_util.tree_leaves_with_path(params), jax.tree.leaves(template)):
     if a.shape != b.shape:
       raise InputError(f"{path}: parameter {jax.tree_util.keystr(kp)} has shape {a.shape}, "

@@ -559,3 +559,16 @@ def test_render_warns_when_the_tracks_outrun_the_frames(tmp_path, capsys):
   assert rc == 0
   assert (f"mot-jax render: warning: {seq}: only 3 of the 12 frames asked for exist (the last "
           f"is 3); the tracks go on to frame 12") in err
+
+
+def test_a_weights_file_that_does_not_decode_is_one_line(tmp_path, capsys):
+  """msgpack's decode errors are ValueErrors from a library: named as the file's fault."""
+  (tmp_path / "w.msgpack").write_bytes(b"garbage\n")
+  (tmp_path / "w.json").write_text((REPO / "mot_jax" / "weights" / "lstm_2d.json").read_text())
+  seq = make_seq(tmp_path, "s")
+  rc, _, err = run_cli(capsys, "track", seq, "--out", tmp_path / "o", "--config", "lstm",
+                       "--set", f"lstm.weights={tmp_path / 'w'}")
+  assert rc == 2
+  assert error_line(err, "track").startswith(
+      f"mot-jax track: error: {tmp_path / 'w.msgpack'}: not a weights file of this model")
+  assert not (tmp_path / "o").exists()
