@@ -337,3 +337,12 @@ def test_two_claims_get_different_cores_and_a_release_frees_one(tmp_path, monkey
     assert out == "1" if held.core == 0 else out == "0"
   finally:
     held.release()
+
+
+def test_a_definition_whose_get_sweep_raises_is_one_config_error(tmp_path):
+  from mot_jax.errors import ConfigError
+  from mot_jax.sweep import load_sweep
+  bad = tmp_path / "bad.py"
+  bad.write_text("def get_sweep():\n  raise ValueError('no grid today')\n")
+  with pytest.raises(ConfigError, match=r"bad.py: get_sweep\(\) raised ValueError: no grid today"):
+    load_sweep(bad)

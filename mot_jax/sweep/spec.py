@@ -257,7 +257,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     DataFormatError: a JSON file that does not parse.
   """
   from mot_jax.config_utils import exec_config_module
-  from mot_jax.errors import DataFormatError
+  from mot_jax.errors import DataFormatError, MotJaxError
   path = Path(path)
   if not path.is_file():
     raise ConfigError(f"{path}: no such sweep definition (a .py file with get_sweep() or a "
@@ -266,7 +266,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     module = exec_config_module(path)
     if not hasattr(module, "get_sweep"):
       raise ConfigError(f"{path}: a sweep definition must define get_sweep()")
-    sweep = module.get_sweep()
+    try:
+      sweep = module.get_sweep()
+    except MotJaxError:
+      raise  # a field the definition got wrong: the message names it
+    except Exception as e:  # noqa: BLE001  (a user's file: report it in one line)
+      raise ConfigError(f"{path}: get_sweep() raised {type(e).__name__}: {e}") from e
     if not isinstance(sweep, Sweep):
       raise ConfigError(f"{path}: get_sweep() must return a mot_jax.sweep.Sweep, got "
                         f"{type(sweep).__name__}")
