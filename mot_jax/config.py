@@ -159,8 +159,11 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
     out["low_score_threshold"] = "read only by stages with detections 'low' or 'all'"
   if cfg.geometry == "box3d":
     out["class_aware"] = "not read in 3D: mot-jax track3d runs one tracker per class"
+  if cfg.tracker.output_max_misses == 0:
+    out["coast_score_decay"] = ("not read: tracker.output_max_misses=0 reports no track while "
+                                "it is missed")
   if cfg.tracker.n_init == 1:
-    for key in ("delete_tentative_on_miss", "report_tentative_at_start"):
+    for key in ("delete_tentative_on_miss", "report_tentative_at_start", "confirm_score"):
       out[key] = "not read: tracker.n_init=1 confirms every track at birth, so none is tentative"
   return out
 

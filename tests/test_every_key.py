@@ -146,6 +146,8 @@ def alternative(key: str, value, weights: dict):
       "num_blocks": lambda v: 17,
       "stripes": lambda v: 2,
       "fixed_gamma": lambda v: 0.9,
+      "confirm_score": lambda v: 0.5 if v is None else None,
+      "coast_score_decay": lambda v: 0.5 if v == 0 else 0.0,
       "gate": lambda v: v * 0.5,
   }
   for name in (key, ".".join(key.split(".")[-2:]), field):

@@ -716,3 +716,45 @@ def test_report_tentative_at_start_reports_them_in_the_first_n_init_frames():
   assert ids_per_frame(["tracker.report_tentative_at_start=true"]) == [1, 1, 1, 1, 1, 1]
   with pytest.raises(ConfigError, match="report_tentative_at_start is not read: tracker.n_init=1"):
     load_config("kalman", ["tracker.n_init=1", "tracker.report_tentative_at_start=true"])
+
+
+def test_coasting_score_decays_and_confident_detections_confirm_at_once():
+  # Object 0 scores 0.95, objects 1 and 2 score 0.6; object 0 is missed in frames 6 and 7.
+  def frames():
+    for k, (boxes, _) in enumerate(_line_frames(10, miss={(5, 0), (6, 0)})):
+      scores = np.full(len(boxes), 0.6)
+      if k not in (5, 6):
+        scores[0] = 0.95
+      yield boxes, scores
+  tr = _kalman("tracker.n_init=3", "tracker.max_age=4", "tracker.capacity=8",
+               "tracker.output_max_misses=2", "tracker.coast_score_decay=0.5",
+               "tracker.confirm_score=0.9")
+  state = tr.init((640, 480))
+  reported = []
+  for boxes, scores in frames():
+    state, tracks = tr.step(state, boxes, scores)
+    reported.append(dict(zip(tracks.ids.tolist(), tracks.scores.tolist())))
+  # The confident object is confirmed at birth; the others need their 3 hits.
+  assert list(reported[0]) == [1] and sorted(reported[2]) == [1, 2, 3]
+  # While missed it reports its last score x 0.5 per missed frame, then its new score.
+  assert reported[4][1] == pytest.approx(0.95)
+  assert reported[5][1] == pytest.approx(0.95 * 0.5)
+  assert reported[6][1] == pytest.approx(0.95 * 0.25)
+  assert reported[7][1] == pytest.approx(0.95) and reported[7][2] == pytest.approx(0.6)
+  # The default reports a missed track with the score 0, and confirms by hits only.
+  state = (tr := _kalman("tracker.n_init=3", "tracker.max_age=4", "tracker.capacity=8",
+                         "tracker.output_max_misses=2")).init((640, 480))
+  reported = []
+  for boxes, scores in frames():
+    state, tracks = tr.step(state, boxes, scores)
+    reported.append(dict(zip(tracks.ids.tolist(), tracks.scores.tolist())))
+  assert reported[0] == {} and reported[5][1] == 0.0
+
+
+def test_unread_lifecycle_keys_are_refused():
+  with pytest.raises(ConfigError, match="coast_score_decay.*output_max_misses=0"):
+    load_config("kalman", ["tracker.coast_score_decay=0.5"])
+  with pytest.raises(ConfigError, match="confirm_score.*n_init=1"):
+    load_config("kalman", ["tracker.n_init=1", "tracker.confirm_score=0.9"])
+  with pytest.raises(ConfigError, match="confirm_score must be None or a score"):
+    load_config("kalman", ["tracker.confirm_score=2"])

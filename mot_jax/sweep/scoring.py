@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tempfile
@@ -87,22 +88,26 @@ def pool(kind: str, cells: Sequence[Mapping]) -> dict:
 
 
 def _pool_3d(cells: Sequence[Mapping]) -> dict:
-  from mot_jax.eval import kitti3d
   if len(cells) == 1:
     res = dict(cells[0]["metrics"])
   else:
-    root = cells[0]["seq"]["path"]
-    with tempfile.TemporaryDirectory(prefix="mot_jax-pool3d-") as tmp:
-      names = []
-      for c in cells:
-        name = c["seq"]["name"]
-        os.symlink(Path(c["dir"]) / f"{name}.txt", Path(tmp) / f"{name}.txt")
-        names.append(name)
-      res = _plain(kitti3d.evaluate_kitti_3d(root, names, tmp))
+    # A summary pools the same cells many times (selection, rows, intervals, wins): each set
+    # is evaluated once (a cell folder is immutable once written).
+    res = dict(_evaluate_3d(cells[0]["seq"]["path"],
+                            tuple(sorted((c["dir"], c["seq"]["name"]) for c in cells))))
   classes = list(res)
   res["all"] = {k: float(np.mean([res[c][k] for c in classes]))
                 for k in res[classes[0]] if isinstance(res[classes[0]][k], (int, float))}
   return res
+
+
+@functools.lru_cache(maxsize=512)
+def _evaluate_3d(root: str, cells: tuple[tuple[str, str], ...]) -> dict:
+  from mot_jax.eval import kitti3d
+  with tempfile.TemporaryDirectory(prefix="mot_jax-pool3d-") as tmp:
+    for folder, name in cells:
+      os.symlink(Path(folder) / f"{name}.txt", Path(tmp) / f"{name}.txt")
+    return _plain(kitti3d.evaluate_kitti_3d(root, [name for _, name in cells], tmp))
 
 
 def value(kind: str, metrics: Mapping, metric: str) -> float:

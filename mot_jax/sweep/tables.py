@@ -6,7 +6,9 @@ Pooling follows the evaluator (:func:`mot_jax.sweep.scoring.pool`): counts summe
 sequences, metrics recomputed, as TrackEval combines sequences. The paired bootstrap resamples
 units (folds, or sequences without folds) with replacement, the same resample for a row and
 the reference, and recomputes the pooled difference; the interval is its 2.5 / 97.5
-percentiles (``bootstrap`` resamples, seeded).
+percentiles (``bootstrap`` resamples, seeded). KITTI 3D's metrics pool by evaluating the
+result files together (sAMOTA sweeps its thresholds over all of them), so there the interval
+is the bootstrap of the mean of the per-unit differences.
 """
 
 from __future__ import annotations
@@ -66,6 +68,17 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
     return {m: (point[m], math.nan, math.nan) for m in metrics}
   rng = np.random.default_rng(seed)
   diffs = {m: np.empty(num) for m in metrics}
+  if kind == "kitti3d":
+    # sAMOTA sweeps its score thresholds over the pooled result files, so a resample with a
+    # unit twice cannot be pooled: the interval is of the mean of the per-unit differences.
+    per_unit = {m: np.empty(n) for m in metrics}
+    for i in allidx:
+      pa, pb = pooled(row_units, [i]), pooled(ref_units, [i])
+      for m in metrics:
+        per_unit[m][i] = scoring.value(kind, pa, m) - scoring.value(kind, pb, m)
+    idx = rng.integers(0, n, (num, n))
+    return {m: (point[m], *(float(np.percentile(per_unit[m][idx].mean(axis=1), q))
+                            for q in (2.5, 97.5))) for m in metrics}
   for k in range(num):
     idx = rng.integers(0, n, n)
     pa, pb = pooled(row_units, idx), pooled(ref_units, idx)
@@ -120,7 +133,10 @@ def markdown(summary: Mapping) -> str:
   ref = s["reference"]
   if ref:
     lines += [f"d = row - `{ref}`, with a paired bootstrap 95 % interval over "
-              f"{s['unit_kind']} ({s['bootstrap']} resamples, seed {s['seed']}).", ""]
+              f"{s['unit_kind']} ({s['bootstrap']} resamples, seed {s['seed']})"
+              + (": of the mean per-unit difference, since the 3D metrics pool by "
+                 "evaluating the result files together" if s["kind"] == "kitti3d" else "")
+              + ".", ""]
   head = "| set | row | units | " + " | ".join(report)
   head += (" | " + " | ".join(f"d {m}" for m in report)
            + f" | units with better {s['metric']}") if ref else ""

@@ -31,6 +31,7 @@ class TrackTable(NamedTuple):
   age: np.ndarray  # [T] int32 frames since birth
   track_id: np.ndarray  # [T] int64 track id, EMPTY for free slots
   cls: np.ndarray  # [T] int32 class of the track (the class of its first detection)
+  score: np.ndarray  # [T] float64 score of the track's last matched detection
 
   @property
   def capacity(self) -> int:
@@ -41,7 +42,8 @@ class TrackTable(NamedTuple):
     z = np.zeros(capacity, np.int32)
     return cls(alive=np.zeros(capacity, bool), confirmed=np.zeros(capacity, bool), hits=z,
                time_since_update=z.copy(), age=z.copy(),
-               track_id=np.full(capacity, EMPTY, np.int64), cls=z.copy())
+               track_id=np.full(capacity, EMPTY, np.int64), cls=z.copy(),
+               score=np.zeros(capacity, np.float64))
 
   def grow(self, capacity: int) -> TrackTable:
     """The table with ``capacity`` slots: old slots first, free slots after."""
@@ -56,14 +58,16 @@ def tick(table: TrackTable) -> TrackTable:
   """A new frame: live tracks are one frame older and one frame further from their last match."""
   alive = table.alive.astype(np.int32)
   return TrackTable(table.alive, table.confirmed, table.hits, table.time_since_update + alive,
-                    table.age * alive + alive, table.track_id, table.cls)
+                    table.age * alive + alive, table.track_id, table.cls, table.score)
 
 
 def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: np.ndarray,
             born_cls: np.ndarray, *, n_init: int, max_age: int,
             output_max_misses: int = 0,
             delete_tentative_on_miss: bool = True,
-            report_tentative: bool = False) -> tuple[TrackTable, np.ndarray]:
+            report_tentative: bool = False, matched_scores: np.ndarray | None = None,
+            born_scores: np.ndarray | None = None,
+            confirm_score: float | None = None) -> tuple[TrackTable, np.ndarray]:
   """Applies one frame's association to the lifecycle.
 
   Args:
@@ -77,6 +81,10 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
       track through misses like a confirmed one (False).
     report_tentative: report the live tentative tracks too (by the same miss rule; AB3DMOT
       does in the first frames of a sequence).
+    matched_scores, born_scores: [M], [N] the scores of the detections the matched and born
+      slots took, kept as each track's last score; None leaves the scores as they were.
+    confirm_score: a track matched (or born) this frame with a detection scoring at least this
+      is confirmed whatever its hits (score-aware confirmation); None: hits only.
   Returns:
     (table after this frame, emit [T] bool: the slots reported for this frame).
   """
@@ -90,7 +98,14 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   tsu[born] = 0
   alive = table.alive.copy()
   alive[born] = True
+  score = table.score
+  if matched_scores is not None:
+    score = score.copy()
+    score[matched] = matched_scores
+    score[born] = born_scores
   confirmed = table.confirmed | (hits >= n_init)
+  if confirm_score is not None:  # a confident detection confirms its track at once
+    confirmed |= (tsu == 0) & (score >= confirm_score)
   confirmed &= alive
   emit = (alive if report_tentative else confirmed) & (tsu <= output_max_misses)
   dead = tsu > max_age
@@ -104,4 +119,4 @@ def advance(table: TrackTable, matched: np.ndarray, born: np.ndarray, born_ids: 
   cls = table.cls.copy()
   cls[born] = born_cls
   # A born slot was free, so tick left its age at 0: ``age`` needs no update.
-  return TrackTable(alive, confirmed, hits, tsu, table.age, track_id, cls), emit
+  return TrackTable(alive, confirmed, hits, tsu, table.age, track_id, cls, score), emit

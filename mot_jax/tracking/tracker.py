@@ -124,6 +124,12 @@ class TrackerConfig:
   max_age: int = 30  # missed frames before a confirmed track is deleted (the cascade's depth)
   delete_tentative_on_miss: bool = True  # Deep SORT; False: SORT / AB3DMOT
   output_max_misses: int = 0  # also report confirmed tracks missed for up to this many frames
+  # the score a track reports while missed: its last detection's score x this ** misses (0: the
+  # score 0, below every detection; 1: the last score, as AB3DMOT reports; 3D sAMOTA sweeps it)
+  coast_score_decay: float = 0.0
+  # score-aware confirmation: a detection scoring at least this confirms its track at once (a
+  # low one needs n_init hits); None: hits only (Deep SORT, AB3DMOT)
+  confirm_score: float | None = None
   # AB3DMOT's start of a sequence: in its first n_init frames every live track is reported,
   # tentative ones too (its ``frame_count <= min_hits``)
   report_tentative_at_start: bool = False
@@ -148,6 +154,10 @@ class TrackerConfig:
     need(self.n_init >= 1, "n_init", ">= 1")
     need(self.max_age >= 0, "max_age", ">= 0")
     need(self.output_max_misses >= 0, "output_max_misses", ">= 0")
+    need(0.0 <= self.coast_score_decay <= 1.0, "coast_score_decay", "in [0, 1]")
+    need(self.confirm_score is None or (isinstance(self.confirm_score, (int, float))
+                                        and 0.0 <= self.confirm_score <= 1.0),
+         "confirm_score", "None or a score in [0, 1]")
 
 
 def det_bucket(n: int, minimum: int) -> int:
@@ -439,7 +449,10 @@ class Tracker:
                                     output_max_misses=cfg.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss,
                                     report_tentative=(cfg.report_tentative_at_start
-                                                      and state.frame < cfg.n_init))
+                                                      and state.frame < cfg.n_init),
+                                    matched_scores=dets.scores.take(matches[:, 1]),
+                                    born_scores=dets.scores.take(unmatched),
+                                    confirm_score=cfg.confirm_score)
     assoc = Association.build(cap, matches, born_slots, unmatched,
                               table.alive if self._coasting else None)
     tracks = self._report(out, emit, assoc, dets, table)
@@ -460,7 +473,9 @@ class Tracker:
     score = dets.scores.take(j).astype(np.float64)
     if coast.any():  # confirmed tracks reported while missed (output_max_misses)
       box[coast] = out.pred[slots[coast]]
-      score[coast] = 0.0
+      c = slots[coast]
+      score[coast] = table.score.take(c) * self.cfg.coast_score_decay ** (
+          table.time_since_update.take(c))
     if out.report is not None:
       m = ~coast & (assoc.packed[1].take(slots) == 0)  # births report their detection
       if m.any():

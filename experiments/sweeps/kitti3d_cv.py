@@ -1,0 +1,65 @@
+"""The 3D tracker's per-class choices by cross-validation over sequences (issue 22, item 4):
+``mot-jax sweep experiments/sweeps/kitti3d_cv.py --data-root ../shared/data --workdir
+runs/kitti3d_cv_sweep --out out/kitti3d_cv --workers 2`` (``make kitti3d-cv``).
+
+All 19 KITTI tracking sequences here (the train and val seqmaps together, PointRCNN
+detections, AB3DMOT's evaluation), 5 folds by sequence. Each class is a family whose entries
+change only that class's settings of ``kalman3d`` (the committed per-class settings) by one
+of this issue's parts: the score a coasting track reports (``tracker.coast_score_decay``),
+score-aware confirmation (``tracker.confirm_score``, where the class needs hits) and the
+second pass for low-score detections (``experiments/configs/kalman3d_two_stage.py``, with its
+score split). In each fold each family's best entry by that class's sAMOTA on the other four
+folds is scored on the held-out one; the "selected in folds" rows pool those. Reference:
+``ab3dmot`` (AB3DMOT's own settings), so d is ours minus AB3DMOT's, per class. 3D metrics pool
+by evaluating the result files together, so the intervals bootstrap the mean per-fold
+difference (mot_jax.sweep.tables).
+"""
+
+from mot_jax.sweep import Entry, Sweep
+
+CLASSES = ("car", "pedestrian", "cyclist")
+TWO_STAGE = "experiments/configs/kalman3d_two_stage.py"
+# What each class's variants change (class-level keys, per_class.<class>. prepended).
+VARIANTS = {
+    "coast decay 0.5": ("kalman3d", ("tracker.coast_score_decay=0.5",)),
+    "coast decay 0.8": ("kalman3d", ("tracker.coast_score_decay=0.8",)),
+    "coast decay 1": ("kalman3d", ("tracker.coast_score_decay=1.0",)),
+    "confirm >= 0.9": ("kalman3d", ("tracker.confirm_score=0.9",)),
+    "two-stage 0.5": (TWO_STAGE, ()),
+    "two-stage 0.5, coast decay 0.5": (TWO_STAGE, ("tracker.coast_score_decay=0.5",)),
+}
+NEEDS_HITS = ("pedestrian", "cyclist")  # kalman3d confirms Car tracks at birth (n_init 1)
+
+
+def entries_of(cls: str) -> list[Entry]:
+  # The two-stage config's score split applies to every class: the other classes get 0.0
+  # back (every detection high), so an entry changes its own class only.
+  others = tuple(f"per_class.{c}.tracker.det_score_threshold=0.0" for c in CLASSES if c != cls)
+  out = [Entry(name=f"{cls}: kalman3d", config="kalman3d", family=cls,
+               metric=f"{cls}.sAMOTA")]
+  for label, (config, keys) in VARIANTS.items():
+    if "confirm" in label and cls not in NEEDS_HITS:
+      continue
+    over = tuple(f"per_class.{cls}.{k}" for k in keys)
+    if config == TWO_STAGE:
+      over += others
+    out.append(Entry(name=f"{cls}: {label}", config=config, family=cls, overrides=over,
+                     metric=f"{cls}.sAMOTA"))
+  return out
+
+
+def get_sweep() -> Sweep:
+  entries = [Entry(name="ab3dmot", config="ab3dmot", family="ab3dmot")]
+  for cls in CLASSES:
+    entries += entries_of(cls)
+  return Sweep(
+      name="kitti3d_cv",
+      kind="kitti3d",
+      sequences=("train", "val"),
+      folds=5,
+      entries=tuple(entries),
+      metric="car.sAMOTA",
+      report=tuple(f"{c}.{m}" for m in ("sAMOTA", "MOTA") for c in CLASSES),
+      reference="ab3dmot",
+      bootstrap=2000,
+  )
