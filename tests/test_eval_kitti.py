@@ -642,3 +642,20 @@ def test_kitti_2d_matches_trackeval_on_all_val_sequences(tmp_path):
       assert_matches_trackeval(per_seq[c][seq], te_seq[c][seq], f"{c}/{seq}")
     assert_matches_trackeval(comb[c], te_comb[c], f"{c}/combined")
   assert comb["pedestrian"]["IDsw"] > 20 and comb["car"]["IDsw"] > 20
+
+
+def test_kitti_3d_a_sequence_without_boxes(tmp_path):
+  """Pooled sequences where one has no tracker box at all (its gt all missed) beside one that
+  has: that sequence's gt count as misses, nothing crashes."""
+  from mot_jax.eval import kitti3d as K3
+  root = _kitti_root(tmp_path, HAND_3D_LABELS)
+  (root / "tracking" / "training" / "label_02" / "0001.txt").write_text(
+      "\n".join(HAND_3D_LABELS) + "\n")
+  res = tmp_path / "res"
+  res.mkdir()
+  (res / "0000.txt").write_text("\n".join(HAND_3D_RESULTS) + "\n")
+  (res / "0001.txt").write_text("")
+  one = K3.evaluate_kitti_3d(root, ["0000"], res)["pedestrian"]
+  both = K3.evaluate_kitti_3d(root, ["0000", "0001"], res)["pedestrian"]
+  assert both["TP"] == one["TP"] and both["FP"] == one["FP"]
+  assert both["FN"] == one["FN"] + one["TP"] + one["FN"]

@@ -346,3 +346,22 @@ def test_a_definition_whose_get_sweep_raises_is_one_config_error(tmp_path):
   bad.write_text("def get_sweep():\n  raise ValueError('no grid today')\n")
   with pytest.raises(ConfigError, match=r"bad.py: get_sweep\(\) raised ValueError: no grid today"):
     load_sweep(bad)
+
+
+def test_3d_bootstrap_never_pools_a_unit_twice(monkeypatch):
+  """KITTI 3D pools by evaluating result files together, so a resample holding a fold twice
+  cannot be pooled: the interval is of the mean per-unit difference."""
+  import numpy as np
+  from mot_jax.sweep import scoring, tables
+
+  def pool(kind, cells):
+    names = [c["seq"] for c in cells]
+    assert len(set(names)) == len(names), "a sequence pooled twice"
+    return {"car": {"sAMOTA": float(np.mean([c["v"] for c in cells]))}}
+  monkeypatch.setattr(scoring, "pool", pool)
+  row = [[{"seq": f"s{i}", "v": 10.0 + i}] for i in range(5)]
+  ref = [[{"seq": f"s{i}", "v": 10.0}] for i in range(5)]
+  point, lo, hi = tables.paired_bootstrap("kitti3d", row, ref, ["car.sAMOTA"], 500, 0)[
+      "car.sAMOTA"]
+  assert point == pytest.approx(2.0)  # pooled: mean(10..14) - 10
+  assert 0.0 <= lo < 2.0 < hi <= 4.0  # the mean of 5 resampled per-fold differences (0..4)

@@ -8,7 +8,8 @@ change only that class's settings of ``kalman3d`` (the committed per-class setti
 of this issue's parts: the score a coasting track reports (``tracker.coast_score_decay``),
 score-aware confirmation (``tracker.confirm_score``, where the class needs hits) and the
 second pass for low-score detections (``experiments/configs/kalman3d_two_stage.py``, with its
-score split). In each fold each family's best entry by that class's sAMOTA on the other four
+score split; it changes every class, and a family reads only its own class's metrics). In
+each fold each family's best entry by that class's sAMOTA on the other four
 folds is scored on the held-out one; the "selected in folds" rows pool those. Reference:
 ``ab3dmot`` (AB3DMOT's own settings), so d is ours minus AB3DMOT's, per class. 3D metrics pool
 by evaluating the result files together, so the intervals bootstrap the mean per-fold
@@ -32,17 +33,12 @@ NEEDS_HITS = ("pedestrian", "cyclist")  # kalman3d confirms Car tracks at birth 
 
 
 def entries_of(cls: str) -> list[Entry]:
-  # The two-stage config's score split applies to every class: the other classes get 0.0
-  # back (every detection high), so an entry changes its own class only.
-  others = tuple(f"per_class.{c}.tracker.det_score_threshold=0.0" for c in CLASSES if c != cls)
   out = [Entry(name=f"{cls}: kalman3d", config="kalman3d", family=cls,
                metric=f"{cls}.sAMOTA")]
   for label, (config, keys) in VARIANTS.items():
     if "confirm" in label and cls not in NEEDS_HITS:
       continue
     over = tuple(f"per_class.{cls}.{k}" for k in keys)
-    if config == TWO_STAGE:
-      over += others
     out.append(Entry(name=f"{cls}: {label}", config=config, family=cls, overrides=over,
                      metric=f"{cls}.sAMOTA"))
   return out

@@ -320,7 +320,9 @@ def _run_pass(seqs: list[_SeqData], threshold: float, recall: float) -> dict:
     fn += len(g) - n_match - ign_fn
     fp += len(kept) - n_match - n_ign_trk
     n_itr += n_ign_trk
-    matched_id = np.where(match >= 0, s.trk_ids[np.maximum(match, 0)], -1)
+    # (a sequence without a box of this class: nothing matched, nothing to index)
+    matched_id = (np.where(match >= 0, s.trk_ids[np.maximum(match, 0)], -1)
+                  if len(s.trk_ids) else np.full(len(match), -1))
     for rows in s.trajectories:
       n_traj += 1
       a, b, kind = _trajectory_stats(matched_id[rows].tolist(), s.gt_ignored[rows].tolist())
