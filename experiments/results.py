@@ -1,0 +1,268 @@
+"""Regenerates the result tables: ``make results`` (= ``python experiments/results.py
+--data-root ../shared/data``; ``--only NAME ...`` for some, ``--reuse`` to render from the
+outputs a previous run left instead of running the commands again).
+
+Each table is a block of a ``docs/results/*.md`` file between ``<!-- results:NAME -->`` and
+``<!-- /results:NAME -->``, headed by the command that made it, the date and the machine; the
+text around the blocks is written by hand. The README's result tables are copies of blocks
+(the same markers, the same name), refreshed by the same run; ``tests/test_results_tables.py``
+fails when a README block differs from its generated one.
+
+Tables: ``kitti3d`` / ``kitti3d-full`` (``make kitti3d``'s runs), ``kitti3d-cv`` (``make
+kitti3d-cv``, the cross-validation sweep; its cells are cached, so a rerun evaluates only
+what changed), ``motchallenge`` and ``kitti2d`` (``make baselines``), ``speed`` (``make
+bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mot_jax import errors  # noqa: E402
+from mot_jax.data.motchallenge import write_atomic  # noqa: E402
+
+BLOCK = re.compile(r"<!-- results:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /results:(?P=name) -->",
+                   re.S)
+CLASSES3D = ("car", "pedestrian", "cyclist")
+
+
+def machine() -> str:
+  """A short description of this machine (cores, CPU model, the JAX version)."""
+  model = platform.processor() or platform.machine()
+  try:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+      if line.startswith("model name"):
+        model = line.split(":", 1)[1].strip()
+        break
+  except OSError:
+    pass
+  import jax
+  return f"{os.cpu_count()} cores ({model}), Python {platform.python_version()}, jax {jax.__version__}"
+
+
+def blocks(text: str) -> dict[str, str]:
+  """{name: body} of the generated blocks in a Markdown text."""
+  return {m["name"]: m["body"] for m in BLOCK.finditer(text)}
+
+
+def replace_block(text: str, name: str, body: str, where: str) -> str:
+  """``text`` with block ``name``'s body replaced (the block must exist: its place in the
+  hand-written text is chosen by hand)."""
+  pattern = re.compile(rf"(<!-- results:{re.escape(name)} -->\n).*?(<!-- /results:"
+                       rf"{re.escape(name)} -->)", re.S)
+  if not pattern.search(text):
+    raise errors.InputError(f"{where}: no block <!-- results:{name} --> ... "
+                            f"<!-- /results:{name} --> to write the table into")
+  return pattern.sub(lambda m: m[1] + body + m[2], text, count=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+  name: str
+  doc: str  # the docs/results file that holds its block
+  command: str  # what a user runs to make the outputs the table is read from
+  make: Callable  # (args, reuse) -> Markdown (the table and its notes)
+
+
+def run(cmd: list[str]) -> None:
+  print("+", " ".join(cmd), flush=True)
+  subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def bin_(name: str) -> str:
+  return str(Path(sys.executable).parent / name)
+
+
+# ---------------------------------------------------------------- KITTI 3D
+CONFIGS_3D = ("kalman3d", "bev_lstm", "ab3dmot")
+
+
+def _kitti3d_results(args, reuse: bool) -> dict:
+  kitti = str(Path(args.data_root) / "KITTI")
+  out = {}
+  for c in CONFIGS_3D:
+    folder, js = ROOT / f"runs/kitti3d_{c}", ROOT / f"runs/kitti3d_{c}.json"
+    if not (reuse and js.is_file()):
+      run([bin_("mot-jax"), "track3d", "--kitti-root", kitti, "--seqs", "val", "--out",
+           str(folder), "--config", c])
+      run([bin_("mot-jax"), "eval3d", "--kitti-root", kitti, "--seqs", "val", "--results",
+           str(folder), "--json", str(js)])
+    out[c] = json.loads(js.read_text())["classes"]
+  return out
+
+
+def kitti3d(args, reuse: bool) -> str:
+  res = _kitti3d_results(args, reuse)
+  lines = ["| tracker | Car | Pedestrian | Cyclist |", "|---|---|---|---|"]
+  for c in CONFIGS_3D:
+    cells = [f"{res[c][k]['sAMOTA']:.2f} / {res[c][k]['MOTA']:.2f} / {res[c][k]['IDsw']}"
+             for k in CLASSES3D]
+    lines.append(f"| `{c}` | " + " | ".join(cells) + " |")
+  lines.append("| AB3DMOT's code (`../shared/data/README.md`) | 93.1 / 84.9 | 80.9 / 70.7 "
+               "| 79.7 / 82.3 |")
+  return "sAMOTA / MOTA / IDsw on KITTI val:\n\n" + "\n".join(lines) + "\n"
+
+
+def kitti3d_full(args, reuse: bool) -> str:
+  res = _kitti3d_results(args, True)
+  keys = ("sAMOTA", "AMOTA", "AMOTP", "MOTA", "MOTP", "IDsw", "MTR", "MLR", "FP", "FN")
+  head = ("| class | tracker | sAMOTA | AMOTA | AMOTP | MOTA | MOTP | IDsw | MT % | ML % | FP "
+          "| FN |")
+  lines = [head, "|---|---|" + "---:|" * len(keys)]
+  for k in CLASSES3D:
+    for c in CONFIGS_3D:
+      m = res[c][k]
+      vals = [str(m[x]) if isinstance(m[x], int) else f"{m[x]:.2f}" for x in keys]
+      lines.append(f"| {k.capitalize()} | {c} | " + " | ".join(vals) + " |")
+  return "\n".join(lines) + "\n"
+
+
+def _sweep(args, reuse: bool, definition: str, workdir: str, out: str) -> dict:
+  js = ROOT / out / "sweep.json"
+  if not (reuse and js.is_file()):
+    run([bin_("mot-jax"), "sweep", definition, "--data-root", str(args.data_root),
+         "--workdir", workdir, "--out", out, "--workers", str(args.workers)])
+  return json.loads(js.read_text())
+
+
+def _diff(d) -> str:
+  point, lo, hi = d
+  sign = lambda v: f"{v:+.2f}"  # noqa: E731
+  return sign(point) if lo != lo else f"{sign(point)} [{sign(lo)}, {sign(hi)}]"
+
+
+def kitti3d_cv(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti3d_cv.py", "runs/kitti3d_cv_sweep",
+             "out/kitti3d_cv")
+  rows = {p["row"]: p for p in s["pooled"] if p["set"] == "all"}
+  lines = ["| class | row | sAMOTA | d sAMOTA vs `ab3dmot` | MOTA | d MOTA |",
+           "|---|---|---:|---:|---:|---:|"]
+  for k in CLASSES3D:
+    names = ["ab3dmot", f"{k}: kalman3d", f"selected in folds: {k}"]
+    names += [r for r in rows if r.startswith(f"{k}: ") and r not in names]
+    for r in names:
+      p = rows[r]
+      sam, mota = f"{k}.sAMOTA", f"{k}.MOTA"
+      d = p.get("diff") or {}
+      lines.append(f"| {k.capitalize()} | {r} | {p['metrics'][sam]:.2f} | "
+                   f"{_diff(d[sam]) if sam in d else ''} | {p['metrics'][mota]:.2f} | "
+                   f"{_diff(d[mota]) if mota in d else ''} |")
+  chosen = {}
+  for f in s["folds"]:
+    chosen.setdefault(f["family"], []).append(f["chosen"].split(": ", 1)[-1])
+  notes = [f"* {fam}: chosen in the 5 folds: {', '.join(c)}" for fam, c in chosen.items()
+           if fam in CLASSES3D]
+  return ("All 19 sequences (train + val seqmaps), 5 folds by sequence, pooled held-out "
+          "scores; d = row - `ab3dmot` with a 95 % paired bootstrap interval over the folds "
+          "(of the mean per-fold difference).\n\n" + "\n".join(lines) + "\n\n"
+          + "\n".join(notes) + "\n")
+
+
+# ---------------------------------------------------------------- baselines (make baselines)
+PEERS = {"trackers sort": "SORT (paper settings)", "trackers sort_default": "SORT (package defaults)",
+         "trackers bytetrack": "ByteTrack", "trackers ocsort": "OC-SORT",
+         "trackers botsort": "BoT-SORT"}
+
+
+def _baselines(args, reuse: bool, part: str, js: Path) -> dict:
+  if not (reuse and js.is_file()):
+    run([sys.executable, "experiments/baselines.py", "--data-root", str(args.data_root),
+         "--out", "runs/baselines", "--benchmarks", part])
+  return json.loads(js.read_text())
+
+
+def _label(name: str) -> str:
+  if name in PEERS:
+    return PEERS[name]
+  ours = name.removeprefix("mot_jax ")
+  config, _, rest = ours.partition(" ")
+  return f"mot_jax `{config}`" + (f" {rest}" if rest else "")
+
+
+def motchallenge(args, reuse: bool) -> str:
+  res = _baselines(args, reuse, "mot", ROOT / "runs/baselines/baselines.json")
+  keys = ("MOTA", "IDF1", "HOTA", "IDsw")
+  labels = list(dict.fromkeys(k.split("/", 1)[1] for k in res))
+  lines = ["| tracker | " + " | ".join(f"{b} {k}" if k == "MOTA" else k for b in ("MOT17", "MOT15")
+                                       for k in keys) + " |",
+           "|---|" + "---:|" * (2 * len(keys))]
+  for lab in labels:
+    vals = [res[f"{b}/{lab}"][k] for b in ("MOT17", "MOT15") for k in keys]
+    lines.append(f"| {_label(lab)} | " + " | ".join(
+        str(int(v)) if isinstance(v, int) else f"{v:.1f}" for v in vals) + " |")
+  return "\n".join(lines) + "\n"
+
+
+def kitti2d(args, reuse: bool) -> str:
+  res = _baselines(args, reuse, "kitti2d", ROOT / "runs/baselines/kitti2d/baselines.json")
+  keys = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDsw")
+  out = []
+  for set_name in dict.fromkeys(k.split("/", 1)[0] for k in res):
+    lines = [f"{set_name}:", "", "| class | tracker | " + " | ".join(keys) + " |",
+             "|---|---|" + "---:|" * len(keys)]
+    for k, row in res.items():
+      s, cls, lab = k.split("/", 2)
+      if s == set_name:
+        lines.append(f"| {cls.capitalize()} | {_label(lab)} | " + " | ".join(
+            str(int(row[x])) if x == "IDsw" else f"{row[x]:.1f}" for x in keys) + " |")
+    out.append("\n".join(lines) + "\n")
+  return "\n".join(out)
+
+
+TABLES = {t.name: t for t in (
+    Table("kitti3d", "docs/results/kitti3d.md", "make kitti3d", kitti3d),
+    Table("kitti3d-full", "docs/results/kitti3d.md", "make kitti3d", kitti3d_full),
+    Table("kitti3d-cv", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv),
+    Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
+    Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
+)}
+
+
+def header(table: Table) -> str:
+  today = datetime.date.today().isoformat()
+  return f"_Made by `{table.command}` (then `make results`), {today}, {machine()}._\n\n"
+
+
+def write(name: str, body: str) -> None:
+  """Writes block ``name`` into its docs file and, where the README has it, the README."""
+  t = TABLES[name]
+  for path in (ROOT / t.doc, ROOT / "README.md"):
+    text = path.read_text()
+    if path.name == "README.md" and f"<!-- results:{name} -->" not in text:
+      continue
+    write_atomic(path, replace_block(text, name, body, str(path.relative_to(ROOT))))
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--data-root", default=os.environ.get("MOT_JAX_DATA", "../shared/data"))
+  ap.add_argument("--only", nargs="+", choices=sorted(TABLES), default=sorted(TABLES))
+  ap.add_argument("--reuse", action="store_true",
+                  help="render from the outputs already there (run only what is missing)")
+  ap.add_argument("--workers", type=int, default=2)
+  ap.add_argument("--debug", action="store_true")
+  args = ap.parse_args(argv)
+
+  def go():
+    for name in args.only:
+      t = TABLES[name]
+      write(name, header(t) + t.make(args, args.reuse))
+      print(f"results: {name} -> {t.doc}", flush=True)
+  return errors.run_reported(Path(__file__).name, go, debug=args.debug)
+
+
+if __name__ == "__main__":
+  sys.exit(main())
