@@ -28,6 +28,7 @@ from typing import Any
 from mot_jax import registry
 from mot_jax.config_utils import coerce, load_config_file, parse_value
 from mot_jax.errors import ConfigError, DataFormatError
+from mot_jax.tracking import cmc
 from mot_jax.tracking.stages import Stage, deepsort_stages, parse_cost
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
@@ -54,6 +55,8 @@ class Config:
       (filled with defaults by :func:`resolve`).
     per_class: 3D only: ((class, ("key=value", ...)), ...) applied to the shared settings to
       make each class's tracker (:func:`class_config`).
+    cmc: camera-motion compensation (``cmc.*``, :mod:`mot_jax.tracking.cmc`): read with a 2D
+      motion model that has a warp.
   """
   name: str = "kalman"
   geometry: str = "box2d"
@@ -63,6 +66,7 @@ class Config:
   stages: tuple[Stage, ...] = deepsort_stages()
   parts: dict = dataclasses.field(default_factory=dict)
   per_class: tuple[tuple[str, tuple[str, ...]], ...] = ()
+  cmc: cmc.CMCConfig = cmc.CMCConfig()
 
   def settings(self, part: str):
     """The settings of ``part`` (its defaults where the config holds none)."""
@@ -165,6 +169,15 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
   return out
 
 
+def _cmc_unread(cfg: Config) -> dict[str, str]:
+  """cmc.* keys this config does not read, with why."""
+  if cfg.geometry != "box2d" or not registry.get("motion", cfg.motion).warps:
+    return dict.fromkeys(_fields(cfg.cmc), f"not read: camera-motion compensation warps a 2D "
+                                           f"motion state, and motion model {cfg.motion!r} "
+                                           f"({cfg.geometry}) has no warp")
+  return cmc.unread(cfg.cmc)
+
+
 def _stage_unread(cfg: Config, st: Stage) -> dict[str, str]:
   """A stage's fields that nothing reads, with why."""
   every = [f for f in _fields(st)[1:] if f != "enabled"]
@@ -200,6 +213,8 @@ def active_keys(cfg: Config) -> dict[str, Any]:
   skip = _tracker_unread(cfg)
   keys.update({f"tracker.{f}": getattr(cfg.tracker, f) for f in _fields(cfg.tracker)
                if f not in skip})
+  skip = _cmc_unread(cfg)
+  keys.update({f"cmc.{f}": getattr(cfg.cmc, f) for f in _fields(cfg.cmc) if f not in skip})
   for st in cfg.stages:
     unread = _stage_unread(cfg, st)
     keys.update({f"stages.{st.name}.{f}": getattr(st, f) for f in _fields(st)[1:]
@@ -236,6 +251,9 @@ def _why_unread(cfg: Config, key: str) -> str:
   if head == "tracker":
     why = _tracker_unread(cfg).get(rest)
     return f"{key} is {why}" if why else f"{key} is not read"
+  if head == "cmc":
+    why = _cmc_unread(cfg).get(rest)
+    return f"{key} is {why}" if why else f"{key} is not read"
   if head == "stages":
     stage, _, field = rest.partition(".")
     for st in cfg.stages:
@@ -268,6 +286,7 @@ def _all_keys(cfg: Config) -> list[str]:
     if spec.settings is not None:
       keys += [f"{spec.name}.{f.name}" for f in dataclasses.fields(spec.settings)]
   keys += [f"tracker.{f}" for f in _fields(cfg.tracker)]
+  keys += [f"cmc.{f}" for f in _fields(cfg.cmc)]
   return list(dict.fromkeys(keys))
 
 
@@ -311,6 +330,10 @@ def _set(cfg: Config, key: str, text: str) -> Config:
     if parts[1] not in _fields(cfg.tracker):
       raise _unknown(cfg, key)
     return dataclasses.replace(cfg, tracker=_set_field(cfg.tracker, parts[1], value, key))
+  if head == "cmc" and len(parts) == 2:
+    if parts[1] not in _fields(cfg.cmc):
+      raise _unknown(cfg, key)
+    return dataclasses.replace(cfg, cmc=_set_field(cfg.cmc, parts[1], value, key))
   if head == "stages" and len(parts) == 3:
     names = [s.name for s in cfg.stages]
     if parts[1] not in names:
@@ -517,4 +540,5 @@ def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
   return Tracker(geometry, motion, build("output", cfg.output),
                  costs={t: given[t] if t in given else build("cost", t) for t in terms},
                  stages=cfg.stages,
-                 matchers={m: build("matcher", m) for m in matchers}, cfg=cfg.tracker)
+                 matchers={m: build("matcher", m) for m in matchers}, cfg=cfg.tracker,
+                 cmc_cfg=cfg.cmc)

@@ -8,7 +8,8 @@ and appearance, which all import it.
 
 * :class:`Geometry`: what a box is (its width B and layout) and how user boxes map to the
   tracker's internal layout and back; eq. 6's occluded fraction where the geometry has one.
-* :class:`MotionModel`: per-track ``init`` / ``predict`` / ``update`` (vmapped over slots).
+* :class:`MotionModel`: per-track ``init`` / ``predict`` / ``update`` (vmapped over slots),
+  optionally a ``warp`` for camera-motion compensation.
 * :class:`CostTerm`: a pure ``[T, D]`` function of the slots and the frame's detections (IoU
   distance, eq. 4's appearance cost, a Mahalanobis distance, ...), with the threshold at which
   it gates and the bound up to which a stage that costs by it alone accepts a pair; a term may
@@ -95,6 +96,9 @@ class MotionModel:
       :func:`update_or_init` gives the default.
     mahalanobis: ``(params, mstate, boxes [D, B], ctx) -> [D]`` squared Mahalanobis distance of
       each box to the predicted observation (Deep SORT's gating distance).
+    warp: ``(params, mstate, m [2, 3]) -> mstate``, the state moved into the next frame's
+      pixels by the camera's similarity ``m`` (camera-motion compensation, applied before
+      ``predict``; :mod:`mot_jax.tracking.cmc`). Models without it cannot take ``cmc.*``.
   """
   name: str
   params: Any  # pytree passed as the first argument of every function
@@ -106,6 +110,7 @@ class MotionModel:
   report: Callable | None = None
   output_host: Callable | None = None
   mahalanobis: Callable | None = None
+  warp: Callable | None = None
 
 
 def update_or_init(model: MotionModel) -> Callable:

@@ -18,7 +18,7 @@ import numpy as np
 
 from mot_jax.data import kitti
 from mot_jax.data.motchallenge import write_atomic
-from mot_jax.errors import DataFormatError, InputError
+from mot_jax.errors import ConfigError, DataFormatError, InputError
 from mot_jax.runner import TrackStats
 
 CLASSES_2D = ("Car", "Pedestrian")  # RRC detects these two
@@ -254,6 +254,10 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
     raise InputError(f"--seqs: a sequence is given twice in {names}")
   cfg = kitti_config(config_name, overrides, three_d=three_d)
   check_inputs(root, names, three_d)
+  if not three_d and cfg.cmc.method == "frames":
+    raise ConfigError(f"--config {config_name}: cmc.method='frames' reads every frame, and KITTI "
+                      f"tracking here reads detections only (most sequences come without "
+                      f"frames); use cmc.method=detections")
   out = check_output_folder(out_dir)
   tracker = kitti_tracker(cfg, three_d)
   if any(t.needs_images for t in (tracker.values() if three_d else [tracker])):

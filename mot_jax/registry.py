@@ -70,7 +70,8 @@ class PartSpec:
     unread: ``(settings) -> {field: why}``: its fields that these settings leave unread (eq. 6's
       ``fixed_gamma`` outside ``update_mode="fixed"``); setting one is refused.
     resolve: ``(settings) -> settings`` with values that come from files filled in (the values
-      stored with a part's weights), so that ``mot-jax config show`` prints what runs.
+      stored with a part's weights), so that ``mot-jax config show`` prints what runs.    warps: a motion part whose model has a ``warp`` (camera-motion compensation reads
+      ``cmc.*`` only with such a part).
   """
   kind: str
   name: str
@@ -81,6 +82,7 @@ class PartSpec:
   reads: Callable[[Any], tuple[str, ...]] | None = None
   unread: Callable[[Any], dict[str, str]] | None = None
   resolve: Callable[[Any], Any] | None = None
+  warps: bool = False
 
   def default_settings(self):
     return None if self.settings is None else self.settings()

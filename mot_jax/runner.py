@@ -98,6 +98,9 @@ def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
   seq = sequence if sequence is not None else mc.load_sequence(seq_dir)
   size = (seq.info.im_width, seq.info.im_height)
   frames = seq.iter_frames(images=tracker.needs_images)
+  if tracker.cmc.method == "frames":  # the camera's motion, once per sequence (cached)
+    from mot_jax.tracking import cmc
+    frames = cmc.with_warps(frames, cmc.sequence_warps(seq, tracker.cmc)[0])
   if progress is not None:
     frames = _counted(frames, progress)
   res, stats = timed_run(tracker, seq.name, frames, size, seq.det.frame, seq.det.scores, warmup)
@@ -419,6 +422,10 @@ def track_many(seq_dirs, out_dir, config_name="kalman", overrides=(), workers=1,
   cfg = load_config(config_name, overrides)
   tracker = build_tracker(cfg)  # loads the weights: a bad file fails here, before any work
   seqs = load_sequences(seq_dirs, score_threshold=cfg.tracker.det_score_threshold)
+  if cfg.cmc.method == "frames":
+    from mot_jax.tracking import cmc
+    for s in seqs:
+      cmc.check_frames(s)
   bars = _Bars(seqs, describe(cfg), progress)
   stats = [None] * len(seqs)
   workers = min(workers, len(seqs))

@@ -109,6 +109,9 @@ def alternative(key: str, value, weights: dict):
       "occluders": {"detections": "detections+coasting", "detections+coasting": "detections"},
       "crop_interpolation": {"area": "linear", "linear": "area"},
       "crop_window": {"pad": "clip", "clip": "pad"},
+      # camera-motion compensation: either estimator must change the tracks (the scene's
+      # camera is fixed, so what changes them is the estimate's noise)
+      "cmc.method": {"none": ["detections", "frames"], "detections": "none", "frames": "none"},
   }
   if key in weights or field == "weights":
     return weights[key.split(".", 2)[-1] if key.startswith("per_class.") else key]

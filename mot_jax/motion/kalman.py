@@ -134,6 +134,33 @@ def update(params, mstate, box, score, matched, ctx):
   return jnp.where(matched, _pack(new), packed)
 
 
+def warp(params, mstate, m):
+  """Camera-motion compensation of one track: the state carried from frame k-1 into frame k's
+  pixels by the similarity ``m`` [2, 3] (:mod:`mot_jax.tracking.cmc`), before ``predict``.
+
+  BoT-SORT's ``multi_gmc``: the centre goes to ``A c + t`` and its velocity to ``A v`` (``A =
+  m[:, :2]`` = s R), the height and its velocity scale by s = sqrt(det A), the aspect ratio
+  stays; the covariance goes to ``A P A^T``. This filter's cx and cy blocks are equal and
+  uncorrelated (same noise, same gains), ``p I``, so ``A (p I) A^T = s^2 p I``: every cx / cy
+  entry (position, cross, velocity) and every h entry scales by s^2, the aspect ratio's by 1,
+  exactly the 8x8 result in the block layout. (A general affine would couple cx and cy; the
+  estimators give similarities.)
+  """
+  del params
+  x = _unpack(mstate)
+  a = m[:, :2]
+  s2 = jnp.abs(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
+  s = jnp.sqrt(s2)
+
+  def move(v, shift):
+    xy = jnp.stack([a[0, 0] * v[0] + a[0, 1] * v[1], a[1, 0] * v[0] + a[1, 1] * v[1]]) + shift
+    return jnp.concatenate([xy, v[2:3], v[3:4] * s])
+
+  g = jnp.stack([s2, s2, jnp.ones_like(s2), s2])
+  return _pack({"pos": move(x["pos"], m[:, 2]), "vel": move(x["vel"], 0.0),
+                "p_pp": x["p_pp"] * g, "p_pv": x["p_pv"] * g, "p_vv": x["p_vv"] * g})
+
+
 def output(params, mstate):
   """The filtered box (cx, cy, w, h) after an update."""
   del params
@@ -186,10 +213,10 @@ def squared_mahalanobis(z, s, boxes):
 def make_kalman_motion_model(config: KalmanConfig = KalmanConfig()) -> MotionModel:
   return MotionModel(name="kalman", params=filter_params(config), init=init, predict=predict,
                      update=update, output=output, report=report, output_host=output_host,
-                     mahalanobis=mahalanobis)
+                     mahalanobis=mahalanobis, warp=warp)
 
 
 registry.register(registry.PartSpec(
     kind="motion", name="kalman", settings=KalmanConfig, geometries=("box2d",),
-    build=lambda settings, ctx: make_kalman_motion_model(settings),
+    build=lambda settings, ctx: make_kalman_motion_model(settings), warps=True,
     doc="Deep SORT's constant-velocity Kalman filter (the paper's Kalman baseline)"))

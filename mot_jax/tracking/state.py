@@ -65,6 +65,9 @@ class TrackerState:
   frame: int = flax.struct.field(pytree_node=False, default=0)  # frames stepped so far
   # 2D: the frames' (W, H), on the host (init's image_size; ctx holds it on the device)
   image_size: tuple[int, int] | None = flax.struct.field(pytree_node=False, default=None)
+  # camera-motion compensation: what this frame left for the next one's estimate (host; the
+  # reported track boxes, or the grey frame and its detections), or None
+  cmc: Any = flax.struct.field(pytree_node=False, default=None)
 
   @property
   def capacity(self) -> int:

@@ -40,7 +40,7 @@ from jax.flatten_util import ravel_pytree
 from mot_jax.contracts import (CostTerm, Geometry, Matcher, MotionModel, Observation, OutputBox,
                                PairInputs, update_or_init)
 from mot_jax.errors import ConfigError, InputError
-from mot_jax.tracking import association, lifecycle
+from mot_jax.tracking import association, cmc, lifecycle
 from mot_jax.tracking.stages import Stage, compile_stages
 from mot_jax.tracking.state import (SlotState, TrackerState, empty_features, empty_slots,
                                     grow_dets, grow_slots)
@@ -155,9 +155,9 @@ def det_bucket(n: int, minimum: int) -> int:
   return max(minimum, 1 << max(0, int(n - 1).bit_length()))
 
 
-def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, *, unravel,
-                 geometry: Geometry, model: MotionModel, extras: Mapping, blocks: tuple,
-                 output: OutputBox, trace_counter: list):
+def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, warp=None, *,
+                 unravel, geometry: Geometry, model: MotionModel, extras: Mapping,
+                 blocks: tuple, output: OutputBox, trace_counter: list):
   """Update with frame k-1's association, predict into k, pairwise blocks against k.
 
   Args:
@@ -167,6 +167,8 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
     assoc: [3, T] int32 packed :class:`Association` of frame k-1.
     dets: [D, B + 4] float32 packed :class:`Detections` of frame k.
     det_features: frame k's detection features {term: [D, ...]} or None.
+    warp: [2, 3] the camera's motion from frame k-1 to k (camera-motion compensation), applied
+      to every slot's motion state before the prediction; None (compiled out) without CMC.
     blocks: ((term name, CostTerm, gate?), ...): the pairwise blocks to compute, in order.
   Returns:
     (slots after predicting into frame k, the packed :class:`StepOutput`: (pairs, per_slot)
@@ -202,6 +204,8 @@ def _device_step(flat_params, slots: SlotState, assoc, dets, det_features, ctx, 
                         occlusion=by_coasting if ex.coasting_occlude else occluded)
       ext[name] = jax.vmap(ex.update, in_axes=(None, 0, 0, 0, 0))(
           params["extras"][name], slots.extras[name], obs, matched, birth)
+  if warp is not None:  # into frame k's pixels (BoT-SORT's multi_gmc), births included
+    motion = jax.vmap(model.warp, in_axes=(None, 0, None))(params["motion"], motion, warp)
   motion, pred, spread = jax.vmap(model.predict, in_axes=(None, 0, None))(params["motion"],
                                                                           motion, ctx)
   occlusion = None
@@ -264,12 +268,19 @@ class Tracker:
     stages: the association stages, in order (disabled ones are skipped).
     matchers: every matcher the stages name, by name.
     cfg: the loop's own settings.
+    cmc: camera-motion compensation (:mod:`~mot_jax.tracking.cmc`; needs a model with a warp).
   """
 
   def __init__(self, geometry: Geometry, model: MotionModel, output: OutputBox,
                costs: Mapping[str, CostTerm], stages: tuple[Stage, ...],
-               matchers: Mapping[str, Matcher], cfg: TrackerConfig = TrackerConfig()):
+               matchers: Mapping[str, Matcher], cfg: TrackerConfig = TrackerConfig(),
+               cmc_cfg: cmc.CMCConfig = cmc.CMCConfig()):
     self.geometry, self.model, self.output, self.cfg = geometry, model, output, cfg
+    self.cmc = cmc_cfg
+    self._cmc = cmc.make_compensator(cmc_cfg, cfg.det_score_threshold)
+    if self._cmc is not None and (model.warp is None or geometry.name != "box2d"):
+      raise ConfigError(f"cmc.method={cmc_cfg.method!r} warps a 2D motion state, and the motion "
+                        f"model {model.name!r} ({geometry.name}) has no warp")
     self.costs = dict(costs)
     self.stages = tuple(s for s in stages if s.enabled)
     self.extras = {n: t.extras for n, t in self.costs.items() if t.extras is not None}
@@ -357,6 +368,8 @@ class Tracker:
     size = None
     if self.geometry.name == "box2d" and np.shape(ctx) == (2,):
       size = tuple(int(v) for v in np.asarray(ctx))
+    if self._cmc is not None and size is None:
+      raise InputError("camera-motion compensation (cmc.*) needs Tracker.init(image_size=(W, H))")
     return TrackerState(slots=slots, table=lifecycle.TrackTable.empty(cfg.capacity),
                         pending=Association.none(cfg.capacity), ctx=ctx, image_size=size)
 
@@ -388,8 +401,8 @@ class Tracker:
                                         m_high + m_low, d, self._pad_row)
     return packed, dets, m_high, m_low
 
-  def step(self, state: TrackerState, boxes, scores, classes=None,
-           image=None) -> tuple[TrackerState, Tracks]:
+  def step(self, state: TrackerState, boxes, scores, classes=None, image=None,
+           warp=None) -> tuple[TrackerState, Tracks]:
     """Tracks one frame.
 
     Args:
@@ -399,7 +412,11 @@ class Tracker:
         and are matched only by stages that take low-score detections.
       classes: [n] int class ids (class-aware association), or None.
       image: the frame ([H, W, 3] uint8 BGR, or a zero-argument callable returning it),
-        needed only when a cost term reads pixels (appearance).
+        needed only when a cost term reads pixels (appearance) or ``cmc.method="frames"``
+        estimates the camera's motion from them.
+      warp: with camera-motion compensation (``cmc.method`` not "none"), the camera's motion
+        from the previous frame to this one as a [2, 3] pixel similarity, instead of the
+        tracker's own estimate (e.g. from :func:`mot_jax.tracking.cmc.sequence_warps`).
     Returns:
       (the new state, this frame's reported :class:`Tracks`).
     """
@@ -409,10 +426,14 @@ class Tracker:
     d = len(dets.scores)
     if d > slots.det_capacity:
       slots = grow_dets(slots, self.extras, d, self._dummy)
+    warp_in = None
+    if self._cmc is not None or warp is not None:
+      warp_in, image = self._camera_motion(state, boxes, scores, image, warp)
     feats = None
     if self.extras:
       feats = self._features(dets, image, d, state.image_size)
-    slots, out = self._step(self.step_params, slots, pending.packed, packed, feats, state.ctx)
+    slots, out = self._step(self.step_params, slots, pending.packed, packed, feats, state.ctx,
+                            warp_in)
     out = self._layout(d).unpack(_fetch(out))
 
     table = lifecycle.tick(table)
@@ -443,10 +464,13 @@ class Tracker:
     assoc = Association.build(cap, matches, born_slots, unmatched,
                               table.alive if self._coasting else None)
     tracks = self._report(out, emit, assoc, dets, table)
+    memory = None
+    if self._cmc is not None and warp is None:  # what the next frame's estimate reads
+      memory = self._cmc.remember(boxes, scores, tracks.boxes, image)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
                              next_id=next_id, frame=state.frame + 1,
-                             image_size=state.image_size)
+                             image_size=state.image_size, cmc=memory)
     return new_state, tracks
 
   def _report(self, out, emit, assoc, dets, table) -> Tracks:
@@ -469,6 +493,23 @@ class Tracker:
         box[m] = self.output.host(out.report[s], pred, box[m])
     return Tracks(ids=table.track_id.take(slots), boxes=self.geometry.to_user(box), scores=score,
                   classes=table.cls.take(slots).astype(np.int64))
+
+  def _camera_motion(self, state, boxes, scores, image, warp):
+    """Host: this frame's warp (the given one, else the compensator's estimate from the memory
+    the previous frame left) and the image, decoded when the estimate reads it."""
+    if self._cmc is None:
+      raise InputError("warp= is given but this tracker has no camera-motion compensation "
+                       "(cmc.method='none'): set cmc.method to take it")
+    if warp is not None:
+      return cmc.as_warp(warp), image
+    if self._cmc.needs_image:
+      if callable(image):
+        image = image()
+      if image is None:
+        raise InputError("cmc.method='frames' estimates the camera's motion from the frames: "
+                         "pass image= to step() (an [H, W, 3] uint8 BGR frame) or warp=")
+      check_image(image, state.image_size)
+    return self._cmc.estimate(state.cmc, boxes, scores, image, state.image_size[0]), image
 
   def _features(self, dets, image, d, image_size):
     """Stage 1 of the appearance pipeline: per-detection features {term: [D, ...]}."""
@@ -511,7 +552,7 @@ class Tracker:
     per_frame = []
     for k, f in enumerate(frames, start=1):
       f = f if isinstance(f, Frame) else Frame(*f)
-      state, tracks = self.step(state, f.boxes, f.scores, f.classes, f.image)
+      state, tracks = self.step(state, f.boxes, f.scores, f.classes, f.image, f.warp)
       if len(tracks.ids):
         per_frame.append((k, tracks))
     return Results.concat(per_frame, self.geometry.box_dim)
@@ -527,5 +568,6 @@ class Tracker:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     dets = Detections.empty(d, self._dummy)
     _, out = self._step(self.step_params, slots, state.pending.packed, dets.pack(),
-                        empty_features(self.extras, d), state.ctx)
+                        empty_features(self.extras, d), state.ctx,
+                        None if self._cmc is None else cmc.IDENTITY)
     jax.block_until_ready(out)

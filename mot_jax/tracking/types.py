@@ -173,12 +173,14 @@ class Frame(NamedTuple):
   """One frame of input, as a frame source yields it.
 
   ``image`` is None, an array, or a zero-argument callable that decodes the frame: the tracker
-  calls it only when one of its parts needs pixels.
+  calls it only when one of its parts needs pixels. ``warp`` is the camera's motion from the
+  previous frame, where it was computed beforehand (:func:`mot_jax.tracking.cmc.sequence_warps`).
   """
   boxes: np.ndarray  # [n, B] user layout (2D: x, y, w, h pixels)
   scores: np.ndarray  # [n]
   classes: np.ndarray | None = None  # [n] int class ids, or None (all 0)
   image: np.ndarray | Callable[[], np.ndarray] | None = None
+  warp: np.ndarray | None = None  # [2, 3] camera motion from the previous frame (cmc.*), or None
 
 
 class Tracks(NamedTuple):
