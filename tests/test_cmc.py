@@ -200,7 +200,7 @@ def test_every_cmc_key_changes_the_tracks_where_read(camera_scene):
   scene, images = camera_scene
   frames = scene.frames()[:25]
   alternatives = {"max_shift": 0.02, "inlier_threshold": 0.6, "min_inliers": 12,
-                  "downscale": 1, "max_features": 30}
+                  "prefer_identity": True, "downscale": 1, "max_features": 30}
 
   def rows(over):
     tracker = build_tracker(load_config("kalman", over))

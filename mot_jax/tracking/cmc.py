@@ -18,8 +18,9 @@ Two estimators, chosen by ``cmc.method``:
   (``cv2.estimateAffinePartial2D``, its fixed-seed RNG: deterministic) keeps the consensus,
   with a tolerance of ``cmc.inlier_threshold`` median track heights. Wrong pairs are outliers
   (each box has one right partner, or none); the fit is kept only if at least
-  ``cmc.min_inliers`` tracks have an inlier pair and the scale changes by less than 15 %,
-  else the warp is the identity (also before the first tracks are reported).
+  ``cmc.min_inliers`` tracks have an inlier pair and the scale changes by less than 15 %
+  (and, with ``cmc.prefer_identity``, if the identity lines up fewer tracks within the same
+  tolerance), else the warp is the identity (also before the first tracks are reported).
 * ``frames`` (a user's video, a sequence with every frame): BoT-SORT's sparse optical flow:
   corners (``cv2.goodFeaturesToTrack``) of frame k-1 downscaled by ``cmc.downscale`` and
   masked outside the detections (the people move, the background is the camera), tracked
@@ -60,7 +61,7 @@ _FLOW_RANSAC_PX = 3.0  # OpenCV's default reprojection threshold, in downscaled 
 _CACHE_VERSION = "cmc-frames-1"
 CACHE_DIR_ENV = "MOT_JAX_CMC_CACHE"
 
-_DETECTION_KEYS = ("max_shift", "inlier_threshold", "min_inliers")
+_DETECTION_KEYS = ("max_shift", "inlier_threshold", "min_inliers", "prefer_identity")
 _FRAME_KEYS = ("downscale", "max_features")
 
 
@@ -75,6 +76,9 @@ class CMCConfig:
   # detections: RANSAC's tolerance, a fraction of the median track box height
   inlier_threshold: float = 0.15
   min_inliers: int = 4  # detections: fewer tracks agreeing with the fit give the identity
+  # detections: keep the identity unless the fit lines up more tracks than the identity does
+  # (a fixed camera's people may move together; the fit would take them for the camera)
+  prefer_identity: bool = False
   downscale: int = 2  # frames: the flow runs on the grey frame shrunk by this factor
   max_features: int = 1000  # frames: corners tracked per frame
 
@@ -149,7 +153,8 @@ def estimate_from_boxes(prev: np.ndarray, cur: np.ndarray, image_width: float,
     return np.concatenate([c - np.stack([np.zeros_like(h), h / 2], 1),
                            c + np.stack([np.zeros_like(h), h / 2], 1)])
   src, dst = ends(pc[i], prev[i, 3]), ends(cc[j], cur[j, 3])
-  m, inl = _fit(src, dst, cfg.inlier_threshold * float(np.median(prev[:, 3])))
+  tol = cfg.inlier_threshold * float(np.median(prev[:, 3]))
+  m, inl = _fit(src, dst, tol)
   if m is None:
     return IDENTITY, 0
   k = len(i)
@@ -157,6 +162,10 @@ def estimate_from_boxes(prev: np.ndarray, cur: np.ndarray, image_width: float,
   agree = len(np.unique(i[both]))
   if agree < cfg.min_inliers or not _plausible(m):
     return IDENTITY, 0
+  if cfg.prefer_identity:
+    still = np.linalg.norm(dst - src, axis=1) <= tol
+    if len(np.unique(i[still[:k] & still[k:]])) >= agree:
+      return IDENTITY, 0
   return m.astype(np.float32), agree
 
 
@@ -178,7 +187,9 @@ def background_mask(shape, boxes: np.ndarray, downscale: int) -> np.ndarray:
   mask = np.zeros((h, w), np.uint8)
   mask[int(0.02 * h):int(0.98 * h), int(0.02 * w):int(0.98 * w)] = 255
   for x, y, bw, bh in np.asarray(boxes, np.float64).reshape(-1, 4) / downscale:
-    mask[max(0, int(y)):max(0, int(np.ceil(y + bh))), max(0, int(x)):max(0, int(np.ceil(x + bw)))] = 0
+    y0, y1 = max(0, int(y)), max(0, int(np.ceil(y + bh)))
+    x0, x1 = max(0, int(x)), max(0, int(np.ceil(x + bw)))
+    mask[y0:y1, x0:x1] = 0
   return mask
 
 
