@@ -152,15 +152,22 @@ def _run(scene, overrides=(), images=None, warps=None):
 
 def test_panning_zooming_camera_plain_kalman_loses_identities_cmc_keeps_them(camera_scene):
   """Measured (this scene, 40 frames, ~20 people in view, pan jumps of up to 14 px a frame):
-  IDF1 plain Kalman 35.9, with the true warps 48.6, estimated from the detections 48.0, from
-  the frames 48.6; IDsw 19 / 3 / 3 / 3."""
+  IDF1 plain Kalman 35.9, with the true warps 48.6, estimated from the detections 47.7, from
+  the frames 48.6; IDsw 19 / 3 / 4 / 3.
+
+  The detection estimator runs here with a RANSAC tolerance of 0.15 track heights, not its
+  default 0.05 (what leave-one-sequence-out chose on the real sequences, where a wrong fit on
+  a fixed camera costs more than a missed one): this scene zooms by up to 2 % and its people
+  walk 2-4 % of their height a frame, and its detector jitters boxes by 4 %, so 5 % admits too
+  few tracks to fit (measured: IDF1 36.4, IDsw 18, about plain Kalman's)."""
   scene, images = camera_scene
   assert len(scene.gt_frame) / FRAMES > 15  # a crowd to line up
   shift = np.abs(scene.warps[:, :, 2]).max()
   assert shift > 8  # pixels per frame: a jerky pan, not a drift
   plain = _score(scene, _run(scene)[1])
   oracle = _score(scene, _run(scene, ["cmc.method=detections"], warps=scene.warps)[1])
-  by_dets = _score(scene, _run(scene, ["cmc.method=detections"])[1])
+  by_dets = _score(scene, _run(scene, ["cmc.method=detections",
+                                       "cmc.inlier_threshold=0.15"])[1])
   by_frames = _score(scene, _run(scene, ["cmc.method=frames"], images=images)[1])
   print({k: (round(plain[k], 1), round(oracle[k], 1), round(by_dets[k], 1),
              round(by_frames[k], 1)) for k in ("IDF1", "HOTA", "MOTA", "IDsw")})
@@ -200,7 +207,7 @@ def test_every_cmc_key_changes_the_tracks_where_read(camera_scene):
   scene, images = camera_scene
   frames = scene.frames()[:25]
   alternatives = {"max_shift": 0.02, "inlier_threshold": 0.6, "min_inliers": 12,
-                  "prefer_identity": True, "downscale": 1, "max_features": 30}
+                  "prefer_identity": False, "downscale": 1, "max_features": 30}
 
   def rows(over):
     tracker = build_tracker(load_config("kalman", over))

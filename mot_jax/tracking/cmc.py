@@ -68,17 +68,19 @@ _FRAME_KEYS = ("downscale", "max_features")
 @dataclasses.dataclass(frozen=True)
 class CMCConfig:
   """Camera-motion compensation settings (``cmc.*``; read only with a 2D motion model that has a
-  warp, the Kalman filter)."""
+  warp, the Kalman filter). The detection estimator's defaults (tolerance 0.05, prefer the
+  identity) are what leave-one-sequence-out selection chose in 12 of the 13 folds of
+  experiments/sweeps/cmc_2d.py (docs/results/motchallenge.md)."""
   method: str = "none"  # "none", "detections" or "frames" (module docstring)
   # detections: the largest camera shift between two frames, a fraction of the image width
   # (the radius within which a detection may be a track box's partner)
   max_shift: float = 0.1
   # detections: RANSAC's tolerance, a fraction of the median track box height
-  inlier_threshold: float = 0.15
+  inlier_threshold: float = 0.05
   min_inliers: int = 4  # detections: fewer tracks agreeing with the fit give the identity
   # detections: keep the identity unless the fit lines up more tracks than the identity does
   # (a fixed camera's people may move together; the fit would take them for the camera)
-  prefer_identity: bool = False
+  prefer_identity: bool = True
   downscale: int = 2  # frames: the flow runs on the grey frame shrunk by this factor
   max_features: int = 1000  # frames: corners tracked per frame
 
