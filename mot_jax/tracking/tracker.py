@@ -268,7 +268,8 @@ class Tracker:
     stages: the association stages, in order (disabled ones are skipped).
     matchers: every matcher the stages name, by name.
     cfg: the loop's own settings.
-    cmc: camera-motion compensation (:mod:`~mot_jax.tracking.cmc`; needs a model with a warp).
+    cmc_cfg: camera-motion compensation (:mod:`~mot_jax.tracking.cmc`; needs a model with a
+      warp); kept as ``self.cmc``.
   """
 
   def __init__(self, geometry: Geometry, model: MotionModel, output: OutputBox,
