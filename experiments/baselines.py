@@ -1,10 +1,21 @@
-"""Baseline table: our trackers next to SORT (and other `trackers` packages) on MOT17 + MOT15.
+"""Baseline tables: our trackers next to SORT, ByteTrack, OC-SORT and BoT-SORT (the `trackers`
+package) on MOT17 + MOT15 and on KITTI 2D.
 
 Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shared/data
---out runs/baselines``). Every tracker sees the same public detections; SORT and ours drop
-detections below score 0.5; all results are scored by `mot-jax eval` (mot_jax.eval.metrics, which
-follows TrackEval). Writes OUT/<tracker>/<seq>.txt, OUT/table.md and OUT/baselines.json.
-Expected run time: about two minutes on 2 cores.
+--out runs/baselines``); ``--benchmarks mot`` or ``--benchmarks kitti2d`` runs one part.
+
+* ``mot``: every tracker sees the same public detections; SORT and ours drop detections below
+  score 0.5; scored by `mot-jax eval` (mot_jax.eval.metrics, which follows TrackEval). Writes
+  OUT/<tracker>/<seq>.txt, OUT/table.md and OUT/baselines.json. About two minutes on 2 cores.
+* ``kitti2d``: the 19 KITTI tracking training sequences (train.seqmap + val.seqmap) on the RRC
+  detections, Car and Pedestrian, class by class (our tracker class-aware, each peer one
+  tracker per class), every tracker fed the same detections: score >= ``--kitti-score-floor``
+  (ours through ``tracker.det_score_threshold``), frame rate 10. Our configs run with each
+  ``--kitti-outputs`` box (``output=posterior``: the Kalman posterior; ``detection``: the
+  matched detection, which is what every peer reports). Scored by `mot-jax eval --kitti-root`
+  (mot_jax.eval.kitti, TrackEval's Kitti2DBox rules) over ``val`` and over all 19. Writes
+  OUT/kitti2d/<tracker>/NNNN.txt, OUT/kitti2d/table.md and OUT/kitti2d/baselines.json. About
+  ten minutes on a loaded 2-core machine (our four runs dominate).
 """
 
 from __future__ import annotations
@@ -17,7 +28,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import external  # noqa: E402  (experiments/external.py)
-from mot_jax import errors, runner  # noqa: E402
+from mot_jax import errors, kitti_runner, runner  # noqa: E402
+from mot_jax.data import kitti as kitti_data  # noqa: E402
+from mot_jax.eval import kitti as kitti_eval  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
 from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
@@ -34,13 +47,35 @@ def main():
   ap.add_argument("--external", nargs="*", default=["sort", "sort_default", "bytetrack", "ocsort"])
   ap.add_argument("--set", action="append", default=[], help="override for our configs")
   ap.add_argument("--workers", type=int, default=2)
+  ap.add_argument("--benchmarks", nargs="+", choices=BENCHMARKS, default=list(BENCHMARKS),
+                  help="which tables to make (default: all)")
+  ap.add_argument("--kitti-configs", nargs="+", default=["kalman", "lstm"],
+                  help="our 2D configs on KITTI")
+  ap.add_argument("--kitti-outputs", nargs="+", default=["posterior", "detection"],
+                  help="the output boxes each of our KITTI configs runs with")
+  ap.add_argument("--kitti-external", nargs="*", default=list(KITTI_EXTERNAL))
+  ap.add_argument("--kitti-score-floor", type=float, default=0.5,
+                  help="every tracker's KITTI detections: score >= this (0.5: our configs' "
+                       "tracker.det_score_threshold)")
   ap.add_argument("--debug", action="store_true", help="on an error, print the traceback")
   args = ap.parse_args()
   return errors.run_reported(Path(__file__).name, lambda: run(args), debug=args.debug)
 
 
+BENCHMARKS = ("mot", "kitti2d")
+KITTI_EXTERNAL = ("sort", "sort_default", "bytetrack", "ocsort", "botsort")
+KITTI_KEYS = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDsw", "FP", "FN")
+
+
 def run(args) -> None:
   root = resolve_data_root(args.data_root)
+  if "mot" in args.benchmarks:
+    run_mot(args, root)
+  if "kitti2d" in args.benchmarks:
+    run_kitti2d(args, root)
+
+
+def run_mot(args, root) -> None:
   benchmarks = {"MOT17": sorted((root / "MOT17" / "train").glob("MOT17-*")),
                 "MOT15": sorted(p for p in (root / "MOT15" / "train").iterdir() if p.is_dir())}
   all_seqs = [s for seqs in benchmarks.values() for s in seqs]
@@ -75,6 +110,51 @@ def run(args) -> None:
       summary[f"{bench}/{label}"] = {k: comb[k] for k in keys}
       vals = [f"{comb[k]:.1f}" if isinstance(comb[k], float) else str(comb[k]) for k in keys]
       lines.append(f"| {bench} ({len(seqs)} seqs) | {label} | " + " | ".join(vals) + " |")
+  table = "\n".join(lines)
+  print(table)
+  write_atomic(out / "table.md", table + "\n")
+  write_atomic(out / "baselines.json", json.dumps(runner.to_jsonable(summary), indent=1))
+
+
+def run_kitti2d(args, root) -> None:
+  """The KITTI 2D table: ours and the peers on the same RRC detections (module docstring)."""
+  kroot = kitti_runner.check_root(root / "KITTI")
+  splits = kroot / "tracking" / "splits"
+  val = kitti_data.read_seqmap(splits / "val.seqmap")
+  every = sorted(kitti_data.read_seqmap(splits / "train.seqmap") + val)
+  sets = {f"val ({len(val)} seqs)": val, f"train+val ({len(every)} seqs)": every}
+  kitti_runner.check_inputs(kroot, every, three_d=False)
+  out = Path(args.out) / "kitti2d"
+  floor = f"tracker.det_score_threshold={args.kitti_score_floor}"
+  results = {}
+  for name in args.kitti_configs:
+    for box in args.kitti_outputs:
+      folder = out / f"{name}_{box}"
+      kitti_runner.track_command(kroot, every, folder, name, [floor, f"output={box}"] + args.set,
+                                 three_d=False)
+      results[f"mot_jax {name}, output={box}"] = folder
+  for name in args.kitti_external:
+    for s in every:
+      external.track_kitti_sequence_external(name, kroot, s, out / name,
+                                             args.kitti_score_floor)
+    results[f"trackers {name}"] = out / name
+
+  lines = [f"Evaluator: {kitti_eval.EVALUATOR_NAME}; RRC detections with score >= "
+           f"{args.kitti_score_floor}, frame rate {external.KITTI_FRAME_RATE:g}. The lstm's "
+           f"weights trained on train.seqmap: its train+val rows include its training "
+           f"sequences.", "",
+           "| sequences | class | tracker | " + " | ".join(KITTI_KEYS) + " |",
+           "|---|---|---|" + "---:|" * len(KITTI_KEYS)]
+  summary = {}
+  for set_name, seqs in sets.items():
+    scored = {label: kitti_eval.evaluate_kitti_2d(kroot, seqs, folder)[1]
+              for label, folder in results.items()}
+    for cls in ("car", "pedestrian"):
+      for label, comb in scored.items():
+        row = {k: comb[cls][k] for k in KITTI_KEYS}
+        summary[f"{set_name}/{cls}/{label}"] = row
+        vals = [str(int(v)) if k in ("IDsw", "FP", "FN") else f"{v:.1f}" for k, v in row.items()]
+        lines.append(f"| {set_name} | {cls} | {label} | " + " | ".join(vals) + " |")
   table = "\n".join(lines)
   print(table)
   write_atomic(out / "table.md", table + "\n")
