@@ -32,7 +32,8 @@ from mot_jax.tracking.stages import Stage, deepsort_stages, parse_cost
 from mot_jax.tracking.tracker import Tracker, TrackerConfig
 
 NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman3d",
-                 "bev_lstm", "ab3dmot", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort")
+                 "bev_lstm", "ab3dmot", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort",
+                 "kitti2d")
 SELECTIONS = ("geometry", "motion", "output")
 # The classes a 3D config may override (KITTI's PointRCNN classes; mot-jax track3d).
 PER_CLASS_NAMES = ("car", "pedestrian", "cyclist")

@@ -211,7 +211,7 @@ def _keys(cfg):
 # share parts (kalman.* reads the same in kalman and kalman_deepsort), and trying each
 # (key, value) once keeps this test to minutes; the unread rules stay per config (active_keys).
 ORDER_2D = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalman_mobilenet",
-            "lstm_mobilenet", "kalman_deepsort")
+            "lstm_mobilenet", "kalman_deepsort", "kitti2d")
 ORDER_3D = ("kalman3d", "bev_lstm", "ab3dmot")
 
 
