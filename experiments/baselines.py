@@ -11,8 +11,9 @@ Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shar
   detections, Car and Pedestrian, class by class (our tracker class-aware, each peer one
   tracker per class), every tracker fed the same detections: score >= ``--kitti-score-floor``
   (ours through ``tracker.det_score_threshold``), frame rate 10. Our configs run with each
-  ``--kitti-outputs`` box (``output=posterior``: the Kalman posterior; ``detection``: the
-  matched detection, which is what every peer reports). Scored by `mot-jax eval --kitti-root`
+  output box its ``--kitti-configs`` entry names (``kalman:detection``; the config's own
+  otherwise: ``posterior`` is the Kalman posterior, ``detection`` the matched detection, which
+  is what every peer reports). Scored by `mot-jax eval --kitti-root`
   (mot_jax.eval.kitti, TrackEval's Kitti2DBox rules) over ``val`` and over all 19. Writes
   OUT/kitti2d/<tracker>/NNNN.txt, OUT/kitti2d/table.md and OUT/kitti2d/baselines.json. About
   ten minutes on a loaded 2-core machine (our four runs dominate).
@@ -29,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import external  # noqa: E402  (experiments/external.py)
 from mot_jax import errors, kitti_runner, runner  # noqa: E402
+from mot_jax.config import load_config  # noqa: E402
 from mot_jax.data import kitti as kitti_data  # noqa: E402
 from mot_jax.eval import kitti as kitti_eval  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
@@ -49,10 +51,9 @@ def main():
   ap.add_argument("--workers", type=int, default=2)
   ap.add_argument("--benchmarks", nargs="+", choices=BENCHMARKS, default=list(BENCHMARKS),
                   help="which tables to make (default: all)")
-  ap.add_argument("--kitti-configs", nargs="+", default=["kalman", "lstm"],
-                  help="our 2D configs on KITTI")
-  ap.add_argument("--kitti-outputs", nargs="+", default=["posterior", "detection"],
-                  help="the output boxes each of our KITTI configs runs with")
+  ap.add_argument("--kitti-configs", nargs="+", default=list(KITTI_CONFIGS),
+                  help="our 2D configs on KITTI: NAME or NAME:OUTPUT (output=OUTPUT, e.g. "
+                       "kalman:detection)")
   ap.add_argument("--kitti-external", nargs="*", default=list(KITTI_EXTERNAL))
   ap.add_argument("--kitti-score-floor", type=float, default=0.5,
                   help="every tracker's KITTI detections: score >= this (0.5: our configs' "
@@ -63,6 +64,7 @@ def main():
 
 
 BENCHMARKS = ("mot", "kitti2d")
+KITTI_CONFIGS = ("kalman", "kalman:detection", "lstm", "lstm:detection", "kitti2d")
 KITTI_EXTERNAL = ("sort", "sort_default", "bytetrack", "ocsort", "botsort")
 KITTI_KEYS = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDsw", "FP", "FN")
 
@@ -127,12 +129,14 @@ def run_kitti2d(args, root) -> None:
   out = Path(args.out) / "kitti2d"
   floor = f"tracker.det_score_threshold={args.kitti_score_floor}"
   results = {}
-  for name in args.kitti_configs:
-    for box in args.kitti_outputs:
-      folder = out / f"{name}_{box}"
-      kitti_runner.track_command(kroot, every, folder, name, [floor, f"output={box}"] + args.set,
-                                 three_d=False)
-      results[f"mot_jax {name}, output={box}"] = folder
+  for spec in args.kitti_configs:
+    name, _, box = spec.partition(":")
+    folder = out / spec.replace(":", "_")
+    kitti_runner.track_command(kroot, every, folder, name,
+                               [floor] + ([f"output={box}"] if box else []) + args.set,
+                               three_d=False)
+    box = box or load_config(name).output
+    results[f"mot_jax {name}, output={box}"] = folder
   for name in args.kitti_external:
     for s in every:
       external.track_kitti_sequence_external(name, kroot, s, out / name,
@@ -162,7 +166,6 @@ def run_kitti2d(args, root) -> None:
 
 
 def runner_default_rule(name: str) -> str:
-  from mot_jax.config import load_config
   return load_config(name).tracker.matching
 
 

@@ -2,11 +2,11 @@
 box by box, on the same tracks.
 
 Run after the KITTI part of the baselines (``python experiments/baselines.py --benchmarks
-kitti2d --out OUT``), which tracks every sequence with ``output=posterior`` and with
-``output=detection``:
+kitti2d --out OUT``), which tracks every sequence with ``kalman`` (``output=posterior``) and with
+``kalman:detection``:
 
     python experiments/kitti2d_boxes.py --kitti-root ../shared/data/KITTI \\
-      --posterior OUT/kitti2d/kalman_posterior --detection OUT/kitti2d/kalman_detection
+      --posterior OUT/kitti2d/kalman --detection OUT/kitti2d/kalman_detection
 
 The output box changes only what a matched track reports (mot_jax/tracking/outputs.py), so the
 two runs hold the same (frame, id) rows; this is checked. Each row's detection box is matched to

@@ -22,7 +22,13 @@ The grid (2^6 = 64 entries) crosses the settings that the box diagnosis
   0.8 (IoU > 0.3 or > 0.2: boxes move further per frame at 10 Hz);
   ``tracker.det_score_threshold`` 0.5 or 0.4.
 
-Run time: about 16 min with 2 workers on the shared 2 cores (1,216 cells of about 0.8 s).
+Expected (docs/results/kitti2d.md): 18 of 19 folds choose output=detection,
+kalman.std_aspect=0.1, n_init 2, max_age 30, gate 0.8, score >= 0.4 (fold 0019: max_age 10);
+selected in folds, pooled over the 19 held-out sequences: HOTA 73.4 against 68.2, d +5.3
+[+3.2, +7.7]; Car HOTA 81.4, d +7.0 [+5.4, +9.1]; Pedestrian HOTA 50.1, d +0.7 [-2.4, +1.4].
+The ``kitti2d`` config keeps the part of that choice whose effect is resolved
+(``kitti2d_ablate.py``). Run time: 20 min with 2 workers on the shared 2 cores (load 3-9;
+1,216 cells, the tables and bootstrap about 4 min of it).
 """
 
 from mot_jax.sweep import Entry, Sweep, grid
