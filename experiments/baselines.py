@@ -16,7 +16,7 @@ Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shar
   is what every peer reports). Scored by `mot-jax eval --kitti-root`
   (mot_jax.eval.kitti, TrackEval's Kitti2DBox rules) over ``val`` and over all 19. Writes
   OUT/kitti2d/<tracker>/NNNN.txt, OUT/kitti2d/table.md and OUT/kitti2d/baselines.json. About
-  ten minutes on a loaded 2-core machine (our four runs dominate).
+  three minutes on the shared 2 cores (175 s at floor 0.5; tables: docs/results/kitti2d.md).
 """
 
 from __future__ import annotations
