@@ -31,9 +31,10 @@ from mot_jax import __version__
 from mot_jax.errors import InputError, run_reported
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
-  p.add_argument("--config", default="kalman", metavar="NAME_OR_FILE",
-                 help="kalman (default), lstm, lstm_appearance, or a .py/.json file")
+def _add_config_args(p: argparse.ArgumentParser, default: str | None = "kalman",
+                     help: str = "kalman (default), lstm, lstm_appearance, or a .py/.json "
+                                 "file") -> None:
+  p.add_argument("--config", default=default, metavar="NAME_OR_FILE", help=help)
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                  help="override a config field, e.g. --set tracker.max_age=50 (repeatable; "
                       "`mot-jax config show` lists the keys)")
@@ -56,7 +57,10 @@ def _parser() -> argparse.ArgumentParser:
                  help="MOTChallenge sequence folders (with --detector, also video files)")
   t.add_argument("--out", required=True, metavar="OUT_DIR")
   _add_kitti_args(t, required=False)
-  _add_config_args(t)
+  # The default is the protocol's choice for the data: kalman for MOTChallenge folders,
+  # kitti2d (cross-validated on the 19 KITTI sequences) with --kitti-root.
+  _add_config_args(t, None, "kalman (default), kitti2d (the default with --kitti-root), lstm, "
+                            "lstm_appearance, or a .py/.json file")
   t.add_argument("--workers", type=int, default=1, help="parallel worker processes (>= 1)")
   t.add_argument("--no-pin", action="store_true",
                  help="do not pin each tracking process to one CPU core (see README, Speed)")
@@ -176,8 +180,9 @@ def _track(args) -> None:
       raise InputError("--workers applies to SEQ_DIRs; KITTI sequences are tracked in one "
                        "process")
     from mot_jax import kitti_runner
-    kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out, args.config,
-                               args.set, three_d=False, pin=not args.no_pin)
+    kitti_runner.track_command(args.kitti_root, args.kitti_seqs, args.out,
+                               args.config or "kitti2d", args.set, three_d=False,
+                               pin=not args.no_pin)
     return
   if not args.seqs:
     raise InputError("expected SEQ_DIR arguments (or --kitti-root ROOT --seqs LIST)")
@@ -185,7 +190,8 @@ def _track(args) -> None:
   if args.detector_set and not args.detector:
     raise InputError("--detector-set needs --detector")
   runner.detect_track_command(args.seqs, args.out, args.detector, args.detector_set,
-                              args.config, args.set, render=args.render, workers=args.workers,
+                              args.config or "kalman", args.set, render=args.render,
+                              workers=args.workers,
                               pin=not args.no_pin, progress=not args.no_progress)
 
 
@@ -244,6 +250,8 @@ def _config(args) -> None:
   from mot_jax.config import config_lines, load_config, stage_summary
   cfg = load_config(args.name, args.set)
   print(f"# config {cfg.name}: every key it reads (set one with --set KEY=VALUE)")
+  print("# defaults without --config: mot-jax track SEQ_DIR: kalman; mot-jax track --kitti-root: "
+        "kitti2d; mot-jax track3d: kalman3d")
   print("\n".join(config_lines(cfg)))
   print("# stages, in order")
   print("\n".join(f"# {line}" for line in stage_summary(cfg)))
