@@ -313,8 +313,9 @@ def summarize(plan: Plan, store: cache.CellStore) -> dict:
     f = fold if e.train is not None and e.train.per_fold else None
     key = plan.cells[(entry, f, seq)]
     rec = store.read(key)
-    return {"metrics": rec["metrics"], "dir": str(store.path(key)), "seq": rec["sequence"],
-            "key": key}
+    # An absolute folder: KITTI 3D pools by linking the cells' result files elsewhere.
+    return {"metrics": rec["metrics"], "dir": str(store.path(key).resolve()),
+            "seq": rec["sequence"], "key": key}
 
   def row_units(row: tables.Row, units: Sequence[tables.Unit]) -> list[list[dict]]:
     out = []
