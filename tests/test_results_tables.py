@@ -4,6 +4,7 @@ docs/results/ (experiments/results.py)."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def results():
   spec = importlib.util.spec_from_file_location("results", ROOT / "experiments" / "results.py")
   mod = importlib.util.module_from_spec(spec)
+  sys.modules["results"] = mod  # (dataclasses look their module up)
   spec.loader.exec_module(mod)
   return mod
 
