@@ -257,37 +257,43 @@ def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_app
 
 def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
   """Frames per second of the 3D trackers on KITTI val, Car only and all three classes (one
-  tracker per class with its ``per_class`` settings, as ``mot-jax track3d`` runs them)."""
+  tracker per class with its ``per_class`` settings, as ``mot-jax track3d`` runs them), with
+  the 3D overlaps pre-gated (what runs) and on their full matrices (the code before the
+  pre-gate; same results), repeats interleaved, the ratio of the medians."""
   from mot_jax import kitti_runner as kr
   kroot = root / "KITTI"
   seqs = [kr.load_sequence(kroot, s) for s in kr.parse_seqs(kroot, "val")]
   print("3D trackers on KITTI val (PointRCNN detections), tracking only, median of", repeats,
-        "runs\n")
-  print("| tracker | classes | frames | frames/s |")
-  print("|---|---|---:|---:|")
+        "interleaved runs\n")
+  print("| tracker | classes | frames | frames/s full matrices | frames/s pre-gated | ratio |")
+  print("|---|---|---:|---:|---:|---:|")
   for config in configs:
     try:
-      trackers = kr.build_class_trackers(load_config(config))  # what track3d runs: per class
+      variants = [kr.build_class_trackers(load_config(config), pregate=p) for p in (False, True)]
     except (ImportError, OSError, ValueError) as e:
-      print(f"| {config} | - | - | not available: {e} |")
+      print(f"| {config} | - | - | not available: {e} | | |")
       continue
     for classes in (("Car",), kr.CLASSES_3D):
       # Each class through its own tracker, as track3d does; a frame counts once.
-      work = [(trackers[c], [list(kr.pointrcnn_frames(kroot, s, (c,))) for s in seqs])
-              for c in classes]
-      for tracker, frames in work:
-        for f, s in zip(frames, seqs):
-          tracker.warmup(image_size=s.image_size)
-          tracker.run(f, image_size=s.image_size)
-      ts = []
-      for _ in range(repeats):
-        t0 = time.perf_counter()
-        for tracker, frames in work:
-          for f, s in zip(frames, seqs):
+      frames = {c: [list(kr.pointrcnn_frames(kroot, s, (c,))) for s in seqs] for c in classes}
+      works = [[(trackers[c], frames[c]) for c in classes] for trackers in variants]
+      for work in works:
+        for tracker, fr in work:
+          for f, s in zip(fr, seqs):
+            tracker.warmup(image_size=s.image_size)
             tracker.run(f, image_size=s.image_size)
-        ts.append(time.perf_counter() - t0)
+      ts = [[], []]
+      for _ in range(repeats):
+        for k, work in enumerate(works):
+          t0 = time.perf_counter()
+          for tracker, fr in work:
+            for f, s in zip(fr, seqs):
+              tracker.run(f, image_size=s.image_size)
+          ts[k].append(time.perf_counter() - t0)
       n = sum(s.num_frames for s in seqs)
-      print(f"| {config} | {'+'.join(classes)} | {n} | {n / np.median(ts):.0f} |")
+      old, new = (n / np.median(t) for t in ts)
+      print(f"| {config} | {'+'.join(classes)} | {n} | {old:.0f} | {new:.0f} | {new / old:.2f} |",
+            flush=True)
   print()
 
 

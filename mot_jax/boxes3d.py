@@ -32,6 +32,12 @@ The generalised IoU (:func:`giou3d`, AB3DMOT's ``giou_3d`` gate) adds the enclos
 the convex hull of the 8 BEV corners by gift wrapping with a fixed budget (:func:`_hull`: at
 most 8 vertices, padded and counted like the clipper's output), then the same shoelace.
 
+Association reads these overlaps through pre-gated matrices (:func:`pregated_matrix`): a
+cheap, conservative per-pair test (:func:`overlap_candidates`, :func:`giou_candidates`) marks
+the pairs that can overlap or pass a GIoU gate, and the polygon code runs only on those,
+gathered into a fixed budget of pair slots (a few candidates against 256-1024 track x detection
+pairs per KITTI frame; the full matrix when more), so shapes never change.
+
 Functions keep the input's floating dtype (float32 by default; float64 under ``jax.enable_x64``
 for gradient checks). :func:`bev_iou_matrix_np`, :func:`iou3d_matrix_np` and
 :func:`giou3d_matrix_np` are thin NumPy wrappers of the same jitted code for host-side
@@ -356,6 +362,128 @@ def iou3d_matrix(a, b) -> jax.Array:
 def giou3d_matrix(a, b) -> jax.Array:
   """3D GIoU of all pairs (:func:`giou3d`): a [N, 7], b [M, 7] -> [N, M] in [-1, 1]."""
   return giou3d(*_pairs(a, b))
+
+
+# ------------------------------------------------------------------ pre-gated matrices
+# Association needs an overlap only where it can pass a gate, and on KITTI a frame has a few
+# such track x detection pairs among hundreds. The tests below are conservative bounds: a pair
+# they reject is one whose full value the gate rejects too (and, for the overlaps, whose value
+# IS the fill: 3D IoU 0). Their margins (1 cm and 1e-4 relative in distance, 1e-3 relative in
+# area) are far above float32 rounding at KITTI scales and far below what moves a decision.
+PREGATE_BUDGET = 32  # pair slots of the sparse branch (KITTI train: 6 candidates per Car
+# frame at the median, 23 at the 99th percentile, 29 at most; Pedestrian / Cyclist: none in
+# most frames)
+_GAP = 1e-2  # metres: circumscribed circles this far apart hold disjoint rectangles
+_DIST_REL = 1e-4
+_AREA_REL = 1e-3
+
+
+def _half(v):
+  return 0.5 * jnp.maximum(v, 0.0)
+
+
+def bev_apart(a, b) -> jax.Array:
+  """[..., 7] x [..., 7] -> [...] bool (broadcasting): the BEV circumscribed circles are apart
+  by more than a margin, so the rectangles are disjoint.
+
+  Then no point of one rectangle lies within rounding of the other, so the clipper of
+  :func:`bev_intersection` keeps no vertex and returns exactly 0, not a rounding sliver.
+  """
+  a, b = _float(a), _float(b)
+  d = jnp.hypot(a[..., 0] - b[..., 0], a[..., 2] - b[..., 2])
+  reach = (jnp.hypot(_half(a[..., 4]), _half(a[..., 5]))
+           + jnp.hypot(_half(b[..., 4]), _half(b[..., 5])))
+  return d * (1.0 - _DIST_REL) >= reach + _GAP
+
+
+def overlap_candidates(a, b, vertical: bool = True) -> jax.Array:
+  """Pairs whose BEV (and, ``vertical``, 3D) intersection can be non-zero: a [T, 7], b [D, 7]
+  -> [T, D] bool. Every other pair has intersection exactly 0, so BEV / 3D IoU exactly 0."""
+  a, b = _pairs(a, b)
+  near = ~bev_apart(a, b)
+  return near & (vertical_overlap(a, b) > 0) if vertical else near
+
+
+def _half_chord(box7, nx, nz):
+  """Half-length of the chord of a box's BEV rectangle through its centre along unit (nx, nz)."""
+  c, s = jnp.cos(box7[..., 6]), jnp.sin(box7[..., 6])
+  hl, hw = _half(box7[..., 5]), _half(box7[..., 4])
+  along_l = jnp.abs(nx * c - nz * s)  # |n . length axis (c, -s)|
+  along_w = jnp.abs(nx * s + nz * c)  # |n . width axis (s, c)|
+  return hl * hw / jnp.maximum(jnp.maximum(hw * along_l, hl * along_w), _FLOOR)
+
+
+def hull_area_lower_bound(a, b, apart=None) -> jax.Array:
+  """A lower bound of :func:`bev_hull_area` (broadcasting), cheap: no hull.
+
+  With u the direction from a's centre to b's (distance d) and n normal to it, the hull holds
+  the trapezoid between the chords of a and b along n through their centres (area d (k_a +
+  k_b), k the half-chords) and, beyond them, the far half of each rectangle (a chord through
+  the centre halves a rectangle): d (k_a + k_b) + (A_a + A_b) / 2. Where ``apart``
+  (:func:`bev_apart`) it also holds both disjoint rectangles, A_a + A_b.
+  """
+  a, b = _float(a), _float(b)
+  dx, dz = b[..., 0] - a[..., 0], b[..., 2] - a[..., 2]
+  d = jnp.hypot(dx, dz)
+  inv = 1.0 / jnp.maximum(d, _FLOOR)
+  nx, nz = -dz * inv, dx * inv  # at d = 0 any n serves, and d * (...) = 0
+  areas = bev_area(a) + bev_area(b)
+  trapezoid = d * (_half_chord(a, nx, nz) + _half_chord(b, nx, nz)) + 0.5 * areas
+  return trapezoid if apart is None else jnp.where(apart, jnp.maximum(trapezoid, areas),
+                                                   trapezoid)
+
+
+def giou_candidates(a, b, gate: float) -> jax.Array:
+  """Pairs whose GIoU distance 1 - GIoU can be below ``gate``: a [T, 7], b [D, 7] -> [T, D].
+
+  A pair with zero intersection (:func:`bev_apart`, or no vertical overlap) has 1 - GIoU = 2 -
+  U / C with U = V_a + V_b; C >= :func:`hull_area_lower_bound` x the vertical span, so it
+  passes the gate only if U > (2 - gate) C_lower. The rest are candidates.
+  """
+  a, b = _pairs(a, b)
+  apart = bev_apart(a, b)
+  touching = ~apart & (vertical_overlap(a, b) > 0)
+  union = (bev_area(a) * jnp.maximum(a[..., 3], 0.0) + bev_area(b) * jnp.maximum(b[..., 3], 0.0))
+  enclosing = hull_area_lower_bound(a, b, apart) * vertical_span(a, b)
+  return touching | (union > (2.0 - gate) * enclosing * (1.0 - _AREA_REL))
+
+
+def pregated_matrix(pair_fn, a, b, candidates, fill: float, budget: int = PREGATE_BUDGET):
+  """``pair_fn`` of the candidate pairs, ``fill`` elsewhere: a [T, 7], b [D, 7] -> [T, D].
+
+  ``pair_fn(x [..., 7], y [..., 7]) -> [...]`` is a broadcasting pair function (:func:`iou3d`,
+  :func:`giou3d`, ...). One branch of a ``lax.switch`` runs, chosen by the number of
+  candidates: none (every cell ``fill``), at most ``budget`` (those pairs gathered into
+  ``budget`` slots, computed as a flat batch and scattered back), or more (the full matrix,
+  masked). Shapes are fixed per (T, D), so nothing recompiles. One sparse budget, not several:
+  XLA:CPU charges every polygon-code instance in the program on each call, run or not (~15 us
+  for the 3D IoU, ~45 us for GIoU, measured), and a ``lax.while_loop`` over chunks measured
+  slower still. On the candidates the values are those of the full matrix up to float32
+  rounding (XLA's vectorised loops round by lane position: the full matrix itself moves by an
+  ulp between capacities).
+  """
+  a, b = _float(a), _float(b)
+  t, d = candidates.shape
+  n = t * d
+  flat = candidates.reshape(-1)
+  count = jnp.sum(flat, dtype=jnp.int32)
+
+  def none(_):
+    return jnp.full((t, d), fill, a.dtype)
+
+  def sparse(_):
+    idx = jnp.nonzero(flat, size=budget, fill_value=n)[0]  # n marks an empty slot
+    ti, di = jnp.minimum(idx // d, t - 1), idx % d
+    vals = pair_fn(a[ti], b[di]).astype(a.dtype)
+    return jnp.full((n,), fill, a.dtype).at[idx].set(vals, mode="drop").reshape(t, d)
+
+  def full(_):
+    return jnp.where(candidates, pair_fn(a[:, None, :], b[None, :, :]).astype(a.dtype), fill)
+
+  if budget >= n:  # the full matrix is no larger than the sparse batch
+    return jax.lax.cond(count > 0, full, none, None)
+  which = (count > 0).astype(jnp.int32) + (count > budget).astype(jnp.int32)
+  return jax.lax.switch(which, [none, sparse, full], None)
 
 
 _bev_iou_jit = jax.jit(bev_iou_matrix)

@@ -497,7 +497,9 @@ def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
       stages name (e.g. an appearance term on untrained weights, in tests).
   """
   cfg = resolve(cfg)
-  ctx = registry.BuildContext(settings=dict(cfg.parts), tracker=cfg.tracker)
+  enabled = [s for s in cfg.stages if s.enabled]
+  ctx = registry.BuildContext(settings=dict(cfg.parts), tracker=cfg.tracker,
+                              stages=tuple(enabled))
 
   def build(kind, name):
     spec = registry.get(kind, name)
@@ -510,7 +512,6 @@ def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
   ctx = dataclasses.replace(ctx, geometry=geometry)
   motion = motion if motion is not None else build("motion", cfg.motion)
   ctx = dataclasses.replace(ctx, motion=motion)
-  enabled = [s for s in cfg.stages if s.enabled]
   terms = dict.fromkeys(t for s in enabled for t in s.terms)
   matchers = dict.fromkeys(s.matcher for s in enabled)
   given = dict(costs or {})

@@ -159,12 +159,22 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
       "seconds", "warmup_seconds", "compiled", "cache_hits")))
 
 
-def build_class_trackers(cfg, classes=CLASSES_3D) -> dict:
+def build_class_trackers(cfg, classes=CLASSES_3D, *, pregate: bool = True) -> dict:
   """One tracker per class for ``track3d``: class name -> tracker of
   :func:`mot_jax.config.class_config` (the shared settings with that class's ``per_class``
-  overrides)."""
+  overrides). ``pregate=False`` gives the 3D overlap terms their full matrices
+  (:func:`mot_jax.costs.overlaps3d.full_term`): the same results, slower; benchmarks compare."""
   from mot_jax.config import build_tracker, class_config
-  return {c: build_tracker(class_config(cfg, c)) for c in classes}
+  out = {}
+  for c in classes:
+    one = class_config(cfg, c)
+    costs = None
+    if not pregate:
+      from mot_jax.costs import overlaps3d
+      names = {t for s in one.stages if s.enabled for t in s.terms} & set(overlaps3d.FULL)
+      costs = {n: overlaps3d.full_term(n, one.parts[n]) for n in names}
+    out[c] = build_tracker(one, costs=costs)
+  return out
 
 
 def parse_seqs(root, seqs: str | list[str]) -> list[str]:

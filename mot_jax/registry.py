@@ -44,11 +44,14 @@ class BuildContext:
     geometry: the built :class:`~mot_jax.contracts.Geometry` (None while building it).
     motion: the built :class:`~mot_jax.contracts.MotionModel` (None while building the
       geometry or the motion model itself).
+    stages: the config's enabled association stages (a cost term may compute less where every
+      stage that reads it also gates by it; empty: unknown).
   """
   settings: dict
   tracker: Any
   geometry: Any = None
   motion: Any = None
+  stages: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -457,3 +457,146 @@ def test_giou3d_degenerate_cases_finite_and_match_oracle():
   assert got["touching edge (length)"] == pytest.approx(0.0, abs=1e-5)  # hull = union
   assert got["disjoint far"] < -0.5
   assert got["both zero size, same point"] == 0.0  # no volume at all: 0, not NaN
+
+
+# ------------------------------------------------------------------ pre-gated matrices
+# The association's overlaps are computed only for the pairs a conservative test keeps
+# (boxes3d.pregated_matrix). On those pairs the values are the full matrix's up to float32
+# rounding: XLA's vectorised loops round by lane position, so the full matrix itself moves by an
+# ulp when only its shape changes (checked below); PREGATE_ATOL is 4 ulps at 1.
+PREGATE_ATOL = 4.8e-7
+
+
+def _pair_sweep(rng, n, spread=4.0):
+  """[n, 7] boxes a and b: b at a random direction and distance 0..8 m from a (touching and
+  near-threshold pairs among them), KITTI-scale positions, some flat (no vertical overlap)."""
+  a = _random_boxes(rng, n, spread=spread, far=True)
+  b = _random_boxes(rng, n, spread=spread)
+  ang, dist = rng.uniform(0, 2 * np.pi, n), rng.uniform(0.0, 8.0, n)
+  b[:, 0] = a[:, 0] + dist * np.cos(ang)
+  b[:, 2] = a[:, 2] + dist * np.sin(ang)
+  b[::7, 1] = a[::7, 1] - a[::7, 3] - 0.1  # above a: no vertical overlap
+  return a.astype(np.float32), b.astype(np.float32)
+
+
+def test_pregate_overlap_bound_holds_on_pairs_near_contact():
+  rng = np.random.default_rng(21)
+  a, b = _pair_sweep(rng, 4000)
+  inter, apart, iou, over = map(np.asarray, jax.jit(lambda x, y: (
+      boxes3d.bev_intersection(x, y), boxes3d.bev_apart(x, y), boxes3d.iou3d(x, y),
+      jax.vmap(lambda p, q: boxes3d.overlap_candidates(p[None], q[None])[0, 0])(x, y)))(a, b))
+  assert 500 < apart.sum() < 3500 and (~apart & (inter == 0)).any()
+  # Circles apart: the clipper keeps no vertex, the intersection is exactly 0 (not a sliver).
+  assert np.all(inter[apart] == 0.0)
+  # Every pair with a non-zero 3D IoU is a candidate; every other one has IoU exactly 0.
+  assert np.all(over[iou > 0]) and np.all(iou[~over] == 0.0) and (~over).sum() > 1000
+
+
+@pytest.mark.slow
+def test_pregate_giou_bound_holds_on_pairs_near_contact():
+  rng = np.random.default_rng(21)
+  a, b = _pair_sweep(rng, 4000)
+  gates = (1.2, 1.4, 1.6, 1.9)
+  hull, apart, giou, lower, *cands = map(np.asarray, jax.jit(lambda x, y: (
+      boxes3d.bev_hull_area(x, y), boxes3d.bev_apart(x, y), boxes3d.giou3d(x, y),
+      boxes3d.hull_area_lower_bound(x, y, boxes3d.bev_apart(x, y)),
+      *(jax.vmap(lambda p, q, g=g: boxes3d.giou_candidates(p[None], q[None], g)[0, 0])(x, y)
+        for g in gates)))(a, b))
+  assert np.all(lower <= hull * (1 - 1e-5)) and np.median(lower / hull) > 0.6
+  # Every pair within each GIoU gate is a candidate, near-threshold pairs included.
+  for gate, cand in zip(gates, cands):
+    assert np.sum(np.abs((1 - giou) - gate) < 0.05) > 20, gate  # such pairs are in the sweep
+    assert np.all(cand[1 - giou < gate]), gate
+    if gate <= 1.6:  # the configs' gates; 1.9 admits nearly every pair within 8 m
+      assert (~cand).sum() > 300, gate  # and the test rejects many pairs
+
+
+def _kitti_like(rng, t, d, spread=8.0):
+  """Tracks t and detections d in one street: each detection near a track, some far."""
+  a = _random_boxes(rng, t, spread=spread, far=False)
+  b = a[rng.integers(0, t, d)] + rng.normal(0, 0.4, (d, 7)) * [1, 0.1, 1, 0.1, 0.1, 0.2, 0.3]
+  b[:, 4:6] = np.abs(b[:, 4:6]) + 0.1
+  return a.astype(np.float32), b.astype(np.float32)
+
+
+@pytest.mark.parametrize("name", ["iou3d", pytest.param("giou3d", marks=pytest.mark.slow)])
+def test_pregated_matrix_equals_full_matrix_in_every_branch(name):
+  rng = np.random.default_rng(22)
+  t, d, budget = 8, 8, 6
+  a, b = _kitti_like(rng, t, d)
+  if name == "iou3d":
+    pair, cand_fn, fill, gate = boxes3d.iou3d, boxes3d.overlap_candidates, 0.0, 0.99
+  else:
+    pair, fill, gate = boxes3d.giou3d, -1.0, 1.6
+    cand_fn = lambda x, y: boxes3d.giou_candidates(x, y, gate)  # noqa: E731
+  full, cand = map(np.asarray, jax.jit(lambda x, y: (pair(x[:, None], y[None]),
+                                                     cand_fn(x, y)))(a, b))
+  assert np.all(cand[1 - full < gate])
+  run = jax.jit(lambda x, y, c: boxes3d.pregated_matrix(pair, x, y, c, fill, budget))
+  idx = np.flatnonzero(cand)
+  assert len(idx) > budget  # the full branch below
+  for k in (0, 1, budget, len(idx)):  # none, sparse, sparse (full budget), full
+    c = np.zeros(t * d, bool)
+    c[idx[:k]] = True
+    c = c.reshape(t, d)
+    got = np.asarray(run(a, b, c))
+    np.testing.assert_allclose(got[c], full[c], rtol=0, atol=PREGATE_ATOL)
+    assert np.all(got[~c] == fill)
+  if name == "iou3d":  # outside the candidates the full matrix IS the fill
+    np.testing.assert_array_equal(full[~cand], 0.0)
+  if name == "iou3d":
+    return
+  # The rounding allowance is what the full matrix moves by between shapes alone.
+  a32, b32 = np.concatenate([a] * 4), np.concatenate([b] * 4)
+  full32 = np.asarray(jax.jit(lambda x, y: pair(x[:, None], y[None]))(a32, b32))
+  np.testing.assert_allclose(full32[:t, :d], full, rtol=0, atol=PREGATE_ATOL)
+
+
+def _giou_inputs(t=6, d=5, seed=23):
+  from mot_jax.contracts import PairInputs
+  from mot_jax.tracking.types import Detections
+  a, b = _kitti_like(np.random.default_rng(seed), t, d)
+  valid = np.arange(d) < d - 1  # the last row is padding
+  dets = Detections(b, np.ones(d, np.float32), np.zeros(d, np.int32), valid, valid)
+  return a, b, valid, PairInputs(a, None, None, None, None, dets, None, None)
+
+
+def _giou_term(stages, gate=1.6):
+  from mot_jax import registry
+  from mot_jax.costs import overlaps3d
+  ctx = registry.BuildContext(settings={}, tracker=None, stages=stages)
+  return registry.get("cost", "giou3d").build(overlaps3d.settings_of("giou3d", gate=gate), ctx)
+
+
+
+def _stages():
+  from mot_jax.tracking.stages import Stage
+  gated = (Stage("main", cost="giou3d", gates=("giou3d",)),)
+  mixed = gated + (Stage("other", cost="0.5*giou3d+0.5*centre3d", gates=("centre3d",)),)
+  return gated, mixed
+
+
+def test_cost_terms_pregate_only_where_every_reader_gates():
+  from mot_jax.costs import overlaps3d
+  from mot_jax.tracking.stages import Stage
+  gated, mixed = _stages()
+  assert overlaps3d.gated_wherever_read("giou3d", gated)
+  assert not overlaps3d.gated_wherever_read("giou3d", mixed)  # a cost read without its gate
+  assert not overlaps3d.gated_wherever_read("giou3d", ())  # built outside a config
+  assert overlaps3d.gated_wherever_read("giou3d", (Stage("c", cost="centre3d",
+                                                          gates=("centre3d", "giou3d")),))
+  *_, inputs = _giou_inputs()
+  for stages, pregated in ((gated, True), (mixed, False), ((), False)):
+    jaxpr = str(jax.make_jaxpr(lambda i, t=_giou_term(stages): t.fn(None, i))(inputs))
+    assert ("cond" in jaxpr) == pregated, stages  # the pre-gate's switch, or the full matrix
+
+
+@pytest.mark.slow
+def test_pregated_cost_term_keeps_the_gates_decisions():
+  a, b, valid, inputs = _giou_inputs()
+  full = 1 - np.asarray(jax.jit(boxes3d.giou3d_matrix)(a, b))
+  got = np.asarray(jax.jit(lambda i, t=_giou_term(_stages()[0]): t.fn(None, i))(inputs))
+  ok = valid[None] & (full < 1.6)
+  assert ok.sum() >= 3
+  np.testing.assert_array_equal(got[:, valid] < 1.6, ok[:, valid])
+  np.testing.assert_allclose(got[ok], full[ok], rtol=0, atol=PREGATE_ATOL)
