@@ -10,8 +10,8 @@ fails when a README block differs from its generated one.
 
 Tables: ``kitti3d`` / ``kitti3d-full`` (``make kitti3d``'s runs), ``kitti3d-cv`` (``make
 kitti3d-cv``, the cross-validation sweep; its cells are cached, so a rerun evaluates only
-what changed), ``motchallenge`` and ``kitti2d`` (``make baselines``), ``speed`` (``make
-bench``).
+what changed), ``motchallenge`` and ``kitti2d`` (``make baselines``), ``speed`` (``make bench``'s MOT17
+and KITTI 3D sections, as it prints them).
 """
 
 from __future__ import annotations
@@ -187,9 +187,8 @@ def _baselines(args, reuse: bool, part: str, js: Path) -> dict:
 def _label(name: str) -> str:
   if name in PEERS:
     return PEERS[name]
-  ours = name.removeprefix("mot_jax ")
-  config, _, rest = ours.partition(" ")
-  return f"mot_jax `{config}`" + (f" {rest}" if rest else "")
+  config, rest = re.match(r"(\w+)(.*)", name.removeprefix("mot_jax ")).groups()
+  return f"mot_jax `{config}`{rest}"
 
 
 def motchallenge(args, reuse: bool) -> str:
@@ -206,7 +205,7 @@ def motchallenge(args, reuse: bool) -> str:
   return "\n".join(lines) + "\n"
 
 
-def kitti2d(args, reuse: bool) -> str:
+def kitti2d_full(args, reuse: bool) -> str:
   res = _baselines(args, reuse, "kitti2d", ROOT / "runs/baselines/kitti2d/baselines.json")
   keys = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDsw")
   out = []
@@ -222,12 +221,46 @@ def kitti2d(args, reuse: bool) -> str:
   return "\n".join(out)
 
 
+def kitti2d(args, reuse: bool) -> str:
+  """One row per tracker: HOTA / MOTA / IDF1 on val and HOTA over all 19, per class."""
+  res = _baselines(args, True, "kitti2d", ROOT / "runs/baselines/kitti2d/baselines.json")
+  sets = list(dict.fromkeys(k.split("/", 1)[0] for k in res))
+  val, every = sets[0], sets[-1]
+  labels = list(dict.fromkeys(k.split("/", 2)[2] for k in res))
+  lines = [f"| tracker | Car, {val}: HOTA / MOTA / IDF1 | Car, {every}: HOTA | "
+           f"Pedestrian, {val} | Pedestrian, {every}: HOTA |", "|---|---|---:|---|---:|"]
+  for lab in labels:
+    cells = []
+    for cls in ("car", "pedestrian"):
+      v, a = res[f"{val}/{cls}/{lab}"], res[f"{every}/{cls}/{lab}"]
+      cells += [f"{v['HOTA']:.1f} / {v['MOTA']:.1f} / {v['IDF1']:.1f}", f"{a['HOTA']:.1f}"]
+    lines.append(f"| {_label(lab)} | " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- speed (make bench)
+def speed(args, reuse: bool) -> str:
+  """The Markdown tables ``experiments/bench.py`` prints (MOT17 and KITTI 3D sections)."""
+  out = ROOT / "runs/bench/bench.md"
+  if not (reuse and out.is_file()):
+    cmd = [sys.executable, "experiments/bench.py", "--data-root", str(args.data_root),
+           "--repeats", "5", "--sections", "mot17", "kitti3d"]
+    print("+", " ".join(cmd), flush=True)
+    text = subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True).stdout
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(out, text)
+  return out.read_text().strip() + "\n"
+
+
 TABLES = {t.name: t for t in (
     Table("kitti3d", "docs/results/kitti3d.md", "make kitti3d", kitti3d),
     Table("kitti3d-full", "docs/results/kitti3d.md", "make kitti3d", kitti3d_full),
     Table("kitti3d-cv", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
+    Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
+    Table("speed", "docs/results/speed.md",
+          'make bench ARGS="--repeats 5 --sections mot17 kitti3d"', speed),
 )}
 
 
