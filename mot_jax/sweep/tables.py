@@ -8,7 +8,7 @@ units (folds, or sequences without folds) with replacement, the same resample fo
 the reference, and recomputes the pooled difference; the interval is its 2.5 / 97.5
 percentiles (``bootstrap`` resamples, seeded). KITTI 3D's metrics pool by evaluating the
 result files together (sAMOTA sweeps its thresholds over all of them), so there the interval
-is the bootstrap of the mean of the per-unit differences.
+is the bootstrap of the per-unit differences' mean weighted by the class's ground-truth count.
 """
 
 from __future__ import annotations
@@ -70,15 +70,25 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
   diffs = {m: np.empty(num) for m in metrics}
   if kind == "kitti3d":
     # sAMOTA sweeps its score thresholds over the pooled result files, so a resample with a
-    # unit twice cannot be pooled: the interval is of the mean of the per-unit differences.
+    # unit twice cannot be pooled: the interval is of the per-unit differences' mean weighted
+    # by the class's ground-truth count in the unit (for MOTA, 1 - errors / gt, that weighted
+    # mean is the pooled difference; a unit with few objects of a class weighs little).
     per_unit = {m: np.empty(n) for m in metrics}
+    weight = {m: np.ones(n) for m in metrics}
     for i in allidx:
       pa, pb = pooled(row_units, [i]), pooled(ref_units, [i])
       for m in metrics:
         per_unit[m][i] = scoring.value(kind, pa, m) - scoring.value(kind, pb, m)
+        cls = m.split(".")[0] if "." in m else "all"
+        if isinstance(pb.get(cls), Mapping) and "num_gt" in pb[cls]:
+          weight[m][i] = float(pb[cls]["num_gt"])
     idx = rng.integers(0, n, (num, n))
-    return {m: (point[m], *(float(np.percentile(per_unit[m][idx].mean(axis=1), q))
-                            for q in (2.5, 97.5))) for m in metrics}
+    out = {}
+    for m in metrics:
+      d, w = np.nan_to_num(per_unit[m][idx], posinf=0.0, neginf=0.0), weight[m][idx]
+      mean = (d * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12)
+      out[m] = (point[m], float(np.percentile(mean, 2.5)), float(np.percentile(mean, 97.5)))
+    return out
   for k in range(num):
     idx = rng.integers(0, n, n)
     pa, pb = pooled(row_units, idx), pooled(ref_units, idx)
@@ -134,8 +144,9 @@ def markdown(summary: Mapping) -> str:
   if ref:
     lines += [f"d = row - `{ref}`, with a paired bootstrap 95 % interval over "
               f"{s['unit_kind']} ({s['bootstrap']} resamples, seed {s['seed']})"
-              + (": of the mean per-unit difference, since the 3D metrics pool by "
-                 "evaluating the result files together" if s["kind"] == "kitti3d" else "")
+              + (": of the per-fold differences' mean weighted by the class's ground-truth "
+                 "count (the 3D metrics pool by evaluating the result files together)"
+                 if s["kind"] == "kitti3d" else "")
               + ".", ""]
   head = "| set | row | units | " + " | ".join(report)
   head += (" | " + " | ".join(f"d {m}" for m in report)
