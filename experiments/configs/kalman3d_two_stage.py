@@ -1,4 +1,4 @@
-"""``kalman3d`` with a second pass for low-score detections (issue 22, item 2; CasTrack / PC3T
+"""``kalman3d`` before the cross-validation (``kalman3d_pre_cv.py``) with a second pass for low-score detections (issue 22, item 2; CasTrack / PC3T
 style, ByteTrack's second stage in 3D): detections scoring below ``tracker.det_score_threshold``
 (PointRCNN's logit through a sigmoid) start no track and take part only in a last stage that
 matches the confirmed tracks the first stages left, on the class's own metric. A config file,
@@ -7,8 +7,9 @@ not a named config, until cross-validation over sequences shows it wins
 """
 
 import dataclasses
+from pathlib import Path
 
-from mot_jax.configs import kalman3d
+from mot_jax.config_utils import load_config_file
 from mot_jax.tracking.stages import Stage
 
 LOW = Stage("low", detections="low", cost="iou3d", gates=("iou3d",), matcher="hungarian")
@@ -17,7 +18,7 @@ LOW_METRIC = {"pedestrian": "giou3d", "cyclist": "giou3d"}
 
 
 def get_config():
-  cfg = kalman3d.get_config()
+  cfg = load_config_file(str(Path(__file__).with_name("kalman3d_pre_cv.py")))
   per_class = tuple((c, keys + (f"stages.low.cost={LOW_METRIC[c]}",
                                 f"stages.low.gates={LOW_METRIC[c]}"))
                     for c, keys in cfg.per_class)

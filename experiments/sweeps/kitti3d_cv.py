@@ -4,7 +4,8 @@ runs/kitti3d_cv_sweep --out out/kitti3d_cv --workers 2`` (``make kitti3d-cv``).
 
 All 19 KITTI tracking sequences here (the train and val seqmaps together, PointRCNN
 detections, AB3DMOT's evaluation), 5 folds by sequence. Each class is a family whose entries
-change only that class's settings of ``kalman3d`` (the committed per-class settings) by one
+change only that class's settings of ``kalman3d`` as it was before (``kalman3d_pre_cv.py``:
+the per-class settings chosen on train.seqmap; the rows say "kalman3d") by one
 of this issue's parts: the score a coasting track reports (``tracker.coast_score_decay``),
 score-aware confirmation (``tracker.confirm_score``, where the class needs hits) and the
 second pass for low-score detections (``experiments/configs/kalman3d_two_stage.py``, with its
@@ -13,19 +14,21 @@ each fold each family's best entry by that class's sAMOTA on the other four
 folds is scored on the held-out one; the "selected in folds" rows pool those. Reference:
 ``ab3dmot`` (AB3DMOT's own settings), so d is ours minus AB3DMOT's, per class. 3D metrics pool
 by evaluating the result files together, so the intervals bootstrap the mean per-fold
-difference (mot_jax.sweep.tables).
+difference weighted by the class's gt count (mot_jax.sweep.tables). ``kalman3d`` now ships
+the majority choices (Car and Cyclist the second pass, Pedestrian ``confirm_score`` 0.9).
 """
 
 from mot_jax.sweep import Entry, Sweep
 
 CLASSES = ("car", "pedestrian", "cyclist")
+PRE_CV = "experiments/configs/kalman3d_pre_cv.py"  # kalman3d before this sweep's choices
 TWO_STAGE = "experiments/configs/kalman3d_two_stage.py"
 # What each class's variants change (class-level keys, per_class.<class>. prepended).
 VARIANTS = {
-    "coast decay 0.5": ("kalman3d", ("tracker.coast_score_decay=0.5",)),
-    "coast decay 0.8": ("kalman3d", ("tracker.coast_score_decay=0.8",)),
-    "coast decay 1": ("kalman3d", ("tracker.coast_score_decay=1.0",)),
-    "confirm >= 0.9": ("kalman3d", ("tracker.confirm_score=0.9",)),
+    "coast decay 0.5": (PRE_CV, ("tracker.coast_score_decay=0.5",)),
+    "coast decay 0.8": (PRE_CV, ("tracker.coast_score_decay=0.8",)),
+    "coast decay 1": (PRE_CV, ("tracker.coast_score_decay=1.0",)),
+    "confirm >= 0.9": (PRE_CV, ("tracker.confirm_score=0.9",)),
     "two-stage 0.5": (TWO_STAGE, ()),
     "two-stage 0.5, coast decay 0.5": (TWO_STAGE, ("tracker.coast_score_decay=0.5",)),
 }
@@ -33,7 +36,7 @@ NEEDS_HITS = ("pedestrian", "cyclist")  # kalman3d confirms Car tracks at birth 
 
 
 def entries_of(cls: str) -> list[Entry]:
-  out = [Entry(name=f"{cls}: kalman3d", config="kalman3d", family=cls,
+  out = [Entry(name=f"{cls}: kalman3d", config=PRE_CV, family=cls,
                metric=f"{cls}.sAMOTA")]
   for label, (config, keys) in VARIANTS.items():
     if "confirm" in label and cls not in NEEDS_HITS:

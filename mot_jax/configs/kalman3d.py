@@ -11,7 +11,7 @@ import dataclasses
 
 from mot_jax.config import Config
 from mot_jax.costs.overlaps3d import settings_of
-from mot_jax.tracking.stages import iou_stages
+from mot_jax.tracking.stages import Stage, iou_stages
 from mot_jax.tracking.tracker import TrackerConfig
 
 # The shared settings are the Car tracker's. In AB3DMOT's terms (its model.py, PointRCNN on
@@ -28,11 +28,23 @@ from mot_jax.tracking.tracker import TrackerConfig
 TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16, n_init=1,
                                  max_age=1, output_max_misses=1, delete_tentative_on_miss=False,
                                  det_score_threshold=0.0)
+# Chosen by 5-fold cross-validation over the 19 KITTI sequences (experiments/sweeps/
+# kitti3d_cv.py, docs/results/kitti3d.md): Car and Cyclist take the second pass for detections
+# scoring below 0.5 (chosen in 4 of 5 folds for Car, 5 of 5 for Cyclist).
+TRACKER_3D_CV = dataclasses.replace(TRACKER_3D, det_score_threshold=0.5, low_score_threshold=0.0)
 
 
 # One optimal assignment of the confirmed tracks on the metric behind its gate, then the
-# tentative tracks on the same metric (tracking/stages.py, iou_stages).
-STAGES = iou_stages("iou3d", matcher="hungarian", names=("main", "tentative"))
+# tentative tracks on the same metric (tracking/stages.py, iou_stages), then (CasTrack / PC3T,
+# ByteTrack's second pass in 3D) the confirmed tracks left against the detections scoring
+# below tracker.det_score_threshold, which start no track.
+STAGES = iou_stages("iou3d", matcher="hungarian", names=("main", "tentative")) + (
+    Stage("low", detections="low", cost="iou3d", gates=("iou3d",), matcher="hungarian"),)
+
+# Before the cross-validation (experiments/configs/kalman3d_pre_cv.py keeps it): every
+# detection high (det_score_threshold 0), no low stage, confirmation by hits only.
+PRE_CV_TRACKER = TRACKER_3D
+PRE_CV_STAGES = STAGES[:2]
 
 
 def use_metric(metric: str, gate: float) -> tuple[str, ...]:
@@ -59,9 +71,18 @@ PER_CLASS_3D = (
     # GIoU > -0.6 in place of AB3DMOT's 2 m centre distance, its min_hits 3, max_age 2 (train).
     ("cyclist", use_metric("giou3d", 1.6) + lifecycle(3, 2, 2)),
 )
+# The cross-validation's per-class choices on top: Pedestrian without the second pass (every
+# detection high) but confirmed at once by a detection scoring >= 0.9 (chosen in 3 of 5
+# folds; the other two chose a coasting score decay); Cyclist's second pass on its GIoU.
+PER_CLASS_3D_CV = (
+    ("pedestrian", PER_CLASS_3D[0][1] + ("stages.low.enabled=false",
+                                         "tracker.det_score_threshold=0.0",
+                                         "tracker.confirm_score=0.9")),
+    ("cyclist", PER_CLASS_3D[1][1] + ("stages.low.cost=giou3d", "stages.low.gates=giou3d")),
+)
 
 
 def get_config() -> Config:
   return Config(name="kalman3d", geometry="box3d", motion="kalman3d", output="posterior",
-                tracker=TRACKER_3D, stages=STAGES,
-                parts={"iou3d": settings_of("iou3d", gate=0.99)}, per_class=PER_CLASS_3D)
+                tracker=TRACKER_3D_CV, stages=STAGES,
+                parts={"iou3d": settings_of("iou3d", gate=0.99)}, per_class=PER_CLASS_3D_CV)
