@@ -144,31 +144,47 @@ def _diff(d) -> str:
   return sign(point) if lo != lo else f"{sign(point)} [{sign(lo)}, {sign(hi)}]"
 
 
-def kitti3d_cv(args, reuse: bool) -> str:
-  s = _sweep(args, reuse, "experiments/sweeps/kitti3d_cv.py", "runs/kitti3d_cv_sweep",
-             "out/kitti3d_cv")
+def _cv3d(args, reuse: bool) -> dict:
+  return _sweep(args, reuse, "experiments/sweeps/kitti3d_cv.py", "runs/kitti3d_cv_sweep",
+                "out/kitti3d_cv")
+
+
+def kitti3d_cv_full(args, reuse: bool) -> str:
+  s = _cv3d(args, reuse)
   rows = {p["row"]: p for p in s["pooled"] if p["set"] == "all"}
-  lines = ["| class | row | sAMOTA | d sAMOTA vs `ab3dmot` | MOTA | d MOTA |",
-           "|---|---|---:|---:|---:|---:|"]
+  lines = ["| class | row | sAMOTA | d sAMOTA | MOTA | d MOTA |", "|---|---|---:|---:|---:|---:|"]
   for k in CLASSES3D:
     names = ["ab3dmot", f"{k}: kalman3d", f"selected in folds: {k}"]
     names += [r for r in rows if r.startswith(f"{k}: ") and r not in names]
     for r in names:
-      p = rows[r]
-      sam, mota = f"{k}.sAMOTA", f"{k}.MOTA"
+      p, sam, mota = rows[r], f"{k}.sAMOTA", f"{k}.MOTA"
       d = p.get("diff") or {}
       lines.append(f"| {k.capitalize()} | {r} | {p['metrics'][sam]:.2f} | "
                    f"{_diff(d[sam]) if sam in d else ''} | {p['metrics'][mota]:.2f} | "
                    f"{_diff(d[mota]) if mota in d else ''} |")
+  return "d = row - `ab3dmot`.\n\n" + "\n".join(lines) + "\n"
+
+
+def kitti3d_cv(args, reuse: bool) -> str:
+  s = _cv3d(args, reuse)
+  rows = {p["row"]: p for p in s["pooled"] if p["set"] == "all"}
   chosen = {}
   for f in s["folds"]:
     chosen.setdefault(f["family"], []).append(f["chosen"].split(": ", 1)[-1])
-  notes = [f"* {fam}: chosen in the 5 folds: {', '.join(c)}" for fam, c in chosen.items()
-           if fam in CLASSES3D]
-  return ("All 19 sequences (train + val seqmaps), 5 folds by sequence, pooled held-out "
-          "scores; d = row - `ab3dmot` with a 95 % paired bootstrap interval over the folds "
-          "(of the mean per-fold difference).\n\n" + "\n".join(lines) + "\n\n"
-          + "\n".join(notes) + "\n")
+  lines = ["| class | `ab3dmot` | `kalman3d` before | selected in folds | d vs `ab3dmot` | chosen "
+           "in the 5 folds |", "|---|---:|---:|---:|---:|---|"]
+  for k in CLASSES3D:
+    m = f"{k}.sAMOTA"
+    sel = rows[f"selected in folds: {k}"]
+    counts = {c: chosen[k].count(c) for c in dict.fromkeys(chosen[k])}
+    lines.append(f"| {k.capitalize()} | {rows['ab3dmot']['metrics'][m]:.2f} | "
+                 f"{rows[f'{k}: kalman3d']['metrics'][m]:.2f} | {sel['metrics'][m]:.2f} | "
+                 f"{_diff(sel['diff'][m])} | "
+                 + ", ".join(f"{c} ({n})" for c, n in counts.items()) + " |")
+  return ("sAMOTA pooled over the held-out folds of all 19 sequences (train + val seqmaps, 5 "
+          "folds by sequence); d with a 95 % bootstrap interval over the folds (of the "
+          "per-fold differences weighted by the class's gt count):\n\n" + "\n".join(lines)
+          + "\n")
 
 
 # ---------------------------------------------------------------- baselines (make baselines)
@@ -249,13 +265,18 @@ def speed(args, reuse: bool) -> str:
     text = subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True).stdout
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, text)
-  return out.read_text().strip() + "\n"
+  # The speed tables (a header with frames/s) and the line naming each; not the per-frame
+  # splits and latencies (docs/results/speed.md's other sections).
+  keep = [p for p in out.read_text().strip().split("\n\n")
+          if any(ln.startswith("| tracker |") and "frames/s" in ln for ln in p.splitlines())]
+  return "\n\n".join(keep) + "\n"
 
 
 TABLES = {t.name: t for t in (
     Table("kitti3d", "docs/results/kitti3d.md", "make kitti3d", kitti3d),
     Table("kitti3d-full", "docs/results/kitti3d.md", "make kitti3d", kitti3d_full),
     Table("kitti3d-cv", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv),
+    Table("kitti3d-cv-full", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv_full),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),

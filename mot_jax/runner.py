@@ -98,9 +98,10 @@ def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
   seq = sequence if sequence is not None else mc.load_sequence(seq_dir)
   size = (seq.info.im_width, seq.info.im_height)
   frames = seq.iter_frames(images=tracker.needs_images)
-  if tracker.cmc.method == "frames":  # the camera's motion, once per sequence (cached)
+  cmc_cfg = getattr(tracker, "cmc", None)  # (a stand-in tracker may have none)
+  if cmc_cfg is not None and cmc_cfg.method == "frames":  # once per sequence (cached)
     from mot_jax.tracking import cmc
-    frames = cmc.with_warps(frames, cmc.sequence_warps(seq, tracker.cmc)[0])
+    frames = cmc.with_warps(frames, cmc.sequence_warps(seq, cmc_cfg)[0])
   if progress is not None:
     frames = _counted(frames, progress)
   res, stats = timed_run(tracker, seq.name, frames, size, seq.det.frame, seq.det.scores, warmup)

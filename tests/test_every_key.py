@@ -186,7 +186,10 @@ def _run3d(cfg, scene, base=None):
     if base is not None and base[c][0] == one:
       yield from base[c][1]
     else:
-      yield from _frames_out(build_tracker(one), f, size)
+      # The overlap terms' full matrices: the same outputs as the pre-gated ones
+      # (tests/test_boxes3d.py), half the compile time of each of these trackers.
+      yield from _frames_out(kr.build_class_trackers(cfg, (c,), pregate=False)[c], f,
+                             size)
 
 
 def _same(base: list, got) -> bool:
