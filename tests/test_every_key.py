@@ -307,7 +307,9 @@ def check_2d(name, scene2d, other_weights):
   check_every_key(name, run, _plan(ORDER_2D)[name])
 
 
-def check_3d(name, scene3d, other_weights):
+def check_3d(name, scene3d, other_weights, shard=(0, 1)):
+  """check_every_key for a 3D config; ``shard=(i, n)``: only every n-th key from the i-th (the
+  test files split the longest config's keys so that the test workers share them)."""
   base_cfg = load_config(name)
   base = {c: (class_config(base_cfg, c), list(_run3d(class_config(base_cfg, c), (
       {c: frames}, scene3d[1])))) for c, frames in scene3d[0].items()}
@@ -316,7 +318,9 @@ def check_3d(name, scene3d, other_weights):
     return _run3d(cfg, scene3d, base)
 
   run.alternative = lambda key, value: alternative(key, value, other_weights)
-  check_every_key(name, run, _plan(ORDER_3D)[name])
+  keys = _plan(ORDER_3D)[name]
+  i, n = shard
+  check_every_key(name, run, dict(list(keys.items())[i::n]))
 
 
 @pytest.mark.slow
