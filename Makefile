@@ -20,6 +20,8 @@
 #   make appearance-select the appearance settings grid (selection scenes + 2-fold by sequence), a sweep
 #   make kitti3d-select  the 3D per-class settings chosen on KITTI train, reported on val (a sweep)
 #   make kitti3d-cv      the 3D per-class parts chosen by 5-fold CV over the 19 KITTI sequences
+#   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
+#                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
 #   make sweep-ray RAY=ADDRESS   the CV sweep on an existing Ray cluster (installs the [ray] extra)
 PYTHON ?= python3
 VENV ?= .venv
@@ -44,7 +46,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -171,6 +173,12 @@ kitti3d-select: $(STAMP)
 kitti3d-cv: $(STAMP)
 	$(BIN)/mot-jax sweep experiments/sweeps/kitti3d_cv.py --data-root $(DATA) \
 	  --workdir runs/kitti3d_cv_sweep --out out/kitti3d_cv --workers 2 $(ARGS)
+
+ONLY ?=
+REUSE ?=
+results: $(BENCH_STAMP)
+	$(BIN)/python experiments/results.py --data-root $(DATA) $(if $(ONLY),--only $(ONLY)) \
+	  $(if $(REUSE),--reuse) $(ARGS)
 
 RAY_STAMP := $(VENV)/.installed-ray
 $(RAY_STAMP): $(STAMP)

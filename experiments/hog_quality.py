@@ -5,18 +5,12 @@
 
 For each sequence it runs what a newcomer runs, ``mot-jax track SEQ --detector hog --out OUT``
 (the default kalman config; ``--reuse`` keeps detections already in OUT/<name>/det/det.txt), then
-prints one markdown table: detection precision and recall at IoU 0.5 of the det.txt rows with
+prints one markdown table (also written to OUT/table.md): detection precision and recall at IoU 0.5 of the det.txt rows with
 score >= t for several t (each row scored as a track of its own by the MOTChallenge evaluator,
 so matching and the gt's ignore flags are those of ``mot-jax eval``), and the tracks' MOTA, IDF1
 and HOTA (``mot-jax eval``).
 
-Measured (default HOG settings, kalman config, opencv-python-headless 4.14.0.94; on the shared
-2 cores at load ~15, so wall times are inflated, CPU times are the HOG+tracking process's):
-
-| sequence | P/R @ 0.4 | P/R @ 0.5 | P/R @ 0.6 | P/R @ 0.7 | MOTA | IDF1 | HOTA | IDsw |
-|---|---:|---:|---:|---:|---:|---:|---:|---:|
-| PETS09-S2L1 | 44.8 / 62.3 | 64.5 / 56.9 | 79.5 / 50.1 | 90.6 / 42.0 | 28.3 | 35.7 | 26.6 | 50 |
-| TUD-Campus | 35.5 / 63.2 | 49.8 / 56.5 | 63.1 / 49.6 | 80.7 / 36.2 | 24.0 | 48.4 | 33.0 | 6 |
+The measured table: ``docs/results/hog.md`` (``make results ONLY=hog``).
 
 PETS09-S2L1: 795 frames, 217 s CPU (0.27 s a frame for HOG at 768x576). Its people are 64-127
 px tall (5th-95th percentile of the gt), below the 96 px that fill HOG's window, so
@@ -35,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mot_jax import runner  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
+from mot_jax.data.motchallenge import write_atomic  # noqa: E402
 from mot_jax.errors import run_reported  # noqa: E402
 from mot_jax.eval import metrics  # noqa: E402
 
@@ -82,7 +77,9 @@ def main(argv=None) -> int:
       lines.append(f"| {name} | " + " | ".join(f"{s['precision']:.1f} / {s['recall']:.1f}"
                                                for s in pr)
                    + f" | {m['MOTA']:.1f} | {m['IDF1']:.1f} | {m['HOTA']:.1f} | {m['IDsw']} |")
-    print("\n".join(lines))
+    table = "\n".join(lines)
+    print(table)
+    write_atomic(out / "table.md", table + "\n")  # (experiments/results.py's hog block)
 
   return run_reported("hog_quality", run)
 

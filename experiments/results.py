@@ -11,7 +11,8 @@ fails when a README block differs from its generated one.
 Tables: ``kitti3d`` / ``kitti3d-full`` (``make kitti3d``'s runs), ``kitti3d-cv`` (``make
 kitti3d-cv``, the cross-validation sweep; its cells are cached, so a rerun evaluates only
 what changed), ``motchallenge`` and ``kitti2d`` (``make baselines``), ``speed`` (``make bench``'s MOT17
-and KITTI 3D sections, as it prints them).
+and KITTI 3D sections, as it prints them), ``hog`` (experiments/hog_quality.py: the built-in HOG
+detector on the MOT15 sequences that ship a video).
 """
 
 from __future__ import annotations
@@ -254,6 +255,18 @@ def kitti2d(args, reuse: bool) -> str:
   return "\n".join(lines) + "\n"
 
 
+# ---------------------------------------------------------------- the HOG detector
+def hog(args, reuse: bool) -> str:
+  """experiments/hog_quality.py's table: what ``mot-jax track VIDEO --detector hog`` gives."""
+  out = ROOT / "runs/hog/table.md"
+  if not (reuse and out.is_file()):
+    run([sys.executable, "experiments/hog_quality.py", "--data-root", str(args.data_root),
+         "--out", "runs/hog"])
+  return ("Precision / recall at IoU 0.5 of the HOG detections with score >= t, then the "
+          "`kalman` tracks' MOTA, IDF1, HOTA and identity switches (default HOG settings):\n\n"
+          + out.read_text())
+
+
 # ---------------------------------------------------------------- speed (make bench)
 def speed(args, reuse: bool) -> str:
   """The Markdown tables ``experiments/bench.py`` prints (MOT17 and KITTI 3D sections)."""
@@ -280,6 +293,8 @@ TABLES = {t.name: t for t in (
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
+    Table("hog", "docs/results/hog.md", "python experiments/hog_quality.py --data-root "
+          "../shared/data --out runs/hog", hog),
     Table("speed", "docs/results/speed.md",
           'make bench ARGS="--repeats 5 --sections mot17 kitti3d"', speed),
 )}
