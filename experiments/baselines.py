@@ -17,6 +17,11 @@ Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shar
   (mot_jax.eval.kitti, TrackEval's Kitti2DBox rules) over ``val`` and over all 19. Writes
   OUT/kitti2d/<tracker>/NNNN.txt, OUT/kitti2d/table.md and OUT/kitti2d/baselines.json. About
   three minutes on the shared 2 cores (175 s at floor 0.5; tables: docs/results/kitti2d.md).
+* offline rows (``--offline-gap``, 20 by default, 0 for none), in both parts: the default
+  config (``kalman``; KITTI: ``kitti2d``) and every peer again, each track's gaps of at most
+  that many frames filled by linear interpolation after the whole sequence
+  (``tracker.interpolate_max_gap``; the peers' outputs through the same function), labelled
+  "offline". Most published leaderboard scores include such a step; the online rows do not.
 """
 
 from __future__ import annotations
@@ -58,6 +63,10 @@ def main():
   ap.add_argument("--kitti-score-floor", type=float, default=0.5,
                   help="every tracker's KITTI detections: score >= this (0.5: our configs' "
                        "tracker.det_score_threshold)")
+  ap.add_argument("--offline-gap", type=int, default=20,
+                  help="offline rows: the default config (kalman; KITTI: kitti2d) and every peer "
+                       "with their tracks' gaps of at most this many frames interpolated "
+                       "(tracker.interpolate_max_gap; ByteTrack's 20); 0: no offline rows")
   ap.add_argument("--debug", action="store_true", help="on an error, print the traceback")
   args = ap.parse_args()
   return errors.run_reported(Path(__file__).name, lambda: run(args), debug=args.debug)
@@ -100,6 +109,18 @@ def run_mot(args, root) -> None:
     for s in all_seqs:
       external.track_sequence_external(name, s, out / name)
     results[f"trackers {name}"] = out / name
+  if args.offline_gap:
+    gap, tag = args.offline_gap, offline_tag(args.offline_gap)
+    folder = out / f"kalman_offline{gap}"
+    runner.track_many(all_seqs, folder, "kalman",
+                      args.set + [f"tracker.interpolate_max_gap={gap}"], args.workers,
+                      progress=False)
+    results[f"mot_jax kalman ({runner_default_rule('kalman')}){tag}"] = folder
+    for name in args.external:
+      for s in all_seqs:
+        external.track_sequence_external(name, s, out / f"{name}_offline{gap}",
+                                         interpolate_max_gap=gap)
+      results[f"trackers {name}{tag}"] = out / f"{name}_offline{gap}"
 
   keys = ["MOTA", "IDF1", "HOTA", "MOTP", "MT", "ML", "IDsw", "FP", "FN", "Frag"]
   lines = [f"Evaluator: {metrics.EVALUATOR_NAME}", "",
@@ -142,6 +163,18 @@ def run_kitti2d(args, root) -> None:
       external.track_kitti_sequence_external(name, kroot, s, out / name,
                                              args.kitti_score_floor)
     results[f"trackers {name}"] = out / name
+  if args.offline_gap:
+    gap, tag = args.offline_gap, offline_tag(args.offline_gap)
+    folder = out / f"kitti2d_offline{gap}"
+    kitti_runner.track_command(kroot, every, folder, "kitti2d",
+                               [floor, f"tracker.interpolate_max_gap={gap}"] + args.set,
+                               three_d=False)
+    results[f"mot_jax kitti2d, output={load_config('kitti2d').output}{tag}"] = folder
+    for name in args.kitti_external:
+      for s in every:
+        external.track_kitti_sequence_external(name, kroot, s, out / f"{name}_offline{gap}",
+                                               args.kitti_score_floor, interpolate_max_gap=gap)
+      results[f"trackers {name}{tag}"] = out / f"{name}_offline{gap}"
 
   lines = [f"Evaluator: {kitti_eval.EVALUATOR_NAME}; RRC detections with score >= "
            f"{args.kitti_score_floor}, frame rate {external.KITTI_FRAME_RATE:g}. The lstm's "
@@ -163,6 +196,11 @@ def run_kitti2d(args, root) -> None:
   print(table)
   write_atomic(out / "table.md", table + "\n")
   write_atomic(out / "baselines.json", json.dumps(runner.to_jsonable(summary), indent=1))
+
+
+def offline_tag(gap: int) -> str:
+  """The label suffix of an offline row (its gaps interpolated after the whole sequence)."""
+  return f", offline: gaps <= {gap} frames interpolated"
 
 
 def runner_default_rule(name: str) -> str:

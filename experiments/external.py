@@ -17,6 +17,7 @@ import numpy as np
 
 from mot_jax.data import motchallenge as mc
 from mot_jax.errors import InputError
+from mot_jax.tracking import interpolate
 
 # KITTI tracking's frames are 10 Hz (Geiger et al. 2012); the `trackers` packages scale their
 # lost-track buffers (given in 30 fps frames) by frame_rate / 30.
@@ -82,19 +83,24 @@ def run_external(name: str, frames, frame_rate: float, score_threshold: float, *
   return (np.concatenate(rows) if rows else np.zeros((0, 7))), seconds
 
 
-def track_sequence_external(name: str, seq_dir, out_dir, score_threshold: float = 0.5, **kwargs):
-  """Runs an external tracker on one sequence folder; writes OUT_DIR/<name>.txt."""
+def track_sequence_external(name: str, seq_dir, out_dir, score_threshold: float = 0.5, *,
+                            interpolate_max_gap: int = 0, **kwargs):
+  """Runs an external tracker on one sequence folder; writes OUT_DIR/<name>.txt.
+  ``interpolate_max_gap``: its tracks' gaps of at most this many frames filled, offline, by
+  our function (:mod:`mot_jax.tracking.interpolate`; 0: none)."""
   from pathlib import Path
   seq = mc.load_sequence(seq_dir)
   frames = seq.det.split_by_frame(seq.info.seq_length)
   rows, seconds = run_external(name, frames, seq.info.frame_rate, score_threshold, **kwargs)
+  rows = interpolate.fill_rows(rows, interpolate_max_gap)
   mc.write_results(Path(out_dir) / f"{seq.name}.txt", rows[:, 0], rows[:, 1], rows[:, 2:6],
                    rows[:, 6])
   return seq.info.seq_length, seconds
 
 
 def track_kitti_sequence_external(name: str, root, seq_name: str, out_dir,
-                                  score_floor: float, classes=None, **kwargs):
+                                  score_floor: float, classes=None, *,
+                                  interpolate_max_gap: int = 0, **kwargs):
   """Runs an external tracker on one KITTI sequence's RRC 2D detections; writes
   OUT_DIR/NNNN.txt in KITTI tracking result format (what ``mot-jax eval --kitti-root`` reads).
 
@@ -103,7 +109,8 @@ def track_kitti_sequence_external(name: str, root, seq_name: str, out_dir,
   OC-SORT and BoT-SORT alike) sees only the detections with score >= ``score_floor``, the same
   ones our tracker's ``tracker.det_score_threshold`` lets through; the detections are read and
   the results written by the KITTI runner's own code (:mod:`mot_jax.kitti_runner`,
-  :func:`mot_jax.data.kitti.format_results`).
+  :func:`mot_jax.data.kitti.format_results`). ``interpolate_max_gap``: as for
+  :func:`track_sequence_external`, class by class.
 
   Returns:
     (frames, tracker-only seconds).
@@ -120,6 +127,7 @@ def track_kitti_sequence_external(name: str, root, seq_name: str, out_dir,
       keep = scores >= score_floor
       frames.append((boxes[keep], scores[keep]))
     rows, secs = run_external(name, frames, KITTI_FRAME_RATE, score_floor, **kwargs)
+    rows = interpolate.fill_rows(rows, interpolate_max_gap)
     seconds += secs
     ids = rows[:, 1].astype(np.int64) + offset
     offset = int(ids.max()) + 1 if len(ids) else offset

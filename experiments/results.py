@@ -202,6 +202,9 @@ def _baselines(args, reuse: bool, part: str, js: Path) -> dict:
 
 
 def _label(name: str) -> str:
+  name, offline, gap = name.partition(", offline: ")
+  if offline:
+    return f"{_label(name)}, **offline** ({gap})"
   if name in PEERS:
     return PEERS[name]
   config, rest = re.match(r"(\w+)(.*)", name.removeprefix("mot_jax ")).groups()

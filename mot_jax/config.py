@@ -164,6 +164,8 @@ def _tracker_unread(cfg: Config) -> dict[str, str]:
     out["low_score_threshold"] = "read only by stages with detections 'low' or 'all'"
   if cfg.geometry == "box3d":
     out["class_aware"] = "not read in 3D: mot-jax track3d runs one tracker per class"
+    out["interpolate_max_gap"] = ("not read in 3D: the offline interpolation fills 2D boxes' "
+                                  "gaps (a 3D box's heading does not interpolate linearly)")
   if cfg.tracker.output_max_misses == 0:
     out["coast_score_decay"] = ("not read: tracker.output_max_misses=0 reports no track while "
                                 "it is missed")

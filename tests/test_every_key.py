@@ -173,7 +173,14 @@ def _frames_out(tracker, frames, size):
 
 
 def _run2d(cfg, frames):
-  yield from _frames_out(build_tracker(cfg), frames, (SCENE.width, SCENE.height))
+  size = (SCENE.width, SCENE.height)
+  if cfg.tracker.interpolate_max_gap:  # offline: the whole sequence, then frame by frame
+    res = build_tracker(cfg).run(frames, size)
+    rows = np.column_stack([res.ids, res.boxes, res.scores])
+    for k in range(1, len(frames) + 1):
+      yield np.round(rows[res.frame == k], 3)
+    return
+  yield from _frames_out(build_tracker(cfg), frames, size)
 
 
 def _run3d(cfg, scene, base=None):

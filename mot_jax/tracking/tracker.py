@@ -40,7 +40,7 @@ from jax.flatten_util import ravel_pytree
 from mot_jax.contracts import (CostTerm, Geometry, Matcher, MotionModel, Observation, OutputBox,
                                PairInputs, update_or_init)
 from mot_jax.errors import ConfigError, InputError
-from mot_jax.tracking import association, cmc, lifecycle
+from mot_jax.tracking import association, cmc, interpolate, lifecycle
 from mot_jax.tracking.stages import Stage, compile_stages
 from mot_jax.tracking.state import (SlotState, TrackerState, empty_features, empty_slots,
                                     grow_dets, grow_slots)
@@ -134,6 +134,9 @@ class TrackerConfig:
   # tentative ones too (its ``frame_count <= min_hits``)
   report_tentative_at_start: bool = False
   class_aware: bool = False  # detections match only tracks of their class (KITTI)
+  # offline: after a whole sequence (Tracker.run), a track's gaps of at most this many frames
+  # are filled by linear interpolation (tracking/interpolate.py); 0: off, the online output
+  interpolate_max_gap: int = 0
   # "deepsort" or "max_matches": what the optimal matchers see in inadmissible cells
   # (tracking/association.py)
   matching: str = "deepsort"
@@ -154,6 +157,8 @@ class TrackerConfig:
     need(self.n_init >= 1, "n_init", ">= 1")
     need(self.max_age >= 0, "max_age", ">= 0")
     need(self.output_max_misses >= 0, "output_max_misses", ">= 0")
+    need(isinstance(self.interpolate_max_gap, int) and self.interpolate_max_gap >= 0,
+         "interpolate_max_gap", "an int >= 0 (0: off)")
     need(0.0 <= self.coast_score_decay <= 1.0, "coast_score_decay", "in [0, 1]")
     need(self.confirm_score is None or (isinstance(self.confirm_score, (int, float))
                                         and 0.0 <= self.confirm_score <= 1.0),
@@ -555,7 +560,8 @@ class Tracker:
 
   # ------------------------------------------------------------------ whole sequences
   def run(self, frames: Iterable, image_size=None, ctx=None) -> Results:
-    """Tracks a sequence frame by frame through :meth:`step`.
+    """Tracks a sequence frame by frame through :meth:`step`, then fills the tracks' gaps
+    of at most ``tracker.interpolate_max_gap`` frames (offline; 0, the default: none).
 
     Args:
       frames: iterable over frames 1..N of :class:`Frame` or (boxes [n, B], scores [n]) pairs
@@ -571,7 +577,8 @@ class Tracker:
       state, tracks = self.step(state, f.boxes, f.scores, f.classes, f.image, f.warp)
       if len(tracks.ids):
         per_frame.append((k, tracks))
-    return Results.concat(per_frame, self.geometry.box_dim)
+    res = Results.concat(per_frame, self.geometry.box_dim)
+    return interpolate.fill_results(res, self.cfg.interpolate_max_gap)  # (offline; 0: as is)
 
   def warmup(self, image_size=None, ctx=None, det_capacity: int | None = None) -> None:
     """Compiles the step for a detection capacity (default: the initial one) at the initial
