@@ -51,6 +51,10 @@ def test_fill_rows_takes_motchallenge_rows():
   rows = np.array([[1, 3, 0, 0, 10, 10, 0.5], [3, 3, 4, 0, 10, 10, 0.7]])
   out = interpolate.fill_rows(rows, 5)
   np.testing.assert_allclose(out[1], [2, 3, 2, 0, 10, 10, 0.6])
+  for gap in (0, 5):  # a tracker that reported nothing (a class absent from a sequence)
+    assert interpolate.fill_rows(np.zeros((0, 7)), gap).shape == (0, 7)
+    f, i, b, s, c = interpolate.fill_gaps([], [], np.zeros((0, 4)), [], gap, classes=[])
+    assert b.shape == (0, 4) and len(f) == len(c) == 0
 
 
 def _walker(gap_frames):

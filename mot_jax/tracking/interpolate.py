@@ -37,7 +37,8 @@ def fill_gaps(frame, ids, boxes, scores, max_gap: int, classes=None):
   """
   frame = np.asarray(frame, np.int64)
   ids = np.asarray(ids, np.int64)
-  boxes = np.asarray(boxes, np.float64).reshape(len(frame), -1)
+  boxes = np.asarray(boxes, np.float64)
+  boxes = boxes.reshape(len(frame), boxes.shape[-1] if boxes.ndim == 2 else -1)
   scores = np.asarray(scores, np.float64)
   cls = np.zeros(len(frame), np.int64) if classes is None else np.asarray(classes, np.int64)
   if max_gap < 0:
@@ -81,6 +82,8 @@ def fill_rows(rows: np.ndarray, max_gap: int) -> np.ndarray:
   """:func:`fill_gaps` on MOTChallenge result rows ``[R, 7]`` (frame, id, x, y, w, h, score),
   e.g. a peer tracker's output."""
   rows = np.asarray(rows, np.float64).reshape(-1, 7)
+  if not max_gap:
+    return rows
   f, i, b, s, _ = fill_gaps(rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64),
                             rows[:, 2:6], rows[:, 6], max_gap)
   return np.column_stack([f, i, b, s]).astype(np.float64)
