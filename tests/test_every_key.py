@@ -99,7 +99,7 @@ def alternative(key: str, value, weights: dict):
   table = {
       "geometry": {"box2d": "box3d", "box3d": "box2d"},
       "motion": {"kalman": "lstm", "lstm": "kalman", "kalman3d": "bev_lstm",
-                 "bev_lstm": "kalman3d"},
+                 "bev_lstm": "kalman3d", "kalman_xyxy": "kalman"},
       "output": {"posterior": "detection", "detection": "fused", "fused": "posterior"},
       "matching": {"deepsort": "max_matches", "max_matches": "deepsort"},
       "matcher": {"cascade": "hungarian", "hungarian": "cascade", "greedy": "hungarian"},
@@ -134,6 +134,7 @@ def alternative(key: str, value, weights: dict):
       "max_since_update": lambda v: 0 if v else 1,
       "max_cost": lambda v: 0.3,
       "min_height": lambda v: 300.0,
+      "min_size": lambda v: 300.0,
       "iou.gate": lambda v: 0.3,
       "spread_scale": lambda v: 3.0,
       "mahalanobis.gate": lambda v: 1.0,

@@ -14,7 +14,8 @@ settings were chosen on these sequences); the out-of-sample figure is ``kitti2d_
 
 from mot_jax.sweep import Entry, Sweep
 
-BACK_TO_KALMAN = {"output": "posterior", "kalman.std_aspect": 0.01, "tracker.n_init": 3,
+# (motion=kalman: Deep SORT's filter with its own noise, i.e. kalman.std_aspect 0.01)
+BACK_TO_KALMAN = {"motion": "kalman", "output": "posterior", "tracker.n_init": 3,
                   "tracker.det_score_threshold": 0.5}
 CV_EXTRAS = ("iou.gate=0.8",)
 
@@ -33,8 +34,10 @@ def get_sweep() -> Sweep:
                _kitti2d("kitti2d_cv's choice (kitti2d, " + ", ".join(CV_EXTRAS) + ")",
                         *CV_EXTRAS),
                _kitti2d("kitti2d, tracker.max_age=10", "tracker.max_age=10"),
-               _kitti2d("kitti2d, output=posterior, kalman.std_aspect=0.01", "output=posterior",
-                        "kalman.std_aspect=0.01"),
+               _kitti2d("kitti2d, motion=kalman, kalman.std_aspect=0.1 (kitti2d before the "
+                        "corner filter)", "motion=kalman", "kalman.std_aspect=0.1"),
+               _kitti2d("kitti2d, motion=kalman, output=posterior", "motion=kalman",
+                        "output=posterior"),
                Entry("kalman, output=detection", config="kalman", overrides=("output=detection",)),
                Entry("kalman", config="kalman")),
       reference="kitti2d",
