@@ -20,6 +20,9 @@
 #   make appearance-select the appearance settings grid (selection scenes + 2-fold by sequence), a sweep
 #   make kitti3d-select  the 3D per-class settings chosen on KITTI train, reported on val (a sweep)
 #   make kitti3d-cv      the 3D per-class parts chosen by 5-fold CV over the 19 KITTI sequences
+#   make kitti2d-cv      the KITTI 2D settings by leave-one-sequence-out over the 19 sequences;
+#                    kitti2d-motion (the corner filter), kitti2d-ablate (kitti2d's settings one
+#                    at a time); motion-2d the corner filter on the 13 MOT sequences (sweeps)
 #   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
 #                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
 #   make sweep-ray RAY=ADDRESS   the CV sweep on an existing Ray cluster (installs the [ray] extra)
@@ -46,7 +49,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-ablate motion-2d results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -173,6 +176,22 @@ kitti3d-select: $(STAMP)
 kitti3d-cv: $(STAMP)
 	$(BIN)/mot-jax sweep experiments/sweeps/kitti3d_cv.py --data-root $(DATA) \
 	  --workdir runs/kitti3d_cv_sweep --out out/kitti3d_cv --workers 2 $(ARGS)
+
+kitti2d-cv: $(STAMP)
+	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_cv.py --data-root $(DATA) \
+	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_cv --workers 2 $(ARGS)
+
+kitti2d-motion: $(STAMP)
+	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_motion.py --data-root $(DATA) \
+	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_motion --workers 2 $(ARGS)
+
+kitti2d-ablate: $(STAMP)
+	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_ablate.py --data-root $(DATA) \
+	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_ablate --workers 2 $(ARGS)
+
+motion-2d: $(STAMP)
+	$(BIN)/mot-jax sweep experiments/sweeps/motion_2d.py --data-root $(DATA) \
+	  --workdir runs/motion_2d_sweep --out out/motion_2d --workers 2 $(ARGS)
 
 ONLY ?=
 REUSE ?=

@@ -188,6 +188,68 @@ def kitti3d_cv(args, reuse: bool) -> str:
           + "\n")
 
 
+# ---------------------------------------------------------------- 2D sweeps (mot-jax sweep)
+def _fmt(v) -> str:
+  return str(int(v)) if float(v).is_integer() and abs(v) >= 10 else f"{v:.1f}"
+
+
+def _d1(d) -> str:
+  point, lo, hi = d
+  return f"{point:+.1f}" if lo != lo else f"{point:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+
+
+def _sweep_table(s: dict, metrics: tuple, diffs: tuple, sets=("all",)) -> str:
+  """A sweep's pooled rows (its sweep.json): the metrics, then d = row - reference with the
+  bootstrap interval (one decimal, as the sweep prints them)."""
+  head = (["set"] if len(sets) > 1 else []) + ["row"] + list(metrics) + [f"d {m}" for m in diffs]
+  lines = ["| " + " | ".join(head) + " |", "|---|" + ("---|" if len(sets) > 1 else "")
+           + "---:|" * (len(metrics) + len(diffs))]
+  for p in s["pooled"]:
+    if p["set"] not in sets:
+      continue
+    d = p.get("diff") or {}
+    cells = ([p["set"]] if len(sets) > 1 else []) + [p["row"]]
+    cells += [_fmt(p["metrics"][m]) for m in metrics]
+    cells += [_d1(d[m]) if m in d else "" for m in diffs]
+    lines.append("| " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"
+
+
+def _chosen(s: dict, family: str) -> str:
+  picks = [f["chosen"] for f in s["folds"] if f["family"] == family]
+  counts = {c: picks.count(c) for c in dict.fromkeys(picks)}
+  return "Chosen in the folds: " + "; ".join(f"{c} ({n})" for c, n in counts.items()) + ".\n"
+
+
+K2D = ("HOTA", "car.HOTA", "pedestrian.HOTA", "pedestrian.IDF1", "car.IDsw", "pedestrian.IDsw")
+
+
+def kitti2d_motion(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_motion.py", "runs/kitti2d_cv_sweep",
+             "out/kitti2d_motion")
+  return ("Pooled over the 19 held-out sequences (leave one out); d = row - `kitti2d` before "
+          "the corner filter, 95 % paired bootstrap interval over the folds:\n\n"
+          + _sweep_table(s, K2D, ("HOTA", "car.HOTA", "pedestrian.HOTA"))
+          + "\n" + _chosen(s, "grid"))
+
+
+def kitti2d_ablate(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_ablate.py", "runs/kitti2d_cv_sweep",
+             "out/kitti2d_ablate")
+  return ("All 19 sequences, in-sample (no folds); d = row - `kitti2d`, paired bootstrap over "
+          "the sequences:\n\n" + _sweep_table(s, K2D[:3] + ("car.MOTP", "car.IDsw"),
+                                                ("HOTA", "car.HOTA", "pedestrian.HOTA")))
+
+
+def motion_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/motion_2d.py", "runs/motion_2d_sweep",
+             "out/motion_2d")
+  return ("Leave one sequence out over the 13 MOT sequences; d = row - `kalman`, 95 % paired "
+          "bootstrap interval over the folds:\n\n"
+          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA"),
+                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "motion"))
+
+
 # ---------------------------------------------------------------- baselines (make baselines)
 PEERS = {"trackers sort": "SORT (paper settings)", "trackers sort_default": "SORT (package defaults)",
          "trackers bytetrack": "ByteTrack", "trackers ocsort": "OC-SORT",
@@ -293,6 +355,9 @@ TABLES = {t.name: t for t in (
     Table("kitti3d-full", "docs/results/kitti3d.md", "make kitti3d", kitti3d_full),
     Table("kitti3d-cv", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv),
     Table("kitti3d-cv-full", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv_full),
+    Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
+    Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
+    Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
