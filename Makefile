@@ -121,6 +121,10 @@ ablate-2d: $(STAMP)
 	  --workdir runs/ablate_2d_sweep --out out/ablation_2d $(ARGS)
 
 KITTI := $(DATA)/KITTI
+# A sweep target: $(call sweep,DEFINITION,WORKDIR,OUT) runs experiments/sweeps/DEFINITION.py with
+# its cells cached in runs/WORKDIR and its tables in out/OUT.
+sweep = $(BIN)/mot-jax sweep experiments/sweeps/$(1).py --data-root $(DATA) \
+  --workdir runs/$(2) --out out/$(3) --workers 2 $(ARGS)
 
 kitti: $(STAMP)
 	for c in kalman lstm; do \
@@ -166,32 +170,25 @@ appearance-select: $(STAMP) $(MOBILENET)
 	  --workdir runs/appearance/select_cache --out runs/appearance/select --workers 2 $(ARGS)
 
 cv-2d: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/cv_2d.py --data-root $(DATA) \
-	  --workdir runs/cv_2d_sweep --out out/cv_2d --workers 2 $(ARGS)
+	$(call sweep,cv_2d,cv_2d_sweep,cv_2d)
 
 kitti3d-select: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/kitti3d_per_class.py --data-root $(DATA) \
-	  --workdir runs/kitti3d_sweep --out out/kitti3d_per_class --workers 2 $(ARGS)
+	$(call sweep,kitti3d_per_class,kitti3d_sweep,kitti3d_per_class)
 
 kitti3d-cv: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/kitti3d_cv.py --data-root $(DATA) \
-	  --workdir runs/kitti3d_cv_sweep --out out/kitti3d_cv --workers 2 $(ARGS)
+	$(call sweep,kitti3d_cv,kitti3d_cv_sweep,kitti3d_cv)
 
 kitti2d-cv: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_cv.py --data-root $(DATA) \
-	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_cv --workers 2 $(ARGS)
+	$(call sweep,kitti2d_cv,kitti2d_cv_sweep,kitti2d_cv)
 
 kitti2d-motion: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_motion.py --data-root $(DATA) \
-	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_motion --workers 2 $(ARGS)
+	$(call sweep,kitti2d_motion,kitti2d_cv_sweep,kitti2d_motion)
 
 kitti2d-ablate: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/kitti2d_ablate.py --data-root $(DATA) \
-	  --workdir runs/kitti2d_cv_sweep --out out/kitti2d_ablate --workers 2 $(ARGS)
+	$(call sweep,kitti2d_ablate,kitti2d_cv_sweep,kitti2d_ablate)
 
 motion-2d: $(STAMP)
-	$(BIN)/mot-jax sweep experiments/sweeps/motion_2d.py --data-root $(DATA) \
-	  --workdir runs/motion_2d_sweep --out out/motion_2d --workers 2 $(ARGS)
+	$(call sweep,motion_2d,motion_2d_sweep,motion_2d)
 
 ONLY ?=
 REUSE ?=

@@ -256,10 +256,10 @@ PEERS = {"trackers sort": "SORT (paper settings)", "trackers sort_default": "SOR
          "trackers botsort": "BoT-SORT"}
 
 
-def _baselines(args, reuse: bool, part: str, js: Path) -> dict:
+def _baselines(args, reuse: bool, part: str, js: Path, out="runs/baselines", extra=()) -> dict:
   if not (reuse and js.is_file()):
     run([sys.executable, "experiments/baselines.py", "--data-root", str(args.data_root),
-         "--out", "runs/baselines", "--benchmarks", part])
+         "--out", out, "--benchmarks", part, *extra])
   return json.loads(js.read_text())
 
 
@@ -273,10 +273,18 @@ def _label(name: str) -> str:
   return f"mot_jax `{config}`{rest}"
 
 
-def motchallenge(args, reuse: bool) -> str:
+OFFLINE = ", offline: "  # (experiments/baselines.py's offline_tag)
+
+
+def _online(labels, offline: bool) -> list:
+  """The online rows, or the offline ones (their gaps interpolated after the sequence)."""
+  return [lab for lab in labels if (OFFLINE in lab) == offline]
+
+
+def motchallenge(args, reuse: bool, offline: bool = False) -> str:
   res = _baselines(args, reuse, "mot", ROOT / "runs/baselines/baselines.json")
   keys = ("MOTA", "IDF1", "HOTA", "IDsw")
-  labels = list(dict.fromkeys(k.split("/", 1)[1] for k in res))
+  labels = _online(dict.fromkeys(k.split("/", 1)[1] for k in res), offline)
   lines = ["| tracker | " + " | ".join(f"{b} {k}" if k == "MOTA" else k for b in ("MOT17", "MOT15")
                                        for k in keys) + " |",
            "|---|" + "---:|" * (2 * len(keys))]
@@ -305,10 +313,26 @@ def kitti2d_full(args, reuse: bool) -> str:
 
 def kitti2d(args, reuse: bool) -> str:
   """One row per tracker: HOTA / MOTA / IDF1 on val and HOTA over all 19, per class."""
-  res = _baselines(args, True, "kitti2d", ROOT / "runs/baselines/kitti2d/baselines.json")
+  return _kitti2d_summary(_baselines(args, True, "kitti2d",
+                                     ROOT / "runs/baselines/kitti2d/baselines.json"))
+
+
+def kitti2d_floor04(args, reuse: bool) -> str:
+  """:func:`kitti2d` with every tracker fed the detections scoring >= 0.4."""
+  return _kitti2d_summary(_baselines(
+      args, reuse, "kitti2d", ROOT / "runs/baselines_floor04/kitti2d/baselines.json",
+      "runs/baselines_floor04", ("--kitti-score-floor", "0.4", "--offline-gap", "0")))
+
+
+def kitti2d_offline(args, reuse: bool) -> str:
+  return _kitti2d_summary(_baselines(args, True, "kitti2d",
+                                     ROOT / "runs/baselines/kitti2d/baselines.json"), True)
+
+
+def _kitti2d_summary(res: dict, offline: bool = False) -> str:
   sets = list(dict.fromkeys(k.split("/", 1)[0] for k in res))
   val, every = sets[0], sets[-1]
-  labels = list(dict.fromkeys(k.split("/", 2)[2] for k in res))
+  labels = _online(dict.fromkeys(k.split("/", 2)[2] for k in res), offline)
   lines = [f"| tracker | Car, {val}: HOTA / MOTA / IDF1 | Car, {every}: HOTA | "
            f"Pedestrian, {val} | Pedestrian, {every}: HOTA |", "|---|---|---:|---|---:|"]
   for lab in labels:
@@ -359,8 +383,14 @@ TABLES = {t.name: t for t in (
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
+    Table("motchallenge-offline", "docs/results/motchallenge.md", "make baselines",
+          lambda args, reuse: motchallenge(args, True, offline=True)),
     Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
+    Table("kitti2d-offline", "docs/results/kitti2d.md", "make baselines", kitti2d_offline),
+    Table("kitti2d-floor04", "docs/results/kitti2d.md",
+          'make baselines ARGS="--benchmarks kitti2d --kitti-score-floor 0.4 --offline-gap 0 '
+          '--out runs/baselines_floor04"', kitti2d_floor04),
     Table("hog", "docs/results/hog.md", "python experiments/hog_quality.py --data-root "
           "../shared/data --out runs/hog", hog),
     Table("speed", "docs/results/speed.md",
