@@ -233,16 +233,17 @@ def active_keys(cfg: Config) -> dict[str, Any]:
   if cfg.per_class:
     # Shared keys that only some class's tracker reads (the tentative stage where the shared
     # tracker confirms at birth) are keys of the config too, unless every reader overrides them.
+    resolved = {cls: active_keys(class_config(cfg, cls)) for cls in PER_CLASS_NAMES}
     for cls in PER_CLASS_NAMES:
-      one = class_config(cfg, cls)
       mine = {o.partition("=")[0] for o in dict(cfg.per_class).get(cls, ())}
-      for key, value in active_keys(one).items():
+      for key, value in resolved[cls].items():
         if key not in keys and key not in mine:
           keys[key] = value
     for cls, overrides in cfg.per_class:
       for item in overrides:
         key, _, text = item.partition("=")
-        keys[f"per_class.{cls}.{key}"] = parse_value(text)
+        # the class's resolved value (typed: "false" is False), the text where unread
+        keys[f"per_class.{cls}.{key}"] = resolved[cls].get(key, parse_value(text))
   return keys
 
 

@@ -50,7 +50,9 @@ def scene2d():
 def scene3d():
   """Per class, a crowded synthetic ground-plane scene (the 2D scene's walkers on a 24 m x
   13.5 m patch, 20 px to the metre, box footprints from the 2D boxes): KITTI's sequences have
-  too few objects of a class in a few dozen frames for the matching rules to compete."""
+  too few objects of a class in a few dozen frames for the matching rules to compete. Every
+  third frame of each object its detection scores 0.4 of its score (below the 2-stage
+  configs' 0.5): confirmed tracks then depend on the low-score stage, whose keys must act."""
   per_class = {}
   for c, name in enumerate(kr.CLASSES_3D):
     scene = synthetic.simulate(dataclasses.replace(SCENE, seed=(11, 13, 15)[c], num_frames=30,
@@ -62,7 +64,10 @@ def scene3d():
       n = len(b)
       box7 = np.column_stack([b[:, 0] + b[:, 2] / 2, np.full(n, 1.6), 5.0 + b[:, 1] + b[:, 3] / 2,
                               np.full(n, 1.6), b[:, 2], b[:, 3], np.zeros(n)])
-      frames.append((box7, scene.det_score[d], np.full(n, c)))
+      score, gt = scene.det_score[d].copy(), scene.det_gt_id[d]
+      faint = (gt >= 0) & ((gt + k) % 3 == 0)
+      score[faint] *= 0.4
+      frames.append((box7, score, np.full(n, c)))
     per_class[name] = frames
   return per_class, (SCENE.width, SCENE.height)
 
@@ -113,6 +118,8 @@ def alternative(key: str, value, weights: dict):
       # camera is fixed, so what changes them is the estimate's noise)
       "cmc.method": {"none": ["detections", "frames"], "detections": "none", "frames": "none"},
   }
+  if field == "matcher" and value == "hungarian":
+    return ["cascade", "greedy"]
   if key in weights or field == "weights":
     return weights[key.split(".", 2)[-1] if key.startswith("per_class.") else key]
   if key in table:
@@ -124,8 +131,6 @@ def alternative(key: str, value, weights: dict):
             "iou3d": "giou3d", "giou3d": "iou3d", "centre3d": "giou3d"}[value]
   if field == "gates":
     return ()
-  if field == "matcher" and value == "hungarian":
-    return ["cascade", "greedy"]
   if isinstance(value, bool):
     return not value
   special = {
@@ -152,6 +157,9 @@ def alternative(key: str, value, weights: dict):
       "fixed_gamma": lambda v: 0.9,
       "confirm_score": lambda v: 0.5 if v is None else None,
       "coast_score_decay": lambda v: 0.5 if v == 0 else 0.0,
+      "low_score_threshold": lambda v: 0.3 if v < 0.3 else 0.0,
+      # fewer frames reported while missed (more than max_age would report nothing more)
+      "output_max_misses": lambda v: v - 1 if v > 0 else 1,
       "gate": lambda v: v * 0.5,
   }
   for name in (key, ".".join(key.split(".")[-2:]), field):
