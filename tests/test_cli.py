@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -182,3 +184,16 @@ def test_track_lstm_appearance_on_a_video_folder(data_root, tmp_path, capsys):
   ids = {int(float(r[1])) for r in rows}
   assert len(rows) > 200 and len(frames) > 60 and 5 <= len(ids) <= 40
   assert "TUD-Campus: 71 frames" in capsys.readouterr().out
+
+
+def test_readme_usage_lines_are_what_each_subcommand_accepts(monkeypatch):
+  """The README's "Command line" block is each subcommand's usage as ``--help`` prints it (at
+  100 columns): an option added, renamed or dropped in mot_jax/cli.py fails here until the
+  README says the same."""
+  monkeypatch.setenv("COLUMNS", "100")
+  sub = next(a for a in cli._parser()._actions if isinstance(a, argparse._SubParsersAction))
+  want = "".join(p.format_usage() for p in sub.choices.values()) + "mot-jax --version\n"
+  readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+  start = readme.index("usage: mot-jax track [")
+  got = readme[start:readme.index("mot-jax --version\n", start) + len("mot-jax --version\n")]
+  assert got == want
