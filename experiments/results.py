@@ -224,6 +224,20 @@ def _chosen(s: dict, family: str) -> str:
 K2D = ("HOTA", "car.HOTA", "pedestrian.HOTA", "pedestrian.IDF1", "car.IDsw", "pedestrian.IDsw")
 
 
+def kitti2d_cv(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_cv.py", "runs/kitti2d_cv_sweep",
+             "out/kitti2d_cv")
+  # the reference and the selection (the 64 grid entries' rows: out/kitti2d_cv/sweep.md)
+  s = dict(s, pooled=[p for p in s["pooled"]
+                      if p["row"] == "kalman" or p["row"].startswith("selected")])
+  return ("Pooled over the 19 held-out sequences (leave one out; in each fold the grid's best "
+          "entry by HOTA on the other 18; every entry's row: `out/kitti2d_cv/sweep.md`); d = row - `kalman`, 95 % paired bootstrap interval "
+          "over the folds:\n\n"
+          + _sweep_table(s, K2D[:3] + ("car.MOTA", "car.MOTP", "car.IDF1", "car.IDsw"),
+                         ("HOTA", "car.HOTA", "pedestrian.HOTA"))
+          + "\n" + _chosen(s, "grid"))
+
+
 def kitti2d_motion(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/kitti2d_motion.py", "runs/kitti2d_cv_sweep",
              "out/kitti2d_motion")
@@ -379,6 +393,7 @@ TABLES = {t.name: t for t in (
     Table("kitti3d-full", "docs/results/kitti3d.md", "make kitti3d", kitti3d_full),
     Table("kitti3d-cv", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv),
     Table("kitti3d-cv-full", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv_full),
+    Table("kitti2d-cv", "docs/results/kitti2d.md", "make kitti2d-cv", kitti2d_cv),
     Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
