@@ -73,7 +73,8 @@ class PartSpec:
     unread: ``(settings) -> {field: why}``: its fields that these settings leave unread (eq. 6's
       ``fixed_gamma`` outside ``update_mode="fixed"``); setting one is refused.
     resolve: ``(settings) -> settings`` with values that come from files filled in (the values
-      stored with a part's weights), so that ``mot-jax config show`` prints what runs.    warps: a motion part whose model has a ``warp`` (camera-motion compensation reads
+      stored with a part's weights), so that ``mot-jax config show`` prints what runs.
+    warps: a motion part whose model has a ``warp`` (camera-motion compensation reads
       ``cmc.*`` only with such a part).
   """
   kind: str

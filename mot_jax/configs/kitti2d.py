@@ -16,15 +16,14 @@ cross-validation over the 19 KITTI tracking training sequences on the RRC detect
   ``tracker.det_score_threshold=0.4``.
 
 Otherwise the ``kalman`` config. ``kitti2d_cv.py`` chose, in 18 of 19 folds, ``iou.gate=0.8``
-too; the gate changed HOTA by +0.2 [-0.3, +1.0] (paired bootstrap over the sequences), so the
-simpler ``kalman`` gate 0.7 is kept. Nothing here was chosen on MOT sequences: there, use
+too; on today's ``kitti2d`` it changes HOTA by -0.0 [-0.5, +0.5] (``make kitti2d-ablate``,
+paired bootstrap over the sequences), so the simpler ``kalman`` gate 0.7 is kept. Nothing here was chosen on MOT sequences: there, use
 ``kalman``.
 
 Run: ``mot-jax track --kitti-root ../shared/data/KITTI --seqs val --out runs/kitti2d --config
 kitti2d`` then ``mot-jax eval --kitti-root ../shared/data/KITTI --seqs val --results
 runs/kitti2d``. Expected result: docs/results/kitti2d.md (the ``mot_jax kitti2d`` rows; the
 val numbers there are in-sample: val is among the 19 sequences the settings were chosen on).
-Tracking runs at about 2,000 frames/s on one core.
 """
 
 from mot_jax.config import Config

@@ -98,10 +98,12 @@ def full_term(name: str, settings) -> CostTerm:
                   strict=True)
 
 
-_register("iou3d", boxes3d.iou3d, lambda s, stages: _pregated(boxes3d.iou3d, boxes3d.overlap_candidates, 0.0),
+_register("iou3d", boxes3d.iou3d,
+          lambda s, stages: _pregated(boxes3d.iou3d, boxes3d.overlap_candidates, 0.0),
           1.0, 0.99, "1 - 3D IoU, gate < iou3d.gate")
-_register("bev_iou", boxes3d.bev_iou, lambda s, stages: _pregated(
-    boxes3d.bev_iou, lambda a, b: boxes3d.overlap_candidates(a, b, vertical=False), 0.0),
+_register("bev_iou", boxes3d.bev_iou,
+          lambda s, stages: _pregated(
+              boxes3d.bev_iou, lambda a, b: boxes3d.overlap_candidates(a, b, vertical=False), 0.0),
           1.0, 0.99, "1 - BEV IoU, gate < bev_iou.gate")
 _register("giou3d", boxes3d.giou3d, _giou3d, 2.0, 1.2,
           "1 - 3D GIoU (AB3DMOT's giou_3d), in [0, 2], gate < giou3d.gate")
