@@ -8,11 +8,10 @@ text around the blocks is written by hand. The README's result tables are copies
 (the same markers, the same name), refreshed by the same run; ``tests/test_results_tables.py``
 fails when a README block differs from its generated one.
 
-Tables: ``kitti3d`` / ``kitti3d-full`` (``make kitti3d``'s runs), ``kitti3d-cv`` (``make
-kitti3d-cv``, the cross-validation sweep; its cells are cached, so a rerun evaluates only
-what changed), ``motchallenge`` and ``kitti2d`` (``make baselines``), ``speed`` (``make bench``'s MOT17
-and KITTI 3D sections, as it prints them), ``hog`` (experiments/hog_quality.py: the built-in HOG
-detector on the MOT15 sequences that ship a video).
+The tables are :data:`TABLES` (``--help`` lists them), each with the command it runs. A
+command that several tables read (``make baselines`` for the MOT and KITTI 2D tables, a sweep
+for its two tables) runs at most once per invocation; the sweeps' cells are cached, so a rerun
+evaluates only what changed.
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mot_jax import errors  # noqa: E402
+from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data.motchallenge import write_atomic  # noqa: E402
 
 BLOCK = re.compile(r"<!-- results:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /results:(?P=name) -->",
@@ -78,9 +78,23 @@ class Table:
   make: Callable  # (args, reuse) -> Markdown (the table and its notes)
 
 
-def run(cmd: list[str]) -> None:
-  print("+", " ".join(cmd), flush=True)
-  subprocess.run(cmd, check=True, cwd=ROOT)
+_RAN: dict[tuple[str, ...], str] = {}  # the commands this invocation ran, with their stdout
+
+
+def run(cmd: list[str], capture: bool = False) -> str:
+  """Runs ``cmd`` in the repository (once per invocation: the tables that read the same outputs
+  share one run); its stdout when ``capture`` (its stderr still reaches the terminal)."""
+  key = tuple(cmd)
+  if key not in _RAN:
+    print("+", " ".join(cmd), flush=True)
+    try:
+      done = subprocess.run(cmd, check=True, cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE if capture else None)
+    except subprocess.CalledProcessError as e:
+      raise errors.RunError(f"{' '.join(cmd[:2])} failed (exit code {e.returncode}); its "
+                            f"message is above") from None
+    _RAN[key] = done.stdout or ""
+  return _RAN[key]
 
 
 def bin_(name: str) -> str:
@@ -118,7 +132,7 @@ def kitti3d(args, reuse: bool) -> str:
 
 
 def kitti3d_full(args, reuse: bool) -> str:
-  res = _kitti3d_results(args, True)
+  res = _kitti3d_results(args, reuse)
   keys = ("sAMOTA", "AMOTA", "AMOTP", "MOTA", "MOTP", "IDsw", "MTR", "MLR", "FP", "FN")
   head = ("| class | tracker | sAMOTA | AMOTA | AMOTP | MOTA | MOTP | IDsw | MT % | ML % | FP "
           "| FN |")
@@ -278,7 +292,7 @@ def _baselines(args, reuse: bool, part: str, js: Path, out="runs/baselines", ext
 
 
 def _label(name: str) -> str:
-  name, offline, gap = name.partition(", offline: ")
+  name, offline, gap = name.partition(OFFLINE)
   if offline:
     return f"{_label(name)}, **offline** ({gap})"
   if name in PEERS:
@@ -292,7 +306,12 @@ OFFLINE = ", offline: "  # (experiments/baselines.py's offline_tag)
 
 def _online(labels, offline: bool) -> list:
   """The online rows, or the offline ones (their gaps interpolated after the sequence)."""
-  return [lab for lab in labels if (OFFLINE in lab) == offline]
+  out = [lab for lab in labels if (OFFLINE in lab) == offline]
+  if not out:
+    raise errors.InputError(f"the baselines' results hold no {'offline' if offline else 'online'}"
+                            f" rows (experiments/baselines.py --offline-gap N makes the offline"
+                            f" ones); run without --reuse")
+  return out
 
 
 def motchallenge(args, reuse: bool, offline: bool = False) -> str:
@@ -327,7 +346,7 @@ def kitti2d_full(args, reuse: bool) -> str:
 
 def kitti2d(args, reuse: bool) -> str:
   """One row per tracker: HOTA / MOTA / IDF1 on val and HOTA over all 19, per class."""
-  return _kitti2d_summary(_baselines(args, True, "kitti2d",
+  return _kitti2d_summary(_baselines(args, reuse, "kitti2d",
                                      ROOT / "runs/baselines/kitti2d/baselines.json"))
 
 
@@ -339,7 +358,7 @@ def kitti2d_floor04(args, reuse: bool) -> str:
 
 
 def kitti2d_offline(args, reuse: bool) -> str:
-  return _kitti2d_summary(_baselines(args, True, "kitti2d",
+  return _kitti2d_summary(_baselines(args, reuse, "kitti2d",
                                      ROOT / "runs/baselines/kitti2d/baselines.json"), True)
 
 
@@ -377,14 +396,14 @@ def speed(args, reuse: bool) -> str:
   if not (reuse and out.is_file()):
     cmd = [sys.executable, "experiments/bench.py", "--data-root", str(args.data_root),
            "--repeats", "5", "--sections", "mot17", "kitti3d"]
-    print("+", " ".join(cmd), flush=True)
-    text = subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True).stdout
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(out, text)
+    write_atomic(out, run(cmd, capture=True))
   # The speed tables (a header with frames/s) and the line naming each; not the per-frame
   # splits and latencies (docs/results/speed.md's other sections).
   keep = [p for p in out.read_text().strip().split("\n\n")
           if any(ln.startswith("| tracker |") and "frames/s" in ln for ln in p.splitlines())]
+  if not keep:
+    raise errors.InputError(f"{out.relative_to(ROOT)}: no frame-rate table in what "
+                            f"experiments/bench.py printed")
   return "\n\n".join(keep) + "\n"
 
 
@@ -399,7 +418,7 @@ TABLES = {t.name: t for t in (
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("motchallenge-offline", "docs/results/motchallenge.md", "make baselines",
-          lambda args, reuse: motchallenge(args, True, offline=True)),
+          lambda args, reuse: motchallenge(args, reuse, offline=True)),
     Table("kitti2d-full", "docs/results/kitti2d.md", "make baselines", kitti2d_full),
     Table("kitti2d", "docs/results/kitti2d.md", "make baselines", kitti2d),
     Table("kitti2d-offline", "docs/results/kitti2d.md", "make baselines", kitti2d_offline),
@@ -430,7 +449,8 @@ def write(name: str, body: str) -> None:
 
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-  ap.add_argument("--data-root", default=os.environ.get("MOT_JAX_DATA", "../shared/data"))
+  ap.add_argument("--data-root", default=None,
+                  help="default: $MOT_JAX_DATA, else ../shared/data beside the project")
   ap.add_argument("--only", nargs="+", choices=sorted(TABLES), default=sorted(TABLES))
   ap.add_argument("--reuse", action="store_true",
                   help="render from the outputs already there (run only what is missing)")
@@ -439,6 +459,10 @@ def main(argv=None) -> int:
   args = ap.parse_args(argv)
 
   def go():
+    # absolute: the commands run in the repository, whatever the caller's directory
+    args.data_root = resolve_data_root(args.data_root).resolve()
+    for name in args.only:  # every block has its place before any command runs (minutes)
+      replace_block((ROOT / TABLES[name].doc).read_text(), name, "", TABLES[name].doc)
     for name in args.only:
       t = TABLES[name]
       write(name, header(t) + t.make(args, args.reuse))
