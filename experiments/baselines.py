@@ -1,5 +1,5 @@
-"""Baseline tables: our trackers next to SORT, ByteTrack, OC-SORT and BoT-SORT (the `trackers`
-package) on MOT17 + MOT15 and on KITTI 2D.
+"""Baseline tables: our trackers next to SORT, ByteTrack and OC-SORT (the `trackers` package) on
+MOT17 + MOT15, and those and BoT-SORT on KITTI 2D.
 
 Run: ``make baselines`` (= ``python experiments/baselines.py --data-root ../shared/data
 --out runs/baselines``); ``--benchmarks mot`` or ``--benchmarks kitti2d`` runs one part.
@@ -61,8 +61,8 @@ def main():
                        "kalman:detection)")
   ap.add_argument("--kitti-external", nargs="*", default=list(KITTI_EXTERNAL))
   ap.add_argument("--kitti-score-floor", type=float, default=0.5,
-                  help="every tracker's KITTI detections: score >= this (0.5: our configs' "
-                       "tracker.det_score_threshold)")
+                  help="every tracker's KITTI detections: score >= this, ours included (it "
+                       "replaces their tracker.det_score_threshold: kalman's 0.5, kitti2d's 0.4)")
   ap.add_argument("--offline-gap", type=int, default=20,
                   help="offline rows: the default config (kalman; KITTI: kitti2d) and every peer "
                        "with their tracks' gaps of at most this many frames interpolated "

@@ -50,11 +50,9 @@ def _track(tracker, seq):
   return res, stats.seconds
 
 
-def detection_cost(seq, cfg, repeats: int):
+def detection_cost(seq, plain, on, repeats: int):
   """(estimator microseconds per frame: median, mean; share of frames with a warp;
-  frames/s without, with)."""
-  plain = build_tracker(load_config("kalman"))
-  on = build_tracker(load_config("kalman", ["cmc.method=detections"]))
+  frames/s without, with) of trackers ``plain`` and ``on`` (``cmc.method=detections``)."""
   fps = {"plain": [], "on": []}
   res = None
   for _ in range(repeats):
@@ -71,9 +69,10 @@ def detection_cost(seq, cfg, repeats: int):
   for k in range(2, n + 1):
     prev = res.boxes[t_bounds[k - 2]:t_bounds[k - 1]]
     lo, hi = d_bounds[k - 1], d_bounds[k]
-    cur = seq.det.boxes[lo:hi][seq.det.scores[lo:hi] >= 0.5]
+    # the detections the compensator reads: those that can start a track
+    cur = seq.det.boxes[lo:hi][seq.det.scores[lo:hi] >= on.cfg.det_score_threshold]
     t0 = time.perf_counter()
-    m, _ = cmc.estimate_from_boxes(prev, cur, width, cfg)
+    m, _ = cmc.estimate_from_boxes(prev, cur, width, on.cmc)
     times.append(time.perf_counter() - t0)
     moved += not np.array_equal(m, cmc.IDENTITY)
   us = np.asarray(times) * 1e6
@@ -99,7 +98,9 @@ def frame_cost(seq, cfg):
 
 def run(args) -> int:
   root = Path(args.data_root) if args.data_root else resolve_data_root()
-  det_cfg = load_config("kalman", ["cmc.method=detections"]).cmc
+  # built once (each compiles): the same trackers for every sequence
+  plain = build_tracker(load_config("kalman"))
+  on = build_tracker(load_config("kalman", ["cmc.method=detections"]))
   print("Detection estimator (cmc.method=detections, defaults), per frame; tracking "
         f"frames/s median of {args.repeats} interleaved runs\n")
   print("| sequence | frames | estimator median us | mean us | frames with a warp | "
@@ -107,7 +108,7 @@ def run(args) -> int:
   print("|---|---:|---:|---:|---:|---:|---:|---:|")
   for name in args.seqs.split(","):
     seq = mc.load_sequence(root / name)
-    med, mean, share, f0, f1 = detection_cost(seq, det_cfg, args.repeats)
+    med, mean, share, f0, f1 = detection_cost(seq, plain, on, args.repeats)
     print(f"| {seq.name} | {seq.info.seq_length} | {med:.0f} | {mean:.0f} | {100 * share:.0f} % "
           f"| {f0:.0f} | {f1:.0f} | {f1 / f0:.2f} |", flush=True)
   frame_cfg = load_config("kalman", ["cmc.method=frames"]).cmc

@@ -54,7 +54,7 @@ def make(name: str, frame_rate: float, score_threshold: float, **kwargs):
 def run_external(name: str, frames, frame_rate: float, score_threshold: float, **kwargs):
   """Runs an external tracker over per-frame (boxes xywh, scores).
 
-  ByteTrack and OC-SORT get every detection (they use low-score ones by design); SORT gets
+  ByteTrack, OC-SORT and BoT-SORT get every detection (they use low-score ones); SORT gets
   the detections above ``score_threshold``, like our tracker.
 
   Returns:

@@ -4,8 +4,8 @@ experiments/sweeps/kitti2d_ablate.py --workdir runs/kitti2d_cv_sweep --out out/k
 are reused).
 
 On the 19 KITTI training sequences (RRC detections, mot_jax.eval.kitti): ``kitti2d`` with each
-of its settings put back to ``kalman``'s; with the further setting the cross-validation chose
-(``iou.gate=0.8``: the full selection, "kitti2d_cv's choice"); with ``tracker.max_age=10``; and
+of its settings put back to ``kalman``'s; with the gate the cross-validation also chose
+(``iou.gate=0.8``, on today's filter); with ``tracker.max_age=10``; and
 ``kalman`` with and without the detection box. Nothing is chosen here (no folds): d = row - ``kitti2d`` with a paired bootstrap
 95 % interval over the sequences (2,000 resamples, seed 0). These differences are in-sample (the
 settings were chosen on these sequences); the out-of-sample figure is ``kitti2d_cv.py``'s
@@ -31,7 +31,7 @@ def get_sweep() -> Sweep:
       kind="kitti2d",
       sequences=("train", "val"),
       entries=(_kitti2d("kitti2d"), *flips,
-               _kitti2d("kitti2d_cv's choice (kitti2d, " + ", ".join(CV_EXTRAS) + ")",
+               _kitti2d("kitti2d, " + ", ".join(CV_EXTRAS) + " (the gate kitti2d_cv also chose)",
                         *CV_EXTRAS),
                _kitti2d("kitti2d, tracker.max_age=10", "tracker.max_age=10"),
                _kitti2d("kitti2d, motion=kalman, kalman.std_aspect=0.1 (kitti2d before the "
