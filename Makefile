@@ -194,7 +194,7 @@ ONLY ?=
 REUSE ?=
 results: $(BENCH_STAMP)
 	$(BIN)/python experiments/results.py --data-root $(DATA) $(if $(ONLY),--only $(ONLY)) \
-	  $(if $(REUSE),--reuse) $(ARGS)
+	  $(if $(filter-out 0 no false,$(REUSE)),--reuse) $(ARGS)
 
 RAY_STAMP := $(VENV)/.installed-ray
 $(RAY_STAMP): $(STAMP)

@@ -186,7 +186,10 @@ def run(args) -> None:
   for seq, n, a, b in per_seq:
     print(f"| {seq} | {n} | {100 * a:.1f} | {100 * b:.1f} | {100 * (b - a):+.1f} |")
 
-  k = load_config(args.config).settings("kalman")
+  cfg = load_config(args.config)
+  if cfg.motion != "kalman":  # the gains below are Deep SORT's filter's
+    return 0
+  k = cfg.settings("kalman")
   h = 100.0  # the noise scales with the height; the gains do not depend on it
   pos = steady_gain((k.std_weight_position * h)**2, (k.std_weight_position * h)**2,
                     (k.std_weight_velocity * h)**2)
