@@ -278,6 +278,30 @@ def motion_2d(args, reuse: bool) -> str:
                          sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "motion"))
 
 
+def byte_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/byte_2d.py", "runs/motion_2d_sweep", "out/byte_2d")
+  return ("Every MOT training sequence here (a fixed design against its baseline, no folds); "
+          "d = row - `kalman`, 95 % paired bootstrap interval over the sequences:\n\n"
+          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
+                         sets=("all", "MOT17", "MOT15")))
+
+
+def cmc_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/cmc_2d.py", "runs/motion_2d_sweep", "out/cmc_2d")
+  # the reference, the selection and the keys' defaults (every grid row: out/cmc_2d/sweep.md)
+  default = "kalman_cmc, cmc.inlier_threshold=0.05, cmc.prefer_identity=true"
+  rows = [p for p in s["pooled"] if p["row"] in ("kalman", default)
+          or p["row"].startswith("selected")]
+  s = dict(s, pooled=[dict(p, row="cmc.method=detections (the keys' defaults)")
+                      if p["row"] == default else p for p in rows])
+  return ("Leave one sequence out over the 13 MOT sequences (each fold chooses the tolerance and "
+          "the identity preference by HOTA on the other 12; every grid row: "
+          "`out/cmc_2d/sweep.md`); d = row - `kalman`, 95 % paired bootstrap interval over the "
+          "folds:\n\n"
+          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
+                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "kalman_cmc"))
+
+
 # ---------------------------------------------------------------- baselines (make baselines)
 PEERS = {"trackers sort": "SORT (paper settings)", "trackers sort_default": "SORT (package defaults)",
          "trackers bytetrack": "ByteTrack", "trackers ocsort": "OC-SORT",
@@ -416,6 +440,8 @@ TABLES = {t.name: t for t in (
     Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
+    Table("byte-2d", "docs/results/motchallenge.md", "make byte-2d", byte_2d),
+    Table("cmc-2d", "docs/results/motchallenge.md", "make cmc-2d", cmc_2d),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("motchallenge-offline", "docs/results/motchallenge.md", "make baselines",
           lambda args, reuse: motchallenge(args, reuse, offline=True)),
