@@ -4,9 +4,11 @@ take effect or are refused.
 A :class:`Config` names its parts (``geometry``, ``motion``, ``output``, and through its
 stages' ``cost`` and ``gates`` the cost terms and through ``matcher`` the matchers), holds the
 frame loop's own settings (``tracker.*``), its association stages (``stages.NAME.*``), and the
-settings of each part it uses (``PART.*``, owned by that part: :mod:`mot_jax.registry`). A 3D
+settings of each part it uses (``PART.*``, owned by that part: :mod:`mot_jax.registry`). A
 config may also hold per-class overrides (``per_class.CLASS.KEY``), one tracker per class as
-AB3DMOT runs them.
+AB3DMOT runs them: KITTI tracking honours them (``mot-jax track3d``, and ``mot-jax track
+--kitti-root`` for Car and Pedestrian); a single tracker (MOTChallenge tracking, the online
+API) refuses them (:func:`build_tracker`).
 
 ``--config`` takes a name (a module ``mot_jax/configs/<name>.py`` with ``get_config()``) or a
 file: a ``.py`` file with ``get_config()`` or a ``.json`` file of nested overrides applied to
@@ -36,7 +38,8 @@ NAMED_CONFIGS = ("kalman", "lstm", "kalman_appearance", "lstm_appearance", "kalm
                  "bev_lstm", "ab3dmot", "kalman_mobilenet", "lstm_mobilenet", "kalman_deepsort",
                  "kitti2d")
 SELECTIONS = ("geometry", "motion", "output")
-# The classes a 3D config may override (KITTI's PointRCNN classes; mot-jax track3d).
+# The classes a config may override (KITTI's PointRCNN classes for mot-jax track3d; 2D KITTI
+# tracking has Car and Pedestrian only, kitti_runner.CLASSES_2D).
 PER_CLASS_NAMES = ("car", "pedestrian", "cyclist")
 # The matchers that read tracker.matching (and with "max_matches" tracker.gating_constant).
 _OPTIMAL = ("hungarian", "cascade")
@@ -54,8 +57,8 @@ class Config:
     stages: the association stages, in order (:class:`~mot_jax.tracking.stages.Stage`).
     parts: part name -> its settings, for the parts this config uses that have settings
       (filled with defaults by :func:`resolve`).
-    per_class: 3D only: ((class, ("key=value", ...)), ...) applied to the shared settings to
-      make each class's tracker (:func:`class_config`).
+    per_class: ((class, ("key=value", ...)), ...) applied to the shared settings to make each
+      class's tracker (:func:`class_config`); KITTI tracking only (one tracker per class).
     cmc: camera-motion compensation (``cmc.*``, :mod:`mot_jax.tracking.cmc`): read with a 2D
       motion model that has a warp.
   """
@@ -119,9 +122,6 @@ def _check_parts(cfg: Config, specs) -> None:
     if spec.geometries and cfg.geometry not in spec.geometries:
       raise ConfigError(f"the {spec.kind} part {spec.name!r} works with geometry "
                         f"{' or '.join(spec.geometries)}, not {cfg.geometry!r}")
-  if cfg.per_class and cfg.geometry != "box3d":
-    raise ConfigError("per_class is set but geometry is 'box2d': per-class trackers are a 3D "
-                      "setting (mot-jax track3d)")
 
 
 def resolve(cfg: Config, *, strict: bool = True) -> Config:
@@ -525,8 +525,19 @@ def build_tracker(cfg: Config, motion=None, costs=None) -> Tracker:
       names (e.g. a model just trained, not saved).
     costs: {term name: :class:`~mot_jax.contracts.CostTerm`} to use instead of the terms the
       stages name (e.g. an appearance term on untrained weights, in tests).
+
+  Raises:
+    ConfigError: ``cfg`` has ``per_class`` settings, which one tracker cannot honour (build
+      one per class: :func:`mot_jax.kitti_runner.build_class_trackers`).
   """
   cfg = resolve(cfg)
+  if cfg.per_class:
+    keys = [f"per_class.{c}.{o.partition('=')[0]}" for c, over in cfg.per_class for o in over]
+    raise ConfigError(f"{', '.join(keys)}: per-class settings need one tracker per class, "
+                      f"which KITTI tracking runs (mot-jax track --kitti-root, mot-jax track3d; "
+                      f"mot_jax.kitti_runner.build_class_trackers); this builds one tracker for "
+                      f"every class (MOTChallenge tracking, mot_jax.make_tracker), which would "
+                      f"ignore them")
   enabled = [s for s in cfg.stages if s.enabled]
   ctx = registry.BuildContext(settings=dict(cfg.parts), tracker=cfg.tracker,
                               stages=tuple(enabled))

@@ -160,7 +160,8 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
 
 
 def build_class_trackers(cfg, classes=CLASSES_3D, *, pregate: bool = True) -> dict:
-  """One tracker per class for ``track3d``: class name -> tracker of
+  """One tracker per class (``track3d``; ``track --kitti-root`` with ``per_class`` settings,
+  ``classes=CLASSES_2D``): class name -> tracker of
   :func:`mot_jax.config.class_config` (the shared settings with that class's ``per_class``
   overrides). ``pregate=False`` gives the 3D overlap terms their full matrices
   (:func:`mot_jax.costs.overlaps3d.full_term`): the same results, slower; benchmarks compare."""
@@ -212,21 +213,42 @@ def check_root(root) -> Path:
 
 def kitti_config(config_name: str, overrides=(), *, three_d: bool):
   """The config KITTI tracking runs: 2D is class-aware (Car and Pedestrian tracks never
-  exchange detections); the config's geometry must match the command."""
+  exchange detections); the config's geometry must match the command.
+
+  Raises:
+    ConfigError: a 2D config with ``per_class`` settings for a class the RRC detections do not
+      have (``cyclist``), or with ``tracker.class_aware=False``, which one tracker per class
+      cannot honour.
+  """
   from mot_jax.config import load_config
   cfg = load_config(config_name, overrides)
   if (cfg.geometry == "box3d") != three_d:
     want = "a 3D config (kalman3d, bev_lstm)" if three_d else "a 2D config (kalman, lstm)"
     raise InputError(f"--config {config_name}: expected {want} for this command")
-  return cfg if three_d else load_config(config_name, ["tracker.class_aware=True"]
-                                         + list(overrides))
+  if three_d:
+    return cfg
+  out = load_config(config_name, ["tracker.class_aware=True"] + list(overrides))
+  have = {c.lower() for c in CLASSES_2D}
+  for cls, over in out.per_class:
+    if cls not in have:
+      keys = ", ".join(f"per_class.{cls}.{o.partition('=')[0]}" for o in over)
+      raise ConfigError(f"{keys}: 2D KITTI tracking runs the RRC detections' classes "
+                        f"({', '.join(sorted(have))}), and RRC has no {cls} detections")
+  if out.per_class and not out.tracker.class_aware:
+    raise ConfigError("tracker.class_aware=False: with per_class settings, 2D KITTI tracking "
+                      "runs one tracker per class, so classes never share tracks; drop one "
+                      "of the two")
+  return out
 
 
 def kitti_tracker(cfg, three_d: bool):
-  """3D: one tracker per class with its per_class settings (AB3DMOT's way); 2D: one
-  class-aware tracker."""
+  """One tracker per class with its per_class settings (AB3DMOT's way): always in 3D; in 2D
+  when the config has per_class settings. Otherwise (2D) one class-aware tracker, whose output
+  equals the per-class trackers' up to the track ids (tests/test_per_class2d.py)."""
   from mot_jax.config import build_tracker
-  return build_class_trackers(cfg, CLASSES_3D) if three_d else build_tracker(cfg)
+  if three_d:
+    return build_class_trackers(cfg, CLASSES_3D)
+  return build_class_trackers(cfg, CLASSES_2D) if cfg.per_class else build_tracker(cfg)
 
 
 def check_inputs(root, names, three_d: bool) -> None:
@@ -270,7 +292,8 @@ def track_command(root, seqs, out_dir, config_name: str, overrides=(), *, three_
                       f"frames); use cmc.method=detections")
   out = check_output_folder(out_dir)
   tracker = kitti_tracker(cfg, three_d)
-  if any(t.needs_images for t in (tracker.values() if three_d else [tracker])):
+  if any(t.needs_images for t in (tracker.values() if isinstance(tracker, Mapping)
+                                  else [tracker])):
     raise InputError(f"--config {config_name}: its appearance cost reads the frames' pixels, "
                      f"and KITTI tracking here reads detections only (most sequences come "
                      f"without frames); use a config without appearance (kalman, lstm)")
