@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mot_jax import kitti_runner as kr
-from mot_jax.config import class_config, load_config
+from mot_jax.config import build_tracker, class_config, load_config
 from mot_jax.errors import ConfigError
 
 
@@ -42,8 +42,10 @@ def test_per_class_errors_name_the_key():
     load_config("kalman3d", ["per_class.cyclist.stages.main.cost=giou"])
   with pytest.raises(ConfigError, match="per_class takes the classes car, pedestrian, cyclist"):
     load_config("kalman3d", ["per_class.van.tracker.max_age=3"])
-  with pytest.raises(ConfigError, match="per-class trackers are a 3D"):
-    load_config("kalman", ["per_class.car.tracker.max_age=3"])
+  # 2D: KITTI tracking honours it (tests/test_per_class2d.py); one tracker for all classes
+  # refuses it, naming the key.
+  with pytest.raises(ConfigError, match="per_class.car.tracker.max_age: per-class settings"):
+    build_tracker(load_config("kalman", ["per_class.car.tracker.max_age=3"]))
   # A key no part of that class reads: the car tracker gates on iou3d, not giou3d.
   with pytest.raises(ConfigError, match="per_class.car: giou3d.gate is read by the cost part"):
     load_config("kalman3d", ["per_class.car.giou3d.gate=1.5"])
