@@ -22,7 +22,8 @@
 #   make kitti3d-cv      the 3D per-class parts chosen by 5-fold CV over the 19 KITTI sequences
 #   make kitti2d-cv      the KITTI 2D settings by leave-one-sequence-out over the 19 sequences;
 #                    kitti2d-motion (the corner filter), kitti2d-ablate (kitti2d's settings one
-#                    at a time); motion-2d the corner filter on the 13 MOT sequences (sweeps)
+#                    at a time), kitti2d-pedestrian (Pedestrian's own per_class settings);
+#                    motion-2d the corner filter on the 13 MOT sequences (sweeps)
 #   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
 #                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
 #   make sweep-ray RAY=ADDRESS   the CV sweep on an existing Ray cluster (installs the [ray] extra)
@@ -49,7 +50,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-ablate motion-2d results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -183,6 +184,9 @@ kitti2d-cv: $(STAMP)
 
 kitti2d-motion: $(STAMP)
 	$(call sweep,kitti2d_motion,kitti2d_cv_sweep,kitti2d_motion)
+
+kitti2d-pedestrian: $(STAMP)
+	$(call sweep,kitti2d_pedestrian,kitti2d_cv_sweep,kitti2d_pedestrian)
 
 kitti2d-ablate: $(STAMP)
 	$(call sweep,kitti2d_ablate,kitti2d_cv_sweep,kitti2d_ablate)

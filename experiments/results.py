@@ -261,6 +261,18 @@ def kitti2d_motion(args, reuse: bool) -> str:
           + "\n" + _chosen(s, "grid"))
 
 
+def kitti2d_pedestrian(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_pedestrian.py", "runs/kitti2d_cv_sweep",
+             "out/kitti2d_pedestrian")
+  return ("Pooled over the 19 held-out sequences (leave one out; in each fold the grid's best "
+          "entry by Pedestrian HOTA on the other 18); d = row - `kitti2d`, 95 % paired "
+          "bootstrap interval over the folds:\n\n"
+          + _sweep_table(s, ("pedestrian.HOTA", "HOTA", "car.HOTA", "pedestrian.IDF1",
+                             "pedestrian.MOTA", "pedestrian.IDsw"),
+                         ("pedestrian.HOTA", "car.HOTA", "HOTA"))
+          + "\n" + _chosen(s, "grid"))
+
+
 def kitti2d_ablate(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/kitti2d_ablate.py", "runs/kitti2d_cv_sweep",
              "out/kitti2d_ablate")
@@ -414,6 +426,8 @@ TABLES = {t.name: t for t in (
     Table("kitti3d-cv-full", "docs/results/kitti3d.md", "make kitti3d-cv", kitti3d_cv_full),
     Table("kitti2d-cv", "docs/results/kitti2d.md", "make kitti2d-cv", kitti2d_cv),
     Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
+    Table("kitti2d-pedestrian", "docs/results/kitti2d.md", "make kitti2d-pedestrian",
+          kitti2d_pedestrian),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
