@@ -243,8 +243,10 @@ def kitti_config(config_name: str, overrides=(), *, three_d: bool):
 
 def kitti_tracker(cfg, three_d: bool):
   """One tracker per class with its per_class settings (AB3DMOT's way): always in 3D; in 2D
-  when the config has per_class settings. Otherwise (2D) one class-aware tracker, whose output
-  equals the per-class trackers' up to the track ids (tests/test_per_class2d.py)."""
+  when the config has per_class settings. Otherwise (2D) one class-aware tracker: the tracks
+  are those of per-class trackers with the same settings, up to the track ids (on the 19
+  training sequences, and tests/test_per_class2d.py); with ``cmc.method=detections`` a
+  per-class tracker estimates the camera's motion from its own class's detections only."""
   from mot_jax.config import build_tracker
   if three_d:
     return build_class_trackers(cfg, CLASSES_3D)
