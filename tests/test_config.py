@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from mot_jax import cli, registry
+from mot_jax import kitti_runner as kr
 from mot_jax.config import (NAMED_CONFIGS, active_keys, build_tracker, config_lines,
                             load_config, non_default_keys, stage_summary)
 from mot_jax.contracts import CostTerm
@@ -96,7 +97,10 @@ def test_a_part_registered_from_a_test_file_plugs_in(toy_part):
 ])
 def test_keys_no_chosen_part_reads_are_refused(config, override, message):
   with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
-    build_tracker(load_config(config, [override]))
+    cfg = load_config(config, [override])
+    # 3D configs carry per_class settings: built as track3d builds them, one tracker per class
+    # (build_tracker refuses per_class)
+    kr.build_class_trackers(cfg) if cfg.geometry == "box3d" else build_tracker(cfg)
 
 
 def test_keys_that_were_silently_ignored_now_take_effect(synthetic_seq):
@@ -117,7 +121,6 @@ def test_keys_that_were_silently_ignored_now_take_effect(synthetic_seq):
 def test_kalman3d_filter_reads_its_settings():
   frames = [(np.array([[0.3 * k, 1.6, 20.0, 1.7, 0.6, 0.8, 0.0]]), np.array([0.9]),
              np.array([0])) for k in range(8)]
-  from mot_jax import kitti_runner as kr
 
   def rows(*over):
     tracker = kr.build_class_trackers(load_config("kalman3d", list(over)), ("Car",))["Car"]
