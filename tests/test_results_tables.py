@@ -46,3 +46,31 @@ def test_replace_block_keeps_the_text_around_it(results):
   assert results.blocks(new) == {"x": "new\n"}
   with pytest.raises(ValueError, match="f.md: no block <!-- results:y -->"):
     results.replace_block(text, "y", "z", "f.md")
+
+
+METRICS = ("HOTA", "MOTA", "IDF1", "sAMOTA", "frames/s")
+
+
+def _typed_result_tables(text: str) -> list[str]:
+  """The header rows of the Markdown tables outside the generated blocks that hold a metric
+  (in the table, or in the line that introduces it: "MOTA / IDF1 / HOTA:")."""
+  import re
+  outside = re.sub(r"<!-- results:([\w-]+) -->.*?<!-- /results:\1 -->", "", text, flags=re.S)
+  heads = []
+  for table in re.finditer(r"((?:^[^|\n].*\n)?)(?:\n)?((?:^\|.*\n?)+)", outside, flags=re.M):
+    intro, rows = table.group(1), table.group(2)
+    if "|---" in rows and any(m in intro + rows for m in METRICS):
+      heads.append(rows.splitlines()[0])
+  return heads
+
+
+def test_every_results_table_in_the_readme_is_generated():
+  """A table of results in the README is a generated block (a typed one is made by no command)."""
+  typed = _typed_result_tables((ROOT / "README.md").read_text())
+  assert not typed, f"README tables of results outside a generated block: {typed}"
+  # The rule can fail: a typed table of results is found.
+  assert _typed_result_tables("x\n| tracker | HOTA |\n|---|---:|\n| a | 1 |\n") == [
+      "| tracker | HOTA |"]
+  assert _typed_result_tables("MOTA / HOTA:\n\n| tracker | PETS |\n|---|---|\n| a | 1 / 2 |\n") == [
+      "| tracker | PETS |"]
+  assert _typed_result_tables("| key | use |\n|---|---|\n| a | b |\n") == []
