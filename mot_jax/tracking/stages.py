@@ -154,6 +154,14 @@ def iou_stages(metric: str = "iou", *, matcher: str = "cascade",
           Stage(second, tracks="tentative", cost=metric, gates=(metric,), matcher="hungarian"))
 
 
+def ocr_stage(name: str = "ocr") -> Stage:
+  """OC-SORT's observation-centric recovery (OCR) as a last stage: every track still unmatched
+  (confirmed or tentative, at any age up to ``tracker.max_age``) against the high-score
+  detections still unmatched, by the IoU of the track's LAST OBSERVED box (the ``iou_last``
+  term, :mod:`mot_jax.costs.iou_last`) behind its gate, one optimal assignment."""
+  return Stage(name, tracks="all", cost="iou_last", gates=("iou_last",), matcher="hungarian")
+
+
 class CompiledStage(NamedTuple):
   """A stage ready for the frame loop: block indices into the step's pairwise output."""
   name: str
