@@ -22,7 +22,8 @@
 #   make kitti3d-cv      the 3D per-class parts chosen by 5-fold CV over the 19 KITTI sequences
 #   make kitti2d-cv      the KITTI 2D settings by leave-one-sequence-out over the 19 sequences;
 #                    kitti2d-motion (the corner filter), kitti2d-ablate (kitti2d's settings one
-#                    at a time); motion-2d the corner filter on the 13 MOT sequences (sweeps)
+#                    at a time); motion-2d the corner filter on the 13 MOT sequences (sweeps);
+#                    ocsort-2d / kitti2d-ocsort OC-SORT's OCR, OCM, ORU on MOT / KITTI 2D
 #   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
 #                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
 #   make sweep-ray RAY=ADDRESS   the CV sweep on an existing Ray cluster (installs the [ray] extra)
@@ -49,7 +50,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-ablate motion-2d results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-ablate motion-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -189,6 +190,12 @@ kitti2d-ablate: $(STAMP)
 
 motion-2d: $(STAMP)
 	$(call sweep,motion_2d,motion_2d_sweep,motion_2d)
+
+ocsort-2d: $(STAMP)
+	$(call sweep,ocsort_2d,ocsort_sweep,ocsort_2d)
+
+kitti2d-ocsort: $(STAMP)
+	$(call sweep,kitti2d_ocsort,kitti2d_ocsort_sweep,kitti2d_ocsort)
 
 ONLY ?=
 REUSE ?=

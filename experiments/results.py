@@ -278,6 +278,26 @@ def motion_2d(args, reuse: bool) -> str:
                          sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "motion"))
 
 
+def ocsort_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/ocsort_2d.py", "runs/ocsort_sweep",
+             "out/ocsort_2d")
+  return ("Leave one sequence out over the 13 MOT sequences; each part at OC-SORT's settings "
+          "(nothing tuned); d = row - `kalman`, 95 % paired bootstrap interval over the "
+          "folds:\n\n"
+          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA"),
+                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "ocsort"))
+
+
+def kitti2d_ocsort(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_ocsort.py", "runs/kitti2d_ocsort_sweep",
+             "out/kitti2d_ocsort")
+  return ("Pooled over the 19 held-out sequences (leave one out); each part at OC-SORT's "
+          "settings (nothing tuned); d = row - `kitti2d`, 95 % paired bootstrap interval over "
+          "the folds:\n\n"
+          + _sweep_table(s, K2D, ("HOTA", "car.HOTA", "pedestrian.HOTA", "pedestrian.IDF1"))
+          + "\n" + _chosen(s, "ocsort"))
+
+
 # ---------------------------------------------------------------- baselines (make baselines)
 PEERS = {"trackers sort": "SORT (paper settings)", "trackers sort_default": "SORT (package defaults)",
          "trackers bytetrack": "ByteTrack", "trackers ocsort": "OC-SORT",
@@ -416,6 +436,8 @@ TABLES = {t.name: t for t in (
     Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
+    Table("ocsort-2d", "docs/results/motchallenge.md", "make ocsort-2d", ocsort_2d),
+    Table("kitti2d-ocsort", "docs/results/kitti2d.md", "make kitti2d-ocsort", kitti2d_ocsort),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("motchallenge-offline", "docs/results/motchallenge.md", "make baselines",
           lambda args, reuse: motchallenge(args, reuse, offline=True)),
