@@ -298,3 +298,19 @@ def test_every_new_key_changes_the_tracks(crowd, config, base, change):
   before = _rows(load_config(config, base), crowd)
   after = _rows(load_config(config, base + change), crowd)
   assert not _same(before, after), change
+
+
+def test_the_parts_compile_once_per_capacity(crowd):
+  """All three parts on: the step compiles once per (T, D) seen, and a second sequence through
+  the same tracker compiles nothing (fixed-capacity memory, the ORU loop's bound is data)."""
+  tracker = build_tracker(load_config(OCR, ALL))
+  shapes = set()
+  for run in range(2):
+    state = tracker.init((SCENE.width, SCENE.height))
+    for boxes, scores in crowd:
+      t = state.slots.capacity
+      state, _ = tracker.step(state, boxes, scores)
+      shapes.add((t, state.slots.det_capacity))
+    if run == 0:
+      first = tracker.compile_count
+  assert tracker.compile_count == first == len(shapes)
