@@ -47,9 +47,13 @@ BASES = ("kalman", "kalman_xyxy")  # filters whose update is a pure function of 
 class ORUConfig:
   base: str = "kalman"  # the filter that is re-updated (its own settings: base.*)
 
-  def __post_init__(self):
-    if self.base not in BASES:
-      raise ConfigError(f"oru.base must be one of {BASES}, got {self.base!r}")
+
+def _checked(settings: ORUConfig) -> ORUConfig:
+  # Checked when the part is used (the registry's resolve), not on construction: a config that
+  # does not use oru refuses oru.* as unread whatever the value.
+  if settings.base not in BASES:
+    raise ConfigError(f"oru.base must be one of {BASES}, got {settings.base!r}")
+  return settings
 
 
 def observation_centric(base: MotionModel) -> MotionModel:
@@ -96,12 +100,12 @@ def observation_centric(base: MotionModel) -> MotionModel:
 
 
 def build(settings: ORUConfig, ctx: registry.BuildContext) -> MotionModel:
-  spec = registry.get("motion", settings.base)
+  spec = registry.get("motion", _checked(settings).base)
   own = ctx.settings.get(settings.base, spec.default_settings())
   return observation_centric(spec.build(own, ctx))
 
 
 registry.register(registry.PartSpec(
     kind="motion", name="oru", settings=ORUConfig, geometries=("box2d",), build=build,
-    reads=lambda s: (s.base,),
+    reads=lambda s: (s.base,) if s.base in BASES else (), resolve=_checked,
     doc="OC-SORT's observation-centric re-update around the Kalman filter oru.base"))
