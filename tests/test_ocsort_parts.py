@@ -83,6 +83,12 @@ def test_ocm_cost_is_score_times_angle_over_pi(target, angle):
   np.testing.assert_allclose(np.asarray(cost), [[0.8 * angle / 180.0]], atol=1e-5)
 
 
+def test_ocm_arccos_equals_numpys():
+  x = np.concatenate([np.linspace(-1, 1, 20001), [-1.0, -0.5, 0.0, 0.5, 1.0]]).astype(np.float32)
+  np.testing.assert_allclose(np.asarray(ocm_term.arccos(jnp.asarray(x))),
+                             np.arccos(x.astype(np.float64)), atol=1e-6)
+
+
 def test_ocm_without_a_direction_is_ninety_degrees():
   cost = ocm_term.angle_cost(jnp.zeros((1, 2)), jnp.zeros((1, 2)),
                              jnp.array([[3.0, 4.0], [-7.0, 1.0]]), jnp.array([1.0, 0.5]))

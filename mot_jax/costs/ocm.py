@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from mot_jax import registry
 from mot_jax.contracts import CostTerm
-from mot_jax.costs.observations import direction_extras, previous_centre, unit
+from mot_jax.costs.observations import direction_extras, previous_centre
 from mot_jax.errors import ConfigError
 
 
@@ -37,6 +37,23 @@ class OCMSettings:
       raise ConfigError(f"ocm.delta_t must be an int >= 1 (frames), got {self.delta_t!r}")
 
 
+# Abramowitz & Stegun 4.4.46: arccos(x) = sqrt(1 - x) * sum_k a_k x^k on [0, 1], |error| <=
+# 2e-8 rad (below float32's rounding of the angle). XLA's CPU arccos costs several times the
+# rest of this term on a [T, D] matrix (measured: 155 of 190 us at T = 128, D = 64).
+_ACOS = (1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046, 0.0308918810,
+         -0.0170881256, 0.0066700901, -0.0012624911)
+
+
+def arccos(x):
+  """``arccos`` of x in [-1, 1] by :data:`_ACOS` (``pi - arccos(-x)`` below 0)."""
+  a = jnp.abs(x)
+  poly = _ACOS[-1]
+  for c in _ACOS[-2::-1]:
+    poly = poly * a + c
+  half = jnp.sqrt(1.0 - a) * poly
+  return jnp.where(x < 0, jnp.pi - half, half)
+
+
 def angle_cost(direction, previous, det_centres, det_scores):
   """[T, D]: ``score_j * angle(direction_i, det_j - previous_i) / pi``.
 
@@ -45,9 +62,13 @@ def angle_cost(direction, previous, det_centres, det_scores):
     previous: [T, 2] the centres the detections' directions start from.
     det_centres: [D, 2]; det_scores: [D].
   """
-  to_det = unit(det_centres[None, :, :] - previous[:, None, :])
-  cos = jnp.clip(jnp.sum(direction[:, None, :] * to_det, axis=-1), -1.0, 1.0)
-  return det_scores[None, :] * jnp.arccos(cos) / jnp.pi
+  # x and y as separate [T, D] planes: a trailing axis of 2 costs XLA's CPU backend several
+  # times more than the arithmetic on it
+  dx = det_centres[None, :, 0] - previous[:, None, 0]
+  dy = det_centres[None, :, 1] - previous[:, None, 1]
+  norm = jnp.sqrt(dx * dx + dy * dy) + 1e-6  # OC-SORT's speed_direction_batch
+  cos = jnp.clip((direction[:, 0:1] * dx + direction[:, 1:2] * dy) / norm, -1.0, 1.0)
+  return det_scores[None, :] * arccos(cos) / jnp.pi
 
 
 def _cost(params, inputs):
