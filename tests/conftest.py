@@ -75,6 +75,33 @@ def pytest_configure(config):
   jax.config.update("jax_compilation_cache_dir", cache)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+  # The suite compiles hundreds of small programs and runs most for milliseconds: with XLA's
+  # expensive optimisations off (LLVM -O0, JAX's jax_disable_most_optimizations) it takes about
+  # a quarter less CPU (1400 -> 1040 s over the full suite, every test passing either way).
+  # Modules marked ``optimized`` (the pinned tracking scores, the MobileNetV2 ones, whose
+  # convolutions run long) compile as users' runs do. The subprocesses that tests start (the
+  # command line) inherit the setting; JAX_DISABLE_MOST_OPTIMIZATIONS=0 runs everything optimised.
+  os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
+  jax.config.update("jax_disable_most_optimizations",
+                    os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] not in ("0", "false", ""))
+  config.addinivalue_line("markers", "optimized: compile this module with XLA's full "
+                          "optimisations (as users' runs do), not the suite's -O0")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _xla_optimisation(request):
+  """A module marked ``optimized`` compiles with XLA's optimisations on (autouse module
+  fixtures come before the module's own, so its module fixtures compile that way too)."""
+  import jax
+  if request.node.get_closest_marker("optimized") is None:
+    yield
+    return
+  before = jax.config.read("jax_disable_most_optimizations")
+  jax.config.update("jax_disable_most_optimizations", False)
+  try:
+    yield
+  finally:
+    jax.config.update("jax_disable_most_optimizations", before)
 
 
 def pytest_runtest_logreport(report):

@@ -16,6 +16,8 @@ from mot_jax.contracts import PairInputs
 from mot_jax.tracking.parts import Observation
 from occlusion_scene import scene as _scene
 
+pytestmark = pytest.mark.optimized  # MobileNetV2's convolutions run long: optimised code is faster
+
 
 def _unit(x):
   x = np.asarray(x, np.float32)

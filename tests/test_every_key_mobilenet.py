@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 from test_every_key import MOBILENET_2D, check_2d, other_weights, scene2d  # noqa: F401
 
+pytestmark = pytest.mark.optimized  # MobileNetV2's convolutions run long: optimised code is faster
+
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", MOBILENET_2D)

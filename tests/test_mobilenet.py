@@ -23,6 +23,8 @@ import pytest
 
 from mot_jax.appearance import mobilenet as mn
 
+pytestmark = pytest.mark.optimized  # MobileNetV2's convolutions run long: optimised code is faster
+
 REPO = Path(__file__).resolve().parents[1]
 GOLDEN = REPO / "tests" / "data" / "mobilenetv2_golden.npz"
 

@@ -14,6 +14,8 @@ import pytest
 from mot_jax import runner
 from mot_jax.eval import metrics
 
+pytestmark = pytest.mark.optimized  # the pinned scores are those of users' runs, compiled as theirs
+
 # sequence: (MOTA, IDF1, HOTA, IDsw)
 PINNED = {
     "MOT17-02-FRCNN": (31.855, 39.261, 33.032, 48),
