@@ -7,6 +7,10 @@
       state, tracks = tracker.step(state, boxes_xywh, scores)
       # tracks.rows(): this frame's tracks as numpy rows (id, x, y, w, h, score)
 
+With ``tracker.reference_fps`` set (the frame counts meant for a video at that rate), pass the
+video's rate: ``tracker.init(image_size=(1920, 1080), frame_rate=25)``; without it ``init``
+raises an InputError rather than read the counts as frames.
+
 The names are those of ``mot-jax track --config NAME --set key=value``; stepping a sequence
 through this API gives exactly what ``mot-jax track`` writes for it (tests/test_api.py).
 """

@@ -263,9 +263,13 @@ class Matcher:
       level that has one, ``by_age``), ties to the first row: true of Deep SORT's min-cost
       matching, its cascade and greedy matching. The association then resolves one detection
       wanted only by tracks that want only it without calling ``fn`` (exact).
+    with_max_age: ``max_age -> Matcher``: the same rule for a sequence whose lifecycle reads
+      another ``tracker.max_age`` (``tracker.reference_fps`` scales it per frame rate), for a
+      rule that reads it (the cascade's depth); None: it reads none.
   """
   name: str
   fn: Callable
   depth: int | None = None
   by_age: bool = False
   picks_cheapest: bool = False
+  with_max_age: Callable | None = None

@@ -23,6 +23,7 @@ from mot_jax.runner import TrackStats
 
 CLASSES_2D = ("Car", "Pedestrian")  # RRC detects these two
 CLASSES_3D = ("Car", "Pedestrian", "Cyclist")  # PointRCNN's classes
+FRAME_RATE = 10.0  # KITTI tracking is recorded at 10 frames/s (tracker.reference_fps reads it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +112,8 @@ def _run_classes(tracker, frames, seq: KittiSequence):
   counts = [len(f[1]) for f in frames]
   frame_index = np.repeat(np.arange(len(frames)), counts)
   scores = np.concatenate([f[1] for f in frames]) if frames else np.zeros(0)
-  return timed_run(tracker, seq.name, frames, seq.image_size, frame_index, scores)
+  return timed_run(tracker, seq.name, frames, seq.image_size, frame_index, scores,
+                   frame_rate=FRAME_RATE)
 
 
 def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,

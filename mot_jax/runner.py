@@ -54,7 +54,8 @@ def _compile_counts() -> dict:
 
 
 def timed_run(tracker, name: str, frames, image_size, frame_index: np.ndarray,
-              scores: np.ndarray, warmup: bool = True) -> tuple:
+              scores: np.ndarray, warmup: bool = True,
+              frame_rate: float | None = None) -> tuple:
   """Warms the tracker up for the detection capacities these frames need
   (:func:`warm_up_counts`), then runs it; the one timing path of both runners.
 
@@ -62,6 +63,8 @@ def timed_run(tracker, name: str, frames, image_size, frame_index: np.ndarray,
     frames: what ``tracker.run`` takes (an iterable of per-frame detections).
     frame_index, scores: ``[N]`` frame and score of every detection of the sequence.
     warmup: False: no warm-up (compilation then happens inside the timed run).
+    frame_rate: the sequence's frames per second (``tracker.reference_fps`` scales the
+      lifecycle's frame counts by it).
 
   Returns:
     (the tracker's results, :class:`TrackStats` with ``frames`` 0: the caller knows the length).
@@ -71,7 +74,7 @@ def timed_run(tracker, name: str, frames, image_size, frame_index: np.ndarray,
   if warmup:
     warm_up_counts(tracker, image_size, frame_index, scores)
   t1 = time.perf_counter()
-  res = tracker.run(frames, image_size)
+  res = tracker.run(frames, image_size, frame_rate=frame_rate)
   t2 = time.perf_counter()
   after = _compile_counts()
   return res, TrackStats(name, 0, t2 - t1, t1 - t0,
@@ -104,7 +107,8 @@ def track_sequence(tracker, seq_dir, out_dir, warmup: bool = True, *,
     frames = cmc.with_warps(frames, cmc.sequence_warps(seq, cmc_cfg)[0])
   if progress is not None:
     frames = _counted(frames, progress)
-  res, stats = timed_run(tracker, seq.name, frames, size, seq.det.frame, seq.det.scores, warmup)
+  res, stats = timed_run(tracker, seq.name, frames, size, seq.det.frame, seq.det.scores, warmup,
+                         frame_rate=seq.info.frame_rate)
   bad = ~(np.isfinite(res.boxes).all(axis=1) & np.isfinite(res.scores))
   if bad.any():
     raise RunError(f"{seq.root}: the tracker produced {int(bad.sum())} non-finite boxes (first "

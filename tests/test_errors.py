@@ -127,7 +127,7 @@ def test_case2_non_finite_tracker_output_is_not_written(tmp_path):
   class NaNTracker:
     needs_images = False
 
-    def run(self, frames, size):
+    def run(self, frames, size, frame_rate=None):
       n = sum(1 for _ in frames)
       return Results(np.arange(1, n + 1), np.ones(n, np.int64), np.full((n, 4), np.nan),
                      np.ones(n), np.ones(n, np.int64))

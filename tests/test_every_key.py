@@ -156,6 +156,8 @@ def alternative(key: str, value, weights: dict):
       "stripes": lambda v: 2,
       "fixed_gamma": lambda v: 0.9,
       "confirm_score": lambda v: 0.5 if v is None else None,
+      # the scenes' 25 fps read as a tenth of the ages (max_age 30 -> 3 frames)
+      "reference_fps": lambda v: 250.0 if v is None else None,
       "coast_score_decay": lambda v: 0.5 if v == 0 else 0.0,
       "low_score_threshold": lambda v: 0.3 if v < 0.3 else 0.0,
       # fewer frames reported while missed (more than max_age would report nothing more)
@@ -175,7 +177,7 @@ def alternative(key: str, value, weights: dict):
 def _frames_out(tracker, frames, size):
   """The tracker's output frame by frame (rounded rows), lazily: a comparison stops at the
   first frame that differs, so a key that takes effect costs a few frames, not the scene."""
-  state = tracker.init(size)
+  state = tracker.init(size, frame_rate=SCENE.frame_rate)  # (read by tracker.reference_fps)
   for f in frames:
     state, tracks = tracker.step(state, *f)
     yield np.round(tracks.rows(), 3)
@@ -184,7 +186,7 @@ def _frames_out(tracker, frames, size):
 def _run2d(cfg, frames):
   size = (SCENE.width, SCENE.height)
   if cfg.tracker.interpolate_max_gap:  # offline: the whole sequence, then frame by frame
-    res = build_tracker(cfg).run(frames, size)
+    res = build_tracker(cfg).run(frames, size, frame_rate=SCENE.frame_rate)
     rows = np.column_stack([res.ids, res.boxes, res.scores])
     for k in range(1, len(frames) + 1):
       yield np.round(rows[res.frame == k], 3)

@@ -187,12 +187,17 @@ registry.register(registry.PartSpec(
     build=lambda settings, ctx: Matcher(
         "hungarian", functools.partial(_hungarian, rule=ctx.tracker.matching),
         picks_cheapest=True)))
-def _cascade_matcher(settings, ctx) -> Matcher:
+def _cascade_at(max_age: int, rule: str) -> Matcher:
   # Deep SORT's cascade_depth is max_age; it looks at least at the tracks matched in the
   # previous frame (max_age 0 would match nothing).
-  depth = max(ctx.tracker.max_age, 1)
-  return Matcher("cascade", functools.partial(_cascade, rule=ctx.tracker.matching, depth=depth),
-                 depth=depth, by_age=True, picks_cheapest=True)
+  depth = max(max_age, 1)
+  return Matcher("cascade", functools.partial(_cascade, rule=rule, depth=depth),
+                 depth=depth, by_age=True, picks_cheapest=True,
+                 with_max_age=functools.partial(_cascade_at, rule=rule))
+
+
+def _cascade_matcher(settings, ctx) -> Matcher:
+  return _cascade_at(ctx.tracker.max_age, ctx.tracker.matching)
 
 
 registry.register(registry.PartSpec(

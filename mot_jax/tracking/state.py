@@ -68,6 +68,9 @@ class TrackerState:
   # camera-motion compensation: what this frame left for the next one's estimate (host; the
   # reported track boxes, or the grey frame and its detections), or None
   cmc: Any = flax.struct.field(pytree_node=False, default=None)
+  # the lifecycle's frame counts for this sequence's frame rate (host ints,
+  # :class:`~mot_jax.tracking.tracker.FrameAges`; Tracker.init resolves them)
+  ages: Any = flax.struct.field(pytree_node=False, default=None)
 
   @property
   def capacity(self) -> int:

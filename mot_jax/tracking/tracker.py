@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Iterable, Mapping
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -141,6 +143,12 @@ class TrackerConfig:
   # (tracking/association.py)
   matching: str = "deepsort"
   gating_constant: float = association.INFTY_COST  # K of eq. 5 (read by "max_matches" only)
+  # the frame rate the frame counts above are meant for: a sequence at ``fps`` frames/s reads
+  # max_age, output_max_misses and interpolate_max_gap as max(1, round(value * fps /
+  # reference_fps)) (0 stays 0), i.e. the same time span (:func:`frame_ages`); n_init (hits) and
+  # the stages' max_since_update (1: the previous frame) are not durations and stay as given.
+  # None: the counts are frames whatever the rate (Deep SORT)
+  reference_fps: float | None = None
 
   def __post_init__(self):
     def need(ok, key, valid):
@@ -163,6 +171,48 @@ class TrackerConfig:
     need(self.confirm_score is None or (isinstance(self.confirm_score, (int, float))
                                         and 0.0 <= self.confirm_score <= 1.0),
          "confirm_score", "None or a score in [0, 1]")
+    need(self.reference_fps is None or (isinstance(self.reference_fps, (int, float))
+                                        and not isinstance(self.reference_fps, bool)
+                                        and 0.0 < self.reference_fps < float("inf")),
+         "reference_fps", "None (counts in frames) or a frame rate > 0")
+
+
+class FrameAges(NamedTuple):
+  """The frame counts of :class:`TrackerConfig` one sequence reads, resolved for its frame
+  rate (:func:`frame_ages`); host ints, kept in the :class:`TrackerState`."""
+  max_age: int
+  output_max_misses: int
+  interpolate_max_gap: int
+
+
+def scale_frames(value: int, frame_rate: float, reference_fps: float) -> int:
+  """``value`` frames of a ``reference_fps`` video as frames of a ``frame_rate`` one: the
+  same duration, rounded half up, at least 1; 0 (off, or "at the first miss") stays 0."""
+  if value == 0:
+    return 0
+  return max(1, math.floor(value * frame_rate / reference_fps + 0.5))
+
+
+def frame_ages(cfg: TrackerConfig, frame_rate: float | None) -> FrameAges:
+  """The lifecycle's frame counts for a sequence at ``frame_rate`` frames/s.
+
+  Raises:
+    InputError: ``tracker.reference_fps`` is set and no (valid) frame rate is given.
+  """
+  if frame_rate is not None and not (isinstance(frame_rate, (int, float, np.number))
+                                     and 0.0 < float(frame_rate) < float("inf")):
+    raise InputError(f"frame_rate: expected frames per second > 0, got {frame_rate!r}")
+  if cfg.reference_fps is None:
+    return FrameAges(cfg.max_age, cfg.output_max_misses, cfg.interpolate_max_gap)
+  if frame_rate is None:
+    raise InputError(f"tracker.reference_fps={cfg.reference_fps:g} gives tracker.max_age, "
+                     f"output_max_misses and interpolate_max_gap in frames of a "
+                     f"{cfg.reference_fps:g} fps video, so the tracker needs the sequence's "
+                     f"frame rate: pass Tracker.init(..., frame_rate=FPS) (or run(..., "
+                     f"frame_rate=FPS)); mot-jax track reads seqinfo.ini's frameRate")
+  f, ref = float(frame_rate), float(cfg.reference_fps)
+  return FrameAges(*(scale_frames(v, f, ref) for v in (cfg.max_age, cfg.output_max_misses,
+                                                       cfg.interpolate_max_gap)))
 
 
 def det_bucket(n: int, minimum: int) -> int:
@@ -301,6 +351,10 @@ class Tracker:
     self.stages = tuple(s for s in stages if s.enabled)
     self.extras = {n: t.extras for n, t in self.costs.items() if t.extras is not None}
     self.plan, blocks = compile_stages(self.stages, self.costs, matchers, cfg)
+    self._matchers = dict(matchers)
+    # The stage plan per max_age a sequence reads (tracker.reference_fps scales it per frame
+    # rate; the cascade's depth follows it). Host-only: the jitted step does not read it.
+    self._plans = {cfg.max_age: self.plan}
     self._params = {"motion": model.params,
                     "extras": {n: ex.params for n, ex in self.extras.items()},
                     "costs": {n: t.params for n, t in self.costs.items()}}
@@ -365,13 +419,31 @@ class Tracker:
     return self._embed_traces[0]
 
   # ------------------------------------------------------------------ state
-  def init(self, image_size=None, ctx=None) -> TrackerState:
+  def _plan_at(self, max_age: int):
+    """The stage plan for a sequence whose lifecycle reads ``max_age`` (built once each)."""
+    plan = self._plans.get(max_age)
+    if plan is None:
+      matchers = {n: m.with_max_age(max_age) if m.with_max_age is not None else m
+                  for n, m in self._matchers.items()}
+      plan = self._plans[max_age] = compile_stages(self.stages, self.costs, matchers,
+                                                   self.cfg)[0]
+    return plan
+
+  def init(self, image_size=None, ctx=None, frame_rate: float | None = None) -> TrackerState:
     """A fresh state for one sequence.
 
     Args:
       image_size: (W, H) of the frames (2D models normalise by it).
       ctx: the motion model's per-sequence context instead, for geometries that need another.
+      frame_rate: the sequence's frames per second; needed (and read) only when
+        ``tracker.reference_fps`` is set, which then scales the lifecycle's frame counts
+        (:func:`frame_ages`).
+
+    Raises:
+      InputError: ``tracker.reference_fps`` is set and ``frame_rate`` is not given.
     """
+    ages = frame_ages(self.cfg, frame_rate)
+    self._plan_at(ages.max_age)
     if ctx is None:
       if image_size is None:
         raise InputError("Tracker.init needs image_size=(W, H) (or ctx=...)")
@@ -387,7 +459,8 @@ class Tracker:
     if self._cmc is not None and size is None:
       raise InputError("camera-motion compensation (cmc.*) needs Tracker.init(image_size=(W, H))")
     return TrackerState(slots=slots, table=lifecycle.TrackTable.empty(cfg.capacity),
-                        pending=Association.none(cfg.capacity), ctx=ctx, image_size=size)
+                        pending=Association.none(cfg.capacity), ctx=ctx, image_size=size,
+                        ages=ages)
 
   # ------------------------------------------------------------------ one frame
   def _detections(self, boxes, scores, classes, det_capacity):
@@ -454,7 +527,8 @@ class Tracker:
 
     table = lifecycle.tick(table)
     aware = cfg.class_aware
-    matches, unmatched = self.plan.associate(
+    ages = state.ages
+    matches, unmatched = self._plans[ages.max_age].associate(
         out.blocks, table.alive, table.confirmed, table.time_since_update, m_high, m_low,
         table.cls if aware else None, dets.classes if aware else None)
     cap = table.capacity
@@ -472,8 +546,8 @@ class Tracker:
     table, emit = lifecycle.advance(table, matches[:, 0], born_slots,
                                     np.arange(state.next_id, next_id),
                                     dets.classes[unmatched].astype(np.int32), n_init=cfg.n_init,
-                                    max_age=cfg.max_age,
-                                    output_max_misses=cfg.output_max_misses,
+                                    max_age=ages.max_age,
+                                    output_max_misses=ages.output_max_misses,
                                     delete_tentative_on_miss=cfg.delete_tentative_on_miss,
                                     report_tentative=(cfg.report_tentative_at_start
                                                       and state.frame < cfg.n_init),
@@ -489,7 +563,7 @@ class Tracker:
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
                              next_id=next_id, frame=state.frame + 1,
-                             image_size=state.image_size, cmc=memory)
+                             image_size=state.image_size, cmc=memory, ages=ages)
     return new_state, tracks
 
   def _report(self, out, emit, assoc, dets, table) -> Tracks:
@@ -559,18 +633,20 @@ class Tracker:
     return feats
 
   # ------------------------------------------------------------------ whole sequences
-  def run(self, frames: Iterable, image_size=None, ctx=None) -> Results:
+  def run(self, frames: Iterable, image_size=None, ctx=None,
+          frame_rate: float | None = None) -> Results:
     """Tracks a sequence frame by frame through :meth:`step`, then fills the tracks' gaps
-    of at most ``tracker.interpolate_max_gap`` frames (offline; 0, the default: none).
+    of at most ``tracker.interpolate_max_gap`` frames (offline; 0, the default: none; scaled
+    to ``frame_rate`` with ``tracker.reference_fps``).
 
     Args:
       frames: iterable over frames 1..N of :class:`Frame` or (boxes [n, B], scores [n]) pairs
         (user layout); consumed lazily.
-      image_size, ctx: as for :meth:`init`.
+      image_size, ctx, frame_rate: as for :meth:`init`.
     Returns:
       :class:`Results`, frames counted from 1.
     """
-    state = self.init(image_size, ctx)
+    state = self.init(image_size, ctx, frame_rate)
     per_frame = []
     for k, f in enumerate(frames, start=1):
       f = f if isinstance(f, Frame) else Frame(*f)
@@ -578,13 +654,14 @@ class Tracker:
       if len(tracks.ids):
         per_frame.append((k, tracks))
     res = Results.concat(per_frame, self.geometry.box_dim)
-    return interpolate.fill_results(res, self.cfg.interpolate_max_gap)  # (offline; 0: as is)
+    return interpolate.fill_results(res, state.ages.interpolate_max_gap)  # (offline; 0: as is)
 
   def warmup(self, image_size=None, ctx=None, det_capacity: int | None = None) -> None:
     """Compiles the step for a detection capacity (default: the initial one) at the initial
     slot capacity. Benchmarks call this first so that the frames per second they report
     measure tracking, not compilation; the results do not depend on it."""
-    state = self.init(image_size, ctx)
+    # Any frame rate: the frame counts it scales are host-side, the step never reads them.
+    state = self.init(image_size, ctx, self.cfg.reference_fps)
     d = det_capacity or self.cfg.min_det_bucket
     slots = state.slots
     if d > slots.det_capacity:
