@@ -23,8 +23,9 @@
 #   make kitti2d-cv      the KITTI 2D settings by leave-one-sequence-out over the 19 sequences;
 #                    kitti2d-motion (the corner filter), kitti2d-ablate (kitti2d's settings one
 #                    at a time), kitti2d-pedestrian (Pedestrian's own per_class settings);
-#                    motion-2d the corner filter on the 13 MOT sequences; byte-2d ByteTrack's
-#                    low-score pass; cmc-2d camera-motion compensation; ocsort-2d /
+#                    motion-2d the corner filter on the 13 MOT sequences; fps-2d the
+#                    lifecycle's frame counts in time units (tracker.reference_fps);
+#                    byte-2d ByteTrack's low-score pass; cmc-2d camera-motion compensation; ocsort-2d /
 #                    kitti2d-ocsort OC-SORT's OCR, OCM, ORU on MOT / KITTI 2D (sweeps)
 #   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
 #                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
@@ -52,7 +53,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d fps-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -195,6 +196,9 @@ kitti2d-ablate: $(STAMP)
 
 motion-2d: $(STAMP)
 	$(call sweep,motion_2d,motion_2d_sweep,motion_2d)
+
+fps-2d: $(STAMP)
+	$(call sweep,fps_2d,fps_sweep,fps_2d)
 
 byte-2d: $(STAMP)
 	$(call sweep,byte_2d,motion_2d_sweep,byte_2d)

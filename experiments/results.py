@@ -290,6 +290,15 @@ def motion_2d(args, reuse: bool) -> str:
                          sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "motion"))
 
 
+def fps_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/fps_2d.py", "runs/fps_sweep", "out/fps_2d")
+  return ("Leave one sequence out over the 13 MOT sequences (each fold chooses "
+          "`tracker.reference_fps` and `tracker.max_age` by HOTA on the other 12); d = row - "
+          "`kalman`, 95 % paired bootstrap interval over the folds:\n\n"
+          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
+                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "kalman_fps"))
+
+
 def byte_2d(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/byte_2d.py", "runs/motion_2d_sweep", "out/byte_2d")
   return ("Every MOT training sequence here (a fixed design against its baseline, no folds); "
@@ -474,6 +483,7 @@ TABLES = {t.name: t for t in (
           kitti2d_pedestrian),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
+    Table("fps-2d", "docs/results/motchallenge.md", "make fps-2d", fps_2d),
     Table("byte-2d", "docs/results/motchallenge.md", "make byte-2d", byte_2d),
     Table("cmc-2d", "docs/results/motchallenge.md", "make cmc-2d", cmc_2d),
     Table("ocsort-2d", "docs/results/motchallenge.md", "make ocsort-2d", ocsort_2d),
