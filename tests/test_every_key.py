@@ -156,8 +156,9 @@ def alternative(key: str, value, weights: dict):
       "stripes": lambda v: 2,
       "fixed_gamma": lambda v: 0.9,
       "confirm_score": lambda v: 0.5 if v is None else None,
-      # the scenes' 25 fps read as a tenth of the ages (max_age 30 -> 3 frames)
-      "reference_fps": lambda v: 250.0 if v is None else None,
+      # the scenes' 25 fps read as a tenth of the counts (max_age 30 -> 3 frames), or as ten
+      # times them (counts of 1, which cannot shrink: kalman3d's Car, max_age 1 -> 10)
+      "reference_fps": lambda v: [250.0, 2.5] if v is None else None,
       "coast_score_decay": lambda v: 0.5 if v == 0 else 0.0,
       "low_score_threshold": lambda v: 0.3 if v < 0.3 else 0.0,
       # fewer frames reported while missed (more than max_age would report nothing more)
