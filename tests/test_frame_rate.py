@@ -131,3 +131,15 @@ def test_unset_key_gives_todays_output_byte_for_byte(variant):
   # ... and another one changes the output (the key acts).
   other = mot_jax.make_tracker("kalman", over + ["tracker.reference_fps=250"])
   assert not np.array_equal(_rows(other, frames, frame_rate=SCENE.frame_rate), golden)
+
+
+def test_no_rate_recompiles_the_step():
+  tracker = mot_jax.make_tracker("kalman", ["tracker.reference_fps=30"])
+  frames = _scene_frames()[:10]
+  for fps in (7, 14, 30, 60):
+    state = tracker.init((SCENE.width, SCENE.height), frame_rate=fps)
+    for boxes, scores in frames:
+      state, _ = tracker.step(state, boxes, scores)
+    assert state.ages.max_age == round(30 * fps / 30)
+  assert tracker.compile_count == 1  # the counts and the stage plans are host-side
+  assert sorted(tracker._plans) == [7, 14, 30, 60]  # one plan per resolved max_age
