@@ -281,13 +281,22 @@ def kitti2d_ablate(args, reuse: bool) -> str:
                                                 ("HOTA", "car.HOTA", "pedestrian.HOTA")))
 
 
+MOT4 = ("HOTA", "IDF1", "MOTA", "IDsw")
+
+
+def _mot_table(s: dict, diffs: tuple = MOT4, family: str | None = None) -> str:
+  """A MOT sweep's pooled rows over the 13 sequences, MOT17's and MOT15's, d = row - its
+  reference; with ``family``, what the folds chose of it."""
+  table = _sweep_table(s, MOT4, diffs, sets=("all", "MOT17", "MOT15"))
+  return table + ("\n" + _chosen(s, family) if family else "")
+
+
 def motion_2d(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/motion_2d.py", "runs/motion_2d_sweep",
              "out/motion_2d")
   return ("Leave one sequence out over the 13 MOT sequences; d = row - `kalman`, 95 % paired "
           "bootstrap interval over the folds:\n\n"
-          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA"),
-                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "motion"))
+          + _mot_table(s, MOT4[:3], family="motion"))
 
 
 def fps_2d(args, reuse: bool) -> str:
@@ -295,16 +304,14 @@ def fps_2d(args, reuse: bool) -> str:
   return ("Leave one sequence out over the 13 MOT sequences (each fold chooses "
           "`tracker.reference_fps` and `tracker.max_age` by HOTA on the other 12); d = row - "
           "`kalman`, 95 % paired bootstrap interval over the folds:\n\n"
-          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
-                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "kalman_fps"))
+          + _mot_table(s, family="kalman_fps"))
 
 
 def byte_2d(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/byte_2d.py", "runs/motion_2d_sweep", "out/byte_2d")
   return ("Every MOT training sequence here (a fixed design against its baseline, no folds); "
           "d = row - `kalman`, 95 % paired bootstrap interval over the sequences:\n\n"
-          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
-                         sets=("all", "MOT17", "MOT15")))
+          + _mot_table(s))
 
 
 def cmc_2d(args, reuse: bool) -> str:
@@ -319,8 +326,7 @@ def cmc_2d(args, reuse: bool) -> str:
           "the identity preference by HOTA on the other 12; every grid row: "
           "`out/cmc_2d/sweep.md`); d = row - `kalman`, 95 % paired bootstrap interval over the "
           "folds:\n\n"
-          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA", "IDsw"),
-                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "kalman_cmc"))
+          + _mot_table(s, family="kalman_cmc"))
 
 
 def ocsort_2d(args, reuse: bool) -> str:
@@ -329,8 +335,7 @@ def ocsort_2d(args, reuse: bool) -> str:
   return ("Leave one sequence out over the 13 MOT sequences; each part at OC-SORT's settings "
           "(nothing tuned); d = row - `kalman`, 95 % paired bootstrap interval over the "
           "folds:\n\n"
-          + _sweep_table(s, ("HOTA", "IDF1", "MOTA", "IDsw"), ("HOTA", "IDF1", "MOTA"),
-                         sets=("all", "MOT17", "MOT15")) + "\n" + _chosen(s, "ocsort"))
+          + _mot_table(s, MOT4[:3], family="ocsort"))
 
 
 def kitti2d_ocsort(args, reuse: bool) -> str:

@@ -104,12 +104,7 @@ def test_a_missed_track_dies_when_the_scaled_max_age_says(reference, fps, max_ag
 
 
 def _scene_frames():
-  scene = synthetic.simulate(SCENE)
-  frames = []
-  for k in range(1, SCENE.num_frames + 1):
-    _, d = scene.frame_slice(k)
-    frames.append((scene.det_box[d], scene.det_score[d]))
-  return frames
+  return synthetic.simulate(SCENE).detection_frames()
 
 
 def _rows(tracker, frames, **kw):

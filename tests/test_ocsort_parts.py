@@ -265,12 +265,7 @@ SCENE = synthetic.SceneConfig(seed=6, num_frames=50, num_objects=18, width=480, 
 
 @pytest.fixture(scope="module")
 def crowd():
-  scene = synthetic.simulate(SCENE)
-  frames = []
-  for k in range(1, SCENE.num_frames + 1):
-    _, d = scene.frame_slice(k)
-    frames.append((scene.det_box[d], scene.det_score[d]))
-  return frames
+  return synthetic.simulate(SCENE).detection_frames()
 
 
 def _rows(cfg, frames):

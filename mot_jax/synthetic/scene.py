@@ -140,6 +140,15 @@ class SceneData:
     d0, d1 = np.searchsorted(self.det_frame, [frame, frame + 1])
     return slice(int(g0), int(g1)), slice(int(d0), int(d1))
 
+  def detection_frames(self) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each frame's (detection boxes [n, 4] x, y, w, h, scores [n]), frames 1.. in order: what
+    ``Tracker.step`` takes."""
+    frames = []
+    for k in range(1, self.config.num_frames + 1):
+      _, d = self.frame_slice(k)
+      frames.append((self.det_box[d], self.det_score[d]))
+    return frames
+
 
 # --------------------------------------------------------------------------------------------
 # Geometry
