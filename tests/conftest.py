@@ -77,10 +77,12 @@ def pytest_configure(config):
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
   # The suite compiles hundreds of small programs and runs most for milliseconds: with XLA's
   # expensive optimisations off (LLVM -O0, JAX's jax_disable_most_optimizations) it takes about
-  # a quarter less CPU (1400 -> 1040 s over the full suite, every test passing either way).
-  # Modules marked ``optimized`` (the pinned tracking scores, the MobileNetV2 ones, whose
-  # convolutions run long) compile as users' runs do. The subprocesses that tests start (the
-  # command line) inherit the setting; JAX_DISABLE_MOST_OPTIMIZATIONS=0 runs everything optimised.
+  # a quarter less CPU (1400 -> 1040 s over the full suite). Results can differ in the last
+  # bit, so modules that compare with values recorded from users' runs (the pinned tracking
+  # scores, tests/data/frame_rate_golden.npz) are marked ``optimized`` and compile as those
+  # runs did, as are the MobileNetV2 ones (long convolutions run faster optimised). The
+  # subprocesses tests start (the command line) inherit the setting;
+  # JAX_DISABLE_MOST_OPTIMIZATIONS=0 runs everything optimised.
   os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
   jax.config.update("jax_disable_most_optimizations",
                     os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] not in ("0", "false", ""))

@@ -20,6 +20,10 @@ from mot_jax.config import load_config
 from mot_jax.errors import ConfigError, InputError
 from mot_jax.tracking.tracker import FrameAges, TrackerConfig, frame_ages, scale_frames
 
+# The rows recorded before the key (byte for byte, rounded to 3 decimals) are those of users' runs,
+# compiled with XLA's optimisations on: at the suite's -O0 one coordinate rounds the other way.
+pytestmark = pytest.mark.optimized
+
 GOLDEN = Path(__file__).parent / "data" / "frame_rate_golden.npz"
 # The scene and variants tests/data/frame_rate_golden.npz was recorded with (at commit
 # bc4a6b6, before tracker.reference_fps): ``kalman`` as is, and with all three frame counts set.
