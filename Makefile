@@ -81,7 +81,8 @@ demo: $(STAMP)
 # single-threaded Python and XLA compilation, so two cores run it in about half the time.
 TEST_WORKERS ?= 2
 test: $(STAMP) $(MOBILENET)
-	$(BIN)/python -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --durations=15
+	$(BIN)/python -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder \
+	  --durations=15
 
 # Everyday tier: the tests not marked slow; --module-coverage (tests/conftest.py) fails it when a
 # mot_jax module has no function called by one of them.

@@ -90,6 +90,21 @@ def pytest_configure(config):
                           "optimisations (as users' runs do), not the suite's -O0")
 
 
+# The slowest files, slowest first (their test times on a clean clone, `make test`'s
+# --durations): `make test` hands whole files to its two workers in collection order
+# (--dist loadfile --no-loadscope-reorder), so these start at once and the many short files
+# fill in behind them; both workers then finish together instead of one running a long file
+# alone at the end.
+SLOW_FILES = ("test_every_key_mobilenet.py", "test_every_key_3d_b.py", "test_every_key_3d.py",
+              "test_train_motion.py", "test_every_key.py", "test_bev_model.py", "test_boxes3d.py",
+              "test_bev_loss.py", "test_cv.py", "test_regression.py", "test_multihost.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+  rank = {name: i for i, name in enumerate(SLOW_FILES)}
+  items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files keep order
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _xla_optimisation(request):
   """A module marked ``optimized`` compiles with XLA's optimisations on (autouse module
