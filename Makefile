@@ -53,7 +53,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d fps-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d fps-2d max-age-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -200,6 +200,9 @@ motion-2d: $(STAMP)
 
 fps-2d: $(STAMP)
 	$(call sweep,fps_2d,fps_sweep,fps_2d)
+
+max-age-2d: $(STAMP)
+	$(call sweep,max_age_2d,motion_2d_sweep,max_age_2d)
 
 byte-2d: $(STAMP)
 	$(call sweep,byte_2d,motion_2d_sweep,byte_2d)

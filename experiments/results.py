@@ -307,6 +307,15 @@ def fps_2d(args, reuse: bool) -> str:
           + _mot_table(s, family="kalman_fps"))
 
 
+def max_age_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/max_age_2d.py", "runs/motion_2d_sweep",
+             "out/max_age_2d")
+  return ("Leave one sequence out over MOT17's 5 sequences (each fold chooses `tracker.max_age` "
+          "by HOTA on the other 4); d = row - `kalman` (max_age 30), 95 % paired bootstrap "
+          "interval over the folds:\n\n"
+          + _sweep_table(s, MOT4, MOT4) + "\n" + _chosen(s, "kalman"))
+
+
 def byte_2d(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/byte_2d.py", "runs/motion_2d_sweep", "out/byte_2d")
   return ("Every MOT training sequence here (a fixed design against its baseline, no folds); "
@@ -489,6 +498,7 @@ TABLES = {t.name: t for t in (
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("fps-2d", "docs/results/motchallenge.md", "make fps-2d", fps_2d),
+    Table("max-age-2d", "docs/results/motchallenge.md", "make max-age-2d", max_age_2d),
     Table("byte-2d", "docs/results/motchallenge.md", "make byte-2d", byte_2d),
     Table("cmc-2d", "docs/results/motchallenge.md", "make cmc-2d", cmc_2d),
     Table("ocsort-2d", "docs/results/motchallenge.md", "make ocsort-2d", ocsort_2d),
