@@ -39,8 +39,8 @@ from mot_jax.data import resolve_data_root  # noqa: E402
 from mot_jax.data import motchallenge as mc  # noqa: E402
 
 
-def _online(tracker, frames, size):
-  state = tracker.init(image_size=size)
+def _online(tracker, frames, size, frame_rate=None):
+  state = tracker.init(image_size=size, frame_rate=frame_rate)
   for boxes, scores in frames:
     state, tracks = tracker.step(state, boxes, scores)
   return state
@@ -91,9 +91,9 @@ def run(args) -> None:
       for s in seqs:
         runner.warm_up(tracker, s)
       tag = f"mot_jax {name} ({rule})"
-      runners[f"{tag} batch"] = (lambda t: lambda f, sz, fr: t.run(f, sz))(tracker)
+      runners[f"{tag} batch"] = (lambda t: lambda f, sz, fr: t.run(f, sz, frame_rate=fr))(tracker)
       if rule == args.rules[0]:
-        runners[f"{tag} online"] = (lambda t: lambda f, sz, fr: _online(t, f, sz))(tracker)
+        runners[f"{tag} online"] = (lambda t: lambda f, sz, fr: _online(t, f, sz, fr))(tracker)
   for name in args.external:
     runners[f"trackers {name}"] = (lambda n: lambda f, sz, fr: external.run_external(
         n, f, fr, 0.5)[1])(name)
@@ -146,7 +146,7 @@ def host_device_split(tracker, inputs, repeats: int) -> None:
   step = _Timer(tracker._step)
   tracker._step = step
   record = []
-  run_all = lambda: [tracker.run(f, size) for f, size, _ in inputs]
+  run_all = lambda: [tracker.run(f, size, frame_rate=fr) for f, size, fr in inputs]
   split = []
   for _ in range(repeats):
     step.seconds = 0.0

@@ -17,6 +17,7 @@ from mot_jax.errors import ConfigError
 from mot_jax.motion import kalman
 from mot_jax.motion import kalman_xyxy as kx
 from mot_jax.motion import oru
+from test_every_key import SCENE  # the crowded scene every key must act on
 
 OCR = "experiments/configs/kalman_ocr.py"
 OCM = "stages.cascade.cost=iou+0.2*ocm"
@@ -256,11 +257,6 @@ def test_oru_refuses_the_other_filters_settings_and_camera_motion():
   with pytest.raises(ConfigError, match="ocm.delta_t"):
     load_config("kalman", [OCM, "ocm.delta_t=0"])
 
-
-SCENE = synthetic.SceneConfig(seed=6, num_frames=50, num_objects=18, width=480, height=270,
-                              min_height=30.0, max_height=110.0, walk_speed=(1.0, 2.5),
-                              crossing_fraction=0.8, initial_fraction=0.8, jitter_sigma=0.1,
-                              miss_base=0.15, false_positives_per_frame=3.0)
 
 
 @pytest.fixture(scope="module")
