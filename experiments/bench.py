@@ -257,19 +257,22 @@ def appearance_table(root, repeats: int, configs=("kalman_appearance", "lstm_app
 
 def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
   """Frames per second of the 3D trackers on KITTI val, Car only and all three classes (one
-  tracker per class with its ``per_class`` settings, as ``mot-jax track3d`` runs them), with
-  the 3D overlaps pre-gated (what runs) and on their full matrices (the code before the
-  pre-gate; same results), repeats interleaved, the ratio of the medians."""
+  tracker per class with its ``per_class`` settings, as ``mot-jax track3d`` runs them): the 3D
+  overlaps as they run (pre-gated, the clipped-edge intersection) beside eq. 9's
+  Sutherland-Hodgman clipper, pre-gated too (the code before the clipped edges; the same
+  tracks), repeats interleaved, the ratio of the medians."""
   from mot_jax import kitti_runner as kr
   kroot = root / "KITTI"
   seqs = [kr.load_sequence(kroot, s) for s in kr.parse_seqs(kroot, "val")]
   print("3D trackers on KITTI val (PointRCNN detections), tracking only, median of", repeats,
         "interleaved runs\n")
-  print("| tracker | classes | frames | frames/s full matrices | frames/s pre-gated | ratio |")
+  print("| tracker | classes | frames | frames/s Sutherland-Hodgman | frames/s clipped edges "
+        "| ratio |")
   print("|---|---|---:|---:|---:|---:|")
   for config in configs:
     try:
-      variants = [kr.build_class_trackers(load_config(config), pregate=p) for p in (False, True)]
+      variants = [kr.build_class_trackers(load_config(config), clipper=c)
+                  for c in ("sutherland_hodgman", "edges")]
     except (ImportError, OSError, ValueError) as e:
       print(f"| {config} | - | - | not available: {e} | | |")
       continue
@@ -281,14 +284,14 @@ def kitti3d_table(root, repeats: int, configs=("kalman3d", "bev_lstm")):
         for tracker, fr in work:
           for f, s in zip(fr, seqs):
             tracker.warmup(image_size=s.image_size)
-            tracker.run(f, image_size=s.image_size)
+            tracker.run(f, image_size=s.image_size, frame_rate=kr.FRAME_RATE)
       ts = [[], []]
       for _ in range(repeats):
         for k, work in enumerate(works):
           t0 = time.perf_counter()
           for tracker, fr in work:
             for f, s in zip(fr, seqs):
-              tracker.run(f, image_size=s.image_size)
+              tracker.run(f, image_size=s.image_size, frame_rate=kr.FRAME_RATE)
           ts[k].append(time.perf_counter() - t0)
       n = sum(s.num_frames for s in seqs)
       old, new = (n / np.median(t) for t in ts)

@@ -29,8 +29,13 @@ not vmap; vmap works too). Numerics:
 * Negative sizes count as zero; a box with zero BEV area intersects nothing.
 
 The generalised IoU (:func:`giou3d`, AB3DMOT's ``giou_3d`` gate) adds the enclosing area C:
-the convex hull of the 8 BEV corners by gift wrapping with a fixed budget (:func:`_hull`: at
-most 8 vertices, padded and counted like the clipper's output), then the same shoelace.
+the convex hull of the 8 BEV corners (:func:`_hull_area`: each corner's hull test and its
+successor around an interior point, [8, 8] comparisons, then a shoelace).
+
+Association reads the BEV intersection through :func:`bev_intersection_edges` (Green's theorem
+over the edges clipped to the other rectangle; :data:`FAST`): the same areas to float32
+rounding, several times faster on XLA:CPU. Eq. 9's loss and the 3D evaluation keep the
+Sutherland-Hodgman clipper the design names.
 
 Association reads these overlaps through pre-gated matrices (:func:`pregated_matrix`): a
 cheap, conservative per-pair test (:func:`overlap_candidates`, :func:`giou_candidates`) marks
@@ -192,6 +197,81 @@ def bev_intersection(box_a7, box_b7) -> jax.Array:
   return _intersection(jnp.moveaxis(a, -1, 0), jnp.moveaxis(b, -1, 0))
 
 
+# ------------------------------------------------------------------ association's intersection
+_SHRINK_REL = 1e-5  # tau of _edges_intersection, relative to the pair's longest side
+
+
+def _edge_pieces(px, pz, cx, cz, c, s, hl, hw):
+  """The parts of the closed polygon ``(px, pz)`` [4, ...]'s edges p_k -> p_k+1 inside the
+  rectangle |u| <= hl, |v| <= hw of the frame centred at (cx, cz) with heading cos c, sin s
+  (Liang-Barsky on each edge). Returns (start x, z, end x, z, length fraction t1 - t0), [4, ...]
+  each; an edge with nothing inside has fraction 0 and its start equal to its end."""
+  qx, qz = jnp.roll(px, -1, axis=0), jnp.roll(pz, -1, axis=0)
+
+  def local(x, z):  # the inverse of bev_corners' (u, v) -> (c u + s v, -s u + c v)
+    dx, dz = x - cx, z - cz
+    return c * dx - s * dz, s * dx + c * dz
+
+  u0, v0 = local(px, pz)
+  u1, v1 = local(qx, qz)
+  t0, t1 = jnp.zeros_like(u0), jnp.ones_like(u0)
+  for a0, a1, h in ((u0, u1, hl), (-u0, -u1, hl), (v0, v1, hw), (-v0, -v1, hw)):
+    s0, s1 = h - a0, h - a1  # signed distances inside the half-plane a <= h at both ends
+    # Where the signs differ s0 - s1 is nonzero and t in [0, 1]; elsewhere t is unused.
+    t = s0 / jnp.where(s0 != s1, s0 - s1, 1.0)
+    t0 = jnp.where((s0 < 0) & (s1 >= 0), jnp.maximum(t0, t), t0)  # enters here
+    t1 = jnp.where((s0 >= 0) & (s1 < 0), jnp.minimum(t1, t), t1)  # leaves here
+    t1 = jnp.where((s0 < 0) & (s1 < 0), t0, t1)  # wholly outside
+  t1 = jnp.maximum(t1, t0)
+  return (px + t0 * (qx - px), pz + t0 * (qz - pz), px + t1 * (qx - px), pz + t1 * (qz - pz),
+          t1 - t0)
+
+
+def _edges_intersection(a, b):
+  """BEV intersection areas of boxes a, b [7, ...] (parameter axis first) by Green's theorem.
+
+  The boundary of A n B is the part of A's edges inside B and the part of B's edges inside A,
+  so its area is half the sum of cross(start, end) over those pieces: each edge clipped to the
+  other rectangle in that rectangle's own frame (an axis-aligned box there), no vertex list, no
+  compaction, about a seventh of the Sutherland-Hodgman clipper's time on XLA:CPU (``make
+  bench``). Edges lying on each other (identical boxes, shared sides) would be counted twice or
+  not at all, so B is shrunk by tau (1e-5 of the longest side): A n B_tau has no coincident
+  edges, and the first-order term tau x (length of B_tau's edges inside A) gives A n B back up
+  to 4 tau^2 (the shrunk corners). Agrees with :func:`_intersection` to float32 rounding
+  (tests/test_boxes3d.py, also on identical, touching and half-overlapping boxes)."""
+  ox = jax.lax.stop_gradient(0.5 * (a[0] + b[0]))  # as in _intersection: float32 precision
+  oz = jax.lax.stop_gradient(0.5 * (a[2] + b[2]))
+  wa, la = jnp.maximum(a[4], 0.0), jnp.maximum(a[5], 0.0)
+  wb, lb = jnp.maximum(b[4], 0.0), jnp.maximum(b[5], 0.0)
+  ca, sa, cb, sb = jnp.cos(a[6]), jnp.sin(a[6]), jnp.cos(b[6]), jnp.sin(b[6])
+  xa, za, xb, zb = a[0] - ox, a[2] - oz, b[0] - ox, b[2] - oz
+  tau = jax.lax.stop_gradient(_SHRINK_REL * jnp.maximum(jnp.maximum(wa, la), jnp.maximum(wb, lb)))
+  wt, lt = jnp.maximum(wb - 2 * tau, 0.0), jnp.maximum(lb - 2 * tau, 0.0)  # B_tau
+
+  def corners(x, z, w, l, c, s):  # as bev_corners, parameter axis first
+    u = jnp.stack(jnp.broadcast_arrays(-l, -l, l, l)) / 2
+    v = jnp.stack(jnp.broadcast_arrays(w, -w, -w, w)) / 2
+    return x + c * u + s * v, z - s * u + c * v
+
+  pax, paz = corners(xa, za, wa, la, ca, sa)
+  pbx, pbz = corners(xb, zb, wt, lt, cb, sb)
+  ex0, ez0, ex1, ez1, _ = _edge_pieces(pax, paz, xb, zb, cb, sb, lt / 2, wt / 2)
+  fx0, fz0, fx1, fz1, frac = _edge_pieces(pbx, pbz, xa, za, ca, sa, la / 2, wa / 2)
+  side = jnp.stack(jnp.broadcast_arrays(wt, lt, wt, lt))  # edge k of bev_corners' order
+  area = 0.5 * (jnp.sum(ex0 * ez1 - ez0 * ex1, axis=0) + jnp.sum(fx0 * fz1 - fz0 * fx1, axis=0))
+  area = area + tau * jnp.sum(frac * side, axis=0)
+  ok = (wa * la > 0) & (wb * lb > 0)
+  return jnp.where(ok, jnp.clip(area, 0.0, jnp.minimum(wa * la, wb * lb)), 0.0)
+
+
+def bev_intersection_edges(box_a7, box_b7) -> jax.Array:
+  """:func:`bev_intersection` by clipped edges (:func:`_edges_intersection`): the same areas to
+  float32 rounding, much faster; association's overlaps (:data:`FAST`). Eq. 9's loss and the
+  evaluation keep the Sutherland-Hodgman clipper."""
+  a, b = _float(box_a7), _float(box_b7)
+  return _edges_intersection(jnp.moveaxis(a, -1, 0), jnp.moveaxis(b, -1, 0))
+
+
 def vertical_overlap(box_a7, box_b7) -> jax.Array:
   """Overlap of the vertical extents [y - h, y] of two boxes (metres, >= 0); broadcasts."""
   box_a7, box_b7 = _float(box_a7), _float(box_b7)
@@ -206,83 +286,46 @@ def _safe_ratio(num, den):
   return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
 
 
-def bev_iou(box_a7, box_b7) -> jax.Array:
-  """BEV IoU of two boxes (broadcasting like :func:`bev_intersection`) in [0, 1]."""
+def bev_iou(box_a7, box_b7, intersection=None) -> jax.Array:
+  """BEV IoU of two boxes (broadcasting like :func:`bev_intersection`) in [0, 1].
+
+  ``intersection``: the BEV intersection function (default :func:`bev_intersection`; the
+  association terms pass :func:`bev_intersection_edges`); so for :func:`iou3d`, :func:`giou3d`.
+  """
   a, b = _float(box_a7), _float(box_b7)
-  inter = bev_intersection(a, b)
+  inter = (intersection or bev_intersection)(a, b)
   return jnp.minimum(_safe_ratio(inter, bev_area(a) + bev_area(b) - inter), 1.0)
 
 
-def iou3d(box_a7, box_b7) -> jax.Array:
+def iou3d(box_a7, box_b7, intersection=None) -> jax.Array:
   """3D IoU of two boxes: BEV intersection x vertical overlap over the union volume."""
   a, b = _float(box_a7), _float(box_b7)
-  inter = bev_intersection(a, b) * vertical_overlap(a, b)
+  inter = (intersection or bev_intersection)(a, b) * vertical_overlap(a, b)
   vol_a = bev_area(a) * jnp.maximum(a[..., 3], 0.0)
   vol_b = bev_area(b) * jnp.maximum(b[..., 3], 0.0)
   return jnp.minimum(_safe_ratio(inter, vol_a + vol_b - inter), 1.0)
 
 
-def _hull(px, pz):
-  """Convex hull of the points ``(px, pz)`` [m, ...] by gift wrapping with a fixed budget.
-
-  Jarvis march: from the lowest-x point (ties: lowest z), always a hull vertex, each step goes
-  to the point that has every other point on its left (counter-clockwise), the farthest of
-  them when several are collinear, so a hull of at most m vertices closes within m - 1 steps.
-  A step scores every candidate r at once (no sequential fold, which XLA:CPU runs very slowly
-  at this depth): s_r = min over k of sin(angle from c -> r to c -> k), 0 for the successor and
-  negative for every other direction; the candidates within 1e-6 of the best score are taken as
-  one direction, so rounding at collinear corners cannot leave a step without a successor.
-  Points within ``eps`` of the current vertex (duplicates, near-duplicates from rounding) are
-  never taken, and the walk closes on reaching a point within ``eps`` of the start, so
-  coincident corners (identical or zero-size boxes) neither stall nor double the walk. ``eps``
-  is 1e-6 of the points' extent; it moves the hull area by at most that times its perimeter.
-
-  Args:
-    px, pz: [m, ...] points, any order (vertex slots lead, batch trails).
-
-  Returns:
-    (hx, hz [m, ...] counter-clockwise hull vertices, zero-padded, n [...] int32 counts).
-  """
-  m = px.shape[0]
-  extent = jnp.maximum(jnp.max(jnp.abs(px), axis=0), jnp.max(jnp.abs(pz), axis=0))
-  eps = 1e-6 * extent + jnp.finfo(px.dtype).tiny
-  xmin = jnp.min(px, axis=0, keepdims=True)
-  start = jnp.argmin(jnp.where(px == xmin, pz, jnp.inf), axis=0)[None]
-  sx = jnp.take_along_axis(px, start, axis=0)[0]
-  sz = jnp.take_along_axis(pz, start, axis=0)[0]
-
-  def next_vertex(cx, cz):
-    ux, uz = px - cx, pz - cz  # [m, ...] candidate directions from c
-    dist = jnp.sqrt(ux * ux + uz * uz)
-    far = dist > eps
-    nx, nz = ux / jnp.maximum(dist, eps), uz / jnp.maximum(dist, eps)  # unit directions
-    sine = nx[:, None] * nz[None] - nz[:, None] * nx[None]  # [r, k, ...]: > 0, k left of r
-    score = jnp.min(jnp.where(far[None], sine, 1.0), axis=1)  # [r, ...]
-    score = jnp.where(far, score, -jnp.inf)
-    best = jnp.max(score, axis=0, keepdims=True)
-    pick = far & (score >= best - 1e-6)
-    r = jnp.argmax(jnp.where(pick, dist, -1.0), axis=0)[None]
-    # No candidate beyond eps (every point at c): stay, which closes the walk.
-    stay = ~jnp.any(far, axis=0)
-    qx = jnp.where(stay, cx, jnp.take_along_axis(px, r, axis=0)[0])
-    qz = jnp.where(stay, cz, jnp.take_along_axis(pz, r, axis=0)[0])
-    return qx, qz
-
-  hx, hz = [sx], [sz]
-  n = jnp.ones(sx.shape, jnp.int32)
-  done = jnp.zeros(sx.shape, bool)
-  cx, cz = sx, sz
-  for _ in range(m - 1):
-    cx, cz = next_vertex(cx, cz)
-    done = done | (jnp.sqrt(jnp.square(cx - sx) + jnp.square(cz - sz)) <= eps)
-    hx.append(jnp.where(done, 0.0, cx))
-    hz.append(jnp.where(done, 0.0, cz))
-    n = n + (~done).astype(jnp.int32)
-  return jnp.stack(hx), jnp.stack(hz), n
+def _pseudo_angle(dx, dz):
+  """A monotone stand-in for atan2(dz, dx) in (-2, 2] (the "diamond angle": 2 is 180 degrees,
+  and the opposite direction lies exactly 2 away), without a transcendental."""
+  r = dz / jnp.maximum(jnp.abs(dx) + jnp.abs(dz), jnp.finfo(dx.dtype).tiny)
+  return jnp.where(dx >= 0, r, jnp.where(dz >= 0, 2.0 - r, -2.0 - r))
 
 
 def _hull_area(a, b):
-  """BEV area of the convex hull of the 8 corners of boxes a, b [7, ...] -> [...]."""
+  """BEV area of the convex hull of the 8 corners of boxes a, b [7, ...] -> [...].
+
+  No walk: with c the corners' mean (inside the hull), corner i is a hull vertex iff the
+  directions from it to every other corner span at most 180 degrees, measured from i -> c
+  (then the cut at c -> i lies in the gap), and the hull's boundary joins each vertex to the
+  next vertex counter-clockwise around c; the shoelace over those pairs is the area. Every
+  step is an [8, 8] comparison, about half the time of gift wrapping on XLA:CPU, and no
+  vertex order can go wrong: near-duplicate corners (a box and its copy turned by 180 degrees,
+  whose corners agree only to rounding) or near-collinear ones change the area by their
+  distance from the hull's edge at most. Corners within ``eps`` (1e-6 of the points' extent) of
+  an earlier corner count once.
+  """
   ox = jax.lax.stop_gradient(0.5 * (a[0] + b[0]))  # as in _intersection: float32 precision
   oz = jax.lax.stop_gradient(0.5 * (a[2] + b[2]))
   ca = bev_corners(jnp.moveaxis(a, 0, -1))  # [..., 4, 2]
@@ -292,14 +335,32 @@ def _hull_area(a, b):
                         for c in (ca, cb)]) - ox
   pz = jnp.concatenate([jnp.broadcast_to(jnp.moveaxis(c[..., 1], -1, 0), (4,) + shape)
                         for c in (ca, cb)]) - oz
-  return jnp.maximum(_shoelace(*_hull(px, pz)), 0.0)
+  # Materialised once: XLA would otherwise fuse the corners' sines and cosines (and a pre-gate's
+  # gather) into every [8, 8] consumer below, recomputing them 8 times over (3x the time).
+  px, pz = jax.lax.optimization_barrier((px, pz))
+  m = px.shape[0]
+  extent = jnp.maximum(jnp.max(jnp.abs(px), axis=0), jnp.max(jnp.abs(pz), axis=0))
+  eps = 1e-6 * extent + jnp.finfo(px.dtype).tiny
+  vx, vz = jnp.mean(px, axis=0) - px, jnp.mean(pz, axis=0) - pz  # [i]: from i to c
+  ux, uz = px[None] - px[:, None], pz[None] - pz[:, None]  # [i, k]: from i to k
+  far = jnp.abs(ux) + jnp.abs(uz) > eps
+  rel = _pseudo_angle(vx[:, None] * ux + vz[:, None] * uz, vx[:, None] * uz - vz[:, None] * ux)
+  span = jnp.max(jnp.where(far, rel, -2.0), axis=1) - jnp.min(jnp.where(far, rel, 2.0), axis=1)
+  earlier = (jnp.arange(m)[:, None] > jnp.arange(m)[None, :]).reshape((m, m) + (1,) * len(shape))
+  first = ~jnp.any(earlier & ~far, axis=1)
+  vertex = first & (span <= 2.0 + 1e-6) & (jnp.abs(vx) + jnp.abs(vz) > eps)
+  ang = _pseudo_angle(-vx, -vz)  # [i]: around c
+  turn = jnp.mod(ang[None] - ang[:, None], 4.0)  # [i, j]: counter-clockwise from i to j
+  succ = jnp.argmin(jnp.where(vertex[None] & (turn > 0), turn, 5.0), axis=1)
+  sx, sz = jnp.take_along_axis(px, succ, axis=0), jnp.take_along_axis(pz, succ, axis=0)
+  return jnp.maximum(0.5 * jnp.sum(jnp.where(vertex, px * sz - pz * sx, 0.0), axis=0), 0.0)
 
 
 def bev_hull_area(box_a7, box_b7) -> jax.Array:
   """Area of the convex hull of two boxes' BEV rectangles (GIoU's enclosing area C).
 
-  Gift wrapping of the 8 corners (:func:`_hull`) and the shoelace area of
-  :func:`bev_intersection`; broadcasts like it.
+  The hull of the 8 corners (:func:`_hull_area`) and its shoelace area; broadcasts like
+  :func:`bev_intersection`.
 
   Args:
     box_a7, box_b7: [..., 7] (x, y, z, h, w, l, ry).
@@ -320,7 +381,7 @@ def vertical_span(box_a7, box_b7) -> jax.Array:
   return jnp.maximum(bottom - top, 0.0)
 
 
-def giou3d(box_a7, box_b7) -> jax.Array:
+def giou3d(box_a7, box_b7, intersection=None) -> jax.Array:
   """3D generalised IoU as AB3DMOT's ``dist_metrics.iou(..., 'giou_3d')``, in [-1, 1].
 
   GIoU = I / U - (C - U) / C with I = BEV intersection x vertical overlap, U the union volume,
@@ -330,7 +391,7 @@ def giou3d(box_a7, box_b7) -> jax.Array:
   C = 0 (both boxes degenerate) gives I / U = 0 and no penalty, so 0.
   """
   a, b = _float(box_a7), _float(box_b7)
-  inter = bev_intersection(a, b) * vertical_overlap(a, b)
+  inter = (intersection or bev_intersection)(a, b) * vertical_overlap(a, b)
   vol_a = bev_area(a) * jnp.maximum(a[..., 3], 0.0)
   vol_b = bev_area(b) * jnp.maximum(b[..., 3], 0.0)
   union = vol_a + vol_b - inter
@@ -362,6 +423,15 @@ def iou3d_matrix(a, b) -> jax.Array:
 def giou3d_matrix(a, b) -> jax.Array:
   """3D GIoU of all pairs (:func:`giou3d`): a [N, 7], b [M, 7] -> [N, M] in [-1, 1]."""
   return giou3d(*_pairs(a, b))
+
+
+#: Association's overlaps: IoU and BEV IoU on :func:`bev_intersection_edges` (same values to
+#: float32 rounding as the functions of the same name, about 3x faster pre-gated); GIoU keeps
+#: the Sutherland-Hodgman clipper, which XLA:CPU runs faster beside the hull inside a pre-gate's
+#: gather (measured per frame on KITTI val Pedestrian, ``experiments/bench.py``).
+FAST = {"iou3d": lambda a, b: iou3d(a, b, intersection=bev_intersection_edges),
+        "bev_iou": lambda a, b: bev_iou(a, b, intersection=bev_intersection_edges),
+        "giou3d": giou3d}
 
 
 # ------------------------------------------------------------------ pre-gated matrices

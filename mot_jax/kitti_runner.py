@@ -161,21 +161,26 @@ def track_sequence(tracker, root, seq_name: str, out_dir, three_d: bool,
       "seconds", "warmup_seconds", "compiled", "cache_hits")))
 
 
-def build_class_trackers(cfg, classes=CLASSES_3D, *, pregate: bool = True) -> dict:
+def build_class_trackers(cfg, classes=CLASSES_3D, *, pregate: bool = True,
+                         clipper: str = "edges") -> dict:
   """One tracker per class (``track3d``; ``track --kitti-root`` with ``per_class`` settings,
   ``classes=CLASSES_2D``): class name -> tracker of
   :func:`mot_jax.config.class_config` (the shared settings with that class's ``per_class``
-  overrides). ``pregate=False`` gives the 3D overlap terms their full matrices
-  (:func:`mot_jax.costs.overlaps3d.full_term`): the same results, slower; benchmarks compare."""
+  overrides). ``pregate=False`` gives the 3D overlap terms their full matrices, ``clipper=
+  "sutherland_hodgman"`` eq. 9's clipper in place of the clipped-edge intersection
+  (:func:`mot_jax.costs.overlaps3d.variant_term`): the same results, slower; benchmarks
+  compare."""
   from mot_jax.config import build_tracker, class_config
   out = {}
   for c in classes:
     one = class_config(cfg, c)
     costs = None
-    if not pregate:
+    if not pregate or clipper != "edges":
       from mot_jax.costs import overlaps3d
-      names = {t for s in one.stages if s.enabled for t in s.terms} & set(overlaps3d.FULL)
-      costs = {n: overlaps3d.full_term(n, one.parts[n]) for n in names}
+      stages = tuple(s for s in one.stages if s.enabled)
+      names = {t for s in stages for t in s.terms} & set(overlaps3d.FULL)
+      costs = {n: overlaps3d.variant_term(n, one.parts[n], stages, pregate=pregate,
+                                          clipper=clipper) for n in names}
     out[c] = build_tracker(one, costs=costs)
   return out
 

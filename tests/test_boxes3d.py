@@ -55,11 +55,17 @@ def _random_boxes(rng, n, spread=2.0, far=False):
 
 
 _pair_inter = jax.jit(jax.vmap(boxes3d.bev_intersection))
+# Eq. 9's Sutherland-Hodgman clipper (the loss, the evaluation) and association's clipped-edge
+# formula: every oracle test below runs on both.
+INTERSECTIONS = {"sutherland_hodgman": boxes3d.bev_intersection,
+                 "edges": boxes3d.bev_intersection_edges}
+PAIR_INTER = {k: jax.jit(jax.vmap(fn)) for k, fn in INTERSECTIONS.items()}
+both = pytest.mark.parametrize("method", list(INTERSECTIONS))
 
 
-def _check_against_oracle(a, b):
+def _check_against_oracle(a, b, method="sutherland_hodgman"):
   a, b = _f32(a), _f32(b)
-  ours = np.asarray(_pair_inter(a.astype(np.float32), b.astype(np.float32)), np.float64)
+  ours = np.asarray(PAIR_INTER[method](a.astype(np.float32), b.astype(np.float32)), np.float64)
   ref = np.array([_oracle_inter(x, y) for x, y in zip(a, b)])
   scale = np.maximum(a[:, 4] * a[:, 5], b[:, 4] * b[:, 5])
   err = np.abs(ours - ref)
@@ -95,7 +101,8 @@ def test_corner_convention():
 
 
 @pytest.mark.slow
-def test_random_pairs_match_shapely():
+@both
+def test_random_pairs_match_shapely(method):
   rng = np.random.default_rng(1)
   near_a, near_b = _random_boxes(rng, 2000), _random_boxes(rng, 2000)
   far_a = _random_boxes(rng, 2000, far=True)
@@ -103,7 +110,8 @@ def test_random_pairs_match_shapely():
                                   _random_boxes(rng, 2000)[:, :1] * 0.5, np.zeros((2000, 4))],
                                  axis=1)
   far_b[:, 3:] = _random_boxes(rng, 2000)[:, 3:]
-  ref = _check_against_oracle(np.concatenate([near_a, far_a]), np.concatenate([near_b, far_b]))
+  ref = _check_against_oracle(np.concatenate([near_a, far_a]), np.concatenate([near_b, far_b]),
+                              method)
   # The sample exercises every regime: disjoint, partial and contained pairs.
   assert 0.2 < np.mean(ref > 0) < 0.9
   areas = np.minimum(near_a[:, 4] * near_a[:, 5], near_b[:, 4] * near_b[:, 5])
@@ -164,12 +172,13 @@ DEGENERATE = _degenerate_pairs()
 
 
 @pytest.mark.slow
-def test_degenerate_cases_match_shapely():
+@both
+def test_degenerate_cases_match_shapely(method):
   names = list(DEGENERATE)
   a = np.stack([DEGENERATE[n][0] for n in names])
   b = np.stack([DEGENERATE[n][1] for n in names])
-  ref = _check_against_oracle(a, b)
-  ours = np.asarray(_pair_inter(a.astype(np.float32), b.astype(np.float32)))
+  ref = _check_against_oracle(a, b, method)
+  ours = np.asarray(PAIR_INTER[method](a.astype(np.float32), b.astype(np.float32)))
   got = dict(zip(names, ours))
   # Spot values that the oracle comparison alone would not pin down.
   assert got["disjoint far"] == 0.0
@@ -244,7 +253,8 @@ def test_check_grads_generic_all_modes():
   with jax.enable_x64(True):
     a, b = _generic64()
     assert np.all(jax.jit(jax.vmap(boxes3d.bev_intersection))(a, b) > 0)
-    for fn in (boxes3d.bev_intersection, boxes3d.iou3d, boxes3d.bev_iou):
+    for fn in (boxes3d.bev_intersection, boxes3d.iou3d, boxes3d.bev_iou,
+               boxes3d.bev_intersection_edges, boxes3d.FAST["iou3d"], boxes3d.FAST["bev_iou"]):
       check_grads(jax.jit(jax.vmap(fn)), (a, b), order=1, modes=("fwd", "rev"), eps=1e-6,
                   atol=1e-5, rtol=1e-5)
 
@@ -284,14 +294,16 @@ def _check_finite(names, run, a, b):
 
 
 @pytest.mark.slow
-def test_finite_values_and_gradients_at_degenerate_cases():
+@both
+def test_finite_values_and_gradients_at_degenerate_cases(method):
   """Jitted, as the tracker and the loss call it: values and gradients finite."""
   names, a, b = _degenerate_batch()
+  inter_fn = INTERSECTIONS[method]
   with jax.debug_nans(True):
     inter = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
-        boxes3d.bev_intersection, argnums=(0, 1)))), a, b)
+        inter_fn, argnums=(0, 1)))), a, b)
     iou = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
-        boxes3d.iou3d, argnums=(0, 1)))), a, b)
+        lambda x, y: boxes3d.iou3d(x, y, intersection=inter_fn), argnums=(0, 1)))), a, b)
     assert inter.min() >= 0 and iou.min() >= 0 and iou.max() <= 1
     # BEV IoU of all pairs (the degenerate cases on the diagonal), values and gradients.
     val, grads = jax.jit(jax.value_and_grad(
@@ -300,12 +312,14 @@ def test_finite_values_and_gradients_at_degenerate_cases():
 
 
 @pytest.mark.slow
-def test_no_nan_in_any_primitive_at_degenerate_cases():
+@both
+def test_no_nan_in_any_primitive_at_degenerate_cases(method):
   """Eager under debug_nans: every primitive's output is checked, so a NaN even in a
   jnp.where branch that is not selected fails (it would poison gradients elsewhere)."""
   names, a, b = _degenerate_batch()
+  fn = lambda x, y: boxes3d.iou3d(x, y, intersection=INTERSECTIONS[method])  # noqa: E731
   with jax.debug_nans(True):
-    _check_finite(names, jax.vmap(jax.value_and_grad(boxes3d.iou3d, argnums=(0, 1))), a, b)
+    _check_finite(names, jax.vmap(jax.value_and_grad(fn, argnums=(0, 1))), a, b)
 
 
 @pytest.mark.slow
@@ -405,6 +419,18 @@ def test_hull_area_degenerate_cases_match_shapely():
   assert got["zero size, identical segment"] == 0.0
 
 
+def test_hull_area_of_a_box_and_its_half_turn_is_the_box():
+  """The same rectangle with ry + pi (added in float32): at KITTI distances its corners agree
+  with the box's only to rounding (a few um apart), which the gift-wrapping hull of before
+  walked wrongly in 7 of these 2000 pairs (areas up to 1.5x)."""
+  rng = np.random.default_rng(13)
+  a = _random_boxes(rng, 2000, far=True).astype(np.float32)
+  b = a.copy()
+  b[:, 6] += np.float32(np.pi)
+  ours = _check_hull_against_oracle(a, b)
+  np.testing.assert_allclose(ours, _f32(a[:, 4]) * _f32(a[:, 5]), rtol=1e-4)
+
+
 @pytest.mark.slow
 def test_giou3d_hand_values():
   # Unit cubes with a 1 m gap along x: I = 0, U = 2, C = 3 x 1 x 1, GIoU = -(3 - 2) / 3.
@@ -439,14 +465,19 @@ def test_giou3d_matrix_matches_oracle():
   assert np.all(got <= iou + 1e-6) and np.all(got >= -1.0)  # GIoU <= IoU, in [-1, 1]
   np.testing.assert_allclose(boxes3d.giou3d_matrix_np(a, b), got, atol=1e-7)
   assert boxes3d.giou3d_matrix_np(a[:0], b).shape == (0, 23)
+  # Association's GIoU (the clipped-edge intersection) on the same pairs.
+  fast = jax.jit(lambda x, y: boxes3d.FAST["giou3d"](x[:, None], y[None]))
+  np.testing.assert_allclose(np.asarray(fast(a.astype(np.float32), b.astype(np.float32))), ref,
+                             atol=1e-4)
 
 
 @pytest.mark.slow
-def test_giou3d_degenerate_cases_finite_and_match_oracle():
+@both
+def test_giou3d_degenerate_cases_finite_and_match_oracle(method):
   names, a, b = _degenerate_batch()
+  fn = lambda x, y: boxes3d.giou3d(x, y, intersection=INTERSECTIONS[method])  # noqa: E731
   with jax.debug_nans(True):
-    val = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
-        boxes3d.giou3d, argnums=(0, 1)))), a, b)
+    val = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(fn, argnums=(0, 1)))), a, b)
   got = dict(zip(names, val))
   an, bn = np.asarray(a, np.float64), np.asarray(b, np.float64)
   for i, n in enumerate(names):

@@ -1,7 +1,9 @@
 """The 3D overlap cost terms ``iou3d``, ``bev_iou`` and ``giou3d``: 1 - overlap of the track's
-predicted 3D box and the detection, gating ``1 - overlap < NAME.gate``, all from the one
-rotated-rectangle machinery of :mod:`mot_jax.boxes3d` (Sutherland-Hodgman, the paper's eq. 9
-overlap; gift wrapping and the same shoelace for GIoU's enclosing hull). GIoU (AB3DMOT's
+predicted 3D box and the detection, gating ``1 - overlap < NAME.gate``, from the rotated-rectangle
+code of :mod:`mot_jax.boxes3d`: the clipped-edge BEV intersection
+(:func:`mot_jax.boxes3d.bev_intersection_edges`, the same areas as eq. 9's Sutherland-Hodgman
+clipper to float32 rounding, several times faster; the same tracks on every KITTI sequence) and
+the convex hull of the 8 corners for GIoU's enclosing area. GIoU (AB3DMOT's
 ``giou_3d``) lies in [-1, 1], so its distance reaches 2: a gate above 1 admits disjoint pairs,
 which only GIoU can rank.
 
@@ -26,7 +28,12 @@ from mot_jax.tracking.stages import parse_cost
 
 
 _SETTINGS = {}
-FULL = {}  # name -> (pair function, largest distance): the overlap terms, for full_term
+FULL = {}  # name -> largest distance: the overlap terms, for variant_term
+# The pair functions by BEV intersection: "edges" (association's, boxes3d.FAST) and
+# "sutherland_hodgman" (eq. 9's clipper, which the loss and the evaluation use; benchmarks compare).
+PAIR = {"edges": boxes3d.FAST,
+        "sutherland_hodgman": {"iou3d": boxes3d.iou3d, "bev_iou": boxes3d.bev_iou,
+                               "giou3d": boxes3d.giou3d}}
 
 
 def settings_of(name: str, **values):
@@ -59,9 +66,19 @@ def _pregated(pair_fn, candidates, fill: float):
   return fn
 
 
-def _register(name: str, pair_fn, build_fn, max_distance: float, default_gate: float,
-              doc: str):
-  """``pair_fn``: the broadcasting overlap; ``build_fn(settings, stages) -> cost fn``."""
+def _cost_fn(name: str, s, stages, *, pregate: bool = True, clipper: str = "edges"):
+  """Term ``name``'s cost function: pre-gated where that keeps every decision (the module
+  docstring), else the full matrix; ``pregate=False`` always the full matrix."""
+  pair = PAIR[clipper][name]
+  if not pregate or (name == "giou3d" and not gated_wherever_read("giou3d", stages)):
+    return _full(pair)
+  if name == "giou3d":
+    return _pregated(pair, lambda a, b: boxes3d.giou_candidates(a, b, s.gate), -1.0)
+  vertical = name == "iou3d"
+  return _pregated(pair, lambda a, b: boxes3d.overlap_candidates(a, b, vertical=vertical), 0.0)
+
+
+def _register(name: str, max_distance: float, default_gate: float, doc: str):
   @dataclasses.dataclass(frozen=True)
   class Settings:
     gate: float = default_gate  # admit a pair iff 1 - overlap < gate
@@ -73,37 +90,26 @@ def _register(name: str, pair_fn, build_fn, max_distance: float, default_gate: f
 
   Settings.__name__ = Settings.__qualname__ = f"{name}_settings"
   _SETTINGS[name] = Settings
-  FULL[name] = (pair_fn, max_distance)
+  FULL[name] = max_distance
 
   def build(s, ctx):
-    fn = build_fn(s, getattr(ctx, "stages", ()))
-    return CostTerm(name, None, fn, accept=max_distance, gate=s.gate, strict=True)
+    return variant_term(name, s, getattr(ctx, "stages", ()))
 
   registry.register(registry.PartSpec(kind="cost", name=name, settings=Settings,
                                       geometries=("box3d",), doc=doc, build=build))
 
 
-def _giou3d(s, stages):
-  if not gated_wherever_read("giou3d", stages):
-    return _full(boxes3d.giou3d)
-  return _pregated(boxes3d.giou3d, lambda a, b: boxes3d.giou_candidates(a, b, s.gate), -1.0)
+def variant_term(name: str, settings, stages=(), *, pregate: bool = True,
+                 clipper: str = "edges") -> CostTerm:
+  """Term ``name`` as the registry builds it (``pregate=True, clipper="edges"``), or a reference
+  that benchmarks and tests measure it against: ``pregate=False`` the polygon code on every
+  slot x detection pair, ``clipper="sutherland_hodgman"`` eq. 9's clipper in place of the
+  clipped-edge intersection; every variant gives the same decisions."""
+  fn = _cost_fn(name, settings, stages, pregate=pregate, clipper=clipper)
+  return CostTerm(name, None, fn, accept=FULL[name], gate=settings.gate, strict=True)
 
 
 # AB3DMOT's KITTI thresholds as defaults: 3D IoU > 0.01, GIoU > -0.2.
-def full_term(name: str, settings) -> CostTerm:
-  """Term ``name`` on its full matrix (the polygon code for every slot x detection pair, no
-  pre-gate): the reference that the pre-gated terms are measured against (``bench.py``)."""
-  pair_fn, max_distance = FULL[name]
-  return CostTerm(name, None, _full(pair_fn), accept=max_distance, gate=settings.gate,
-                  strict=True)
-
-
-_register("iou3d", boxes3d.iou3d,
-          lambda s, stages: _pregated(boxes3d.iou3d, boxes3d.overlap_candidates, 0.0),
-          1.0, 0.99, "1 - 3D IoU, gate < iou3d.gate")
-_register("bev_iou", boxes3d.bev_iou,
-          lambda s, stages: _pregated(
-              boxes3d.bev_iou, lambda a, b: boxes3d.overlap_candidates(a, b, vertical=False), 0.0),
-          1.0, 0.99, "1 - BEV IoU, gate < bev_iou.gate")
-_register("giou3d", boxes3d.giou3d, _giou3d, 2.0, 1.2,
-          "1 - 3D GIoU (AB3DMOT's giou_3d), in [0, 2], gate < giou3d.gate")
+_register("iou3d", 1.0, 0.99, "1 - 3D IoU, gate < iou3d.gate")
+_register("bev_iou", 1.0, 0.99, "1 - BEV IoU, gate < bev_iou.gate")
+_register("giou3d", 2.0, 1.2, "1 - 3D GIoU (AB3DMOT's giou_3d), in [0, 2], gate < giou3d.gate")

@@ -368,6 +368,12 @@ class Tracker:
       raise ConfigError(f"occluders='detections+coasting' needs a geometry with an occluded "
                         f"fraction; {geometry.name} has none")
     self._dummy = np.asarray(geometry.dummy_box, np.float32)
+    self._no_tracks = Tracks(ids=np.zeros(0, np.int64),
+                             boxes=geometry.to_user(np.zeros((0, geometry.box_dim), np.float32)),
+                             scores=np.zeros(0, np.float64), classes=np.zeros(0, np.int64))
+    for a in self._no_tracks:  # shared by every skipped frame (Tracker.step)
+      a.flags.writeable = False
+    self._skip_idle = True  # False runs the device step on idle frames too (tests compare)
     self._pad_row = Detections.pad_row(self._dummy)
     self._traces = [0]
     # Built once; jax.jit caches one executable per (T, D).
@@ -465,9 +471,9 @@ class Tracker:
   # ------------------------------------------------------------------ one frame
   def _detections(self, boxes, scores, classes, det_capacity):
     """Host: bands by score, convert to the internal layout, order (high, low, occluder-only
-    rows), pad. Returns (packed, view, number of high rows, number of low rows)."""
+    rows), pad (the inputs checked by :func:`check_step_inputs`). Returns (packed, view,
+    number of high rows, number of low rows)."""
     cfg = self.cfg
-    boxes, scores, classes = check_step_inputs(self.geometry, boxes, scores, classes)
     n = len(scores)
     high = scores >= cfg.det_score_threshold
     m_high, m_low = n, 0
@@ -511,6 +517,17 @@ class Tracker:
     """
     cfg = self.cfg
     slots, table, pending = state.slots, state.table, state.pending
+    boxes, scores, classes = check_step_inputs(self.geometry, boxes, scores, classes)
+    if (self._skip_idle and self._cmc is None and warp is None and not table.alive.any()
+        and not (scores >= cfg.det_score_threshold).any()):
+      # Nothing to track and nothing to start a track: the step would only predict free slots
+      # (a birth overwrites them) and report nothing, so it is skipped with the same result
+      # (KITTI: a third of Cyclist's frames). The pending association of a frame that left no
+      # live track holds no match and no birth, so it stays valid.
+      return TrackerState(slots=slots, table=table, pending=pending, ctx=state.ctx,
+                          next_id=state.next_id, frame=state.frame + 1,
+                          image_size=state.image_size, cmc=state.cmc,
+                          ages=state.ages), self._no_tracks
     packed, dets, m_high, m_low = self._detections(boxes, scores, classes, slots.det_capacity)
     d = len(dets.scores)
     if d > slots.det_capacity:
