@@ -517,6 +517,7 @@ class Tracker:
     """
     cfg = self.cfg
     slots, table, pending = state.slots, state.table, state.pending
+    user_boxes, user_scores = boxes, scores  # as given: what camera-motion compensation reads
     boxes, scores, classes = check_step_inputs(self.geometry, boxes, scores, classes)
     if (self._skip_idle and self._cmc is None and warp is None and not table.alive.any()
         and not (scores >= cfg.det_score_threshold).any()):
@@ -534,7 +535,7 @@ class Tracker:
       slots = grow_dets(slots, self.extras, d, self._dummy)
     warp_in = None
     if self._cmc is not None or warp is not None:
-      warp_in, image = self._camera_motion(state, boxes, scores, image, warp)
+      warp_in, image = self._camera_motion(state, user_boxes, user_scores, image, warp)
     feats = None
     if self.extras:
       feats = self._features(dets, image, d, state.image_size)
@@ -576,7 +577,7 @@ class Tracker:
     tracks = self._report(out, emit, assoc, dets, table)
     memory = None
     if self._cmc is not None and warp is None:  # what the next frame's estimate reads
-      memory = self._cmc.remember(boxes, scores, tracks.boxes, image)
+      memory = self._cmc.remember(user_boxes, user_scores, tracks.boxes, image)
     # Built directly: a dataclass replace costs more than the rest of this line.
     new_state = TrackerState(slots=slots, table=table, pending=assoc, ctx=state.ctx,
                              next_id=next_id, frame=state.frame + 1,
