@@ -335,9 +335,6 @@ def _hull_area(a, b):
                         for c in (ca, cb)]) - ox
   pz = jnp.concatenate([jnp.broadcast_to(jnp.moveaxis(c[..., 1], -1, 0), (4,) + shape)
                         for c in (ca, cb)]) - oz
-  # Materialised once: XLA would otherwise fuse the corners' sines and cosines (and a pre-gate's
-  # gather) into every [8, 8] consumer below, recomputing them 8 times over (3x the time).
-  px, pz = jax.lax.optimization_barrier((px, pz))
   m = px.shape[0]
   extent = jnp.maximum(jnp.max(jnp.abs(px), axis=0), jnp.max(jnp.abs(pz), axis=0))
   eps = 1e-6 * extent + jnp.finfo(px.dtype).tiny

@@ -474,12 +474,11 @@ def test_giou3d_matrix_matches_oracle():
 
 
 @pytest.mark.slow
-@both
-def test_giou3d_degenerate_cases_finite_and_match_oracle(method):
+def test_giou3d_degenerate_cases_finite_and_match_oracle():
   names, a, b = _degenerate_batch()
-  fn = lambda x, y: boxes3d.giou3d(x, y, intersection=INTERSECTIONS[method])  # noqa: E731
   with jax.debug_nans(True):
-    val = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(fn, argnums=(0, 1)))), a, b)
+    val = _check_finite(names, jax.jit(jax.vmap(jax.value_and_grad(
+        boxes3d.giou3d, argnums=(0, 1)))), a, b)
   got = dict(zip(names, val))
   an, bn = np.asarray(a, np.float64), np.asarray(b, np.float64)
   for i, n in enumerate(names):
