@@ -75,15 +75,20 @@ def bev_corners(box7) -> jax.Array:
     [..., 4, 2] corners (x, z) in metres.
   """
   box7 = _float(box7)
-  x, z = box7[..., 0], box7[..., 2]
   w = jnp.maximum(box7[..., 4], 0.0)
   l = jnp.maximum(box7[..., 5], 0.0)
   c, s = jnp.cos(box7[..., 6]), jnp.sin(box7[..., 6])
-  u = jnp.stack([-l, -l, l, l], axis=-1) / 2  # box frame, along the length
-  v = jnp.stack([w, -w, -w, w], axis=-1) / 2  # box frame, along the width
-  cx = x[..., None] + c[..., None] * u + s[..., None] * v
-  cz = z[..., None] - s[..., None] * u + c[..., None] * v
+  cx, cz = _rect_corners(box7[..., 0], box7[..., 2], w, l, c, s, axis=-1)
   return jnp.stack([cx, cz], axis=-1)
+
+
+def _rect_corners(x, z, w, l, c, s, axis: int):
+  """The corners' (x, z) of :func:`bev_corners` from the centre, the non-negative sizes and
+  cos / sin of ry (broadcast against each other), the 4 corners along ``axis``."""
+  u = jnp.stack(jnp.broadcast_arrays(-l, -l, l, l), axis=axis) / 2  # box frame, the length
+  v = jnp.stack(jnp.broadcast_arrays(w, -w, -w, w), axis=axis) / 2  # box frame, the width
+  x, z, c, s = (jnp.expand_dims(t, axis) for t in (x, z, c, s))
+  return x + c * u + s * v, z - s * u + c * v
 
 
 def _clip(px, pz, n, ax, az, bx, bz, out_slots: int):
@@ -248,13 +253,8 @@ def _edges_intersection(a, b):
   tau = jax.lax.stop_gradient(_SHRINK_REL * jnp.maximum(jnp.maximum(wa, la), jnp.maximum(wb, lb)))
   wt, lt = jnp.maximum(wb - 2 * tau, 0.0), jnp.maximum(lb - 2 * tau, 0.0)  # B_tau
 
-  def corners(x, z, w, l, c, s):  # as bev_corners, parameter axis first
-    u = jnp.stack(jnp.broadcast_arrays(-l, -l, l, l)) / 2
-    v = jnp.stack(jnp.broadcast_arrays(w, -w, -w, w)) / 2
-    return x + c * u + s * v, z - s * u + c * v
-
-  pax, paz = corners(xa, za, wa, la, ca, sa)
-  pbx, pbz = corners(xb, zb, wt, lt, cb, sb)
+  pax, paz = _rect_corners(xa, za, wa, la, ca, sa, axis=0)
+  pbx, pbz = _rect_corners(xb, zb, wt, lt, cb, sb, axis=0)
   ex0, ez0, ex1, ez1, _ = _edge_pieces(pax, paz, xb, zb, cb, sb, lt / 2, wt / 2)
   fx0, fz0, fx1, fz1, frac = _edge_pieces(pbx, pbz, xa, za, ca, sa, la / 2, wa / 2)
   side = jnp.stack(jnp.broadcast_arrays(wt, lt, wt, lt))  # edge k of bev_corners' order

@@ -178,7 +178,7 @@ def build_class_trackers(cfg, classes=CLASSES_3D, *, pregate: bool = True,
     if not pregate or clipper != "edges":
       from mot_jax.costs import overlaps3d
       stages = tuple(s for s in one.stages if s.enabled)
-      names = {t for s in stages for t in s.terms} & set(overlaps3d.FULL)
+      names = {t for s in stages for t in s.terms} & set(overlaps3d.MAX_DISTANCE)
       costs = {n: overlaps3d.variant_term(n, one.parts[n], stages, pregate=pregate,
                                           clipper=clipper) for n in names}
     out[c] = build_tracker(one, costs=costs)

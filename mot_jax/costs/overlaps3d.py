@@ -28,7 +28,7 @@ from mot_jax.tracking.stages import parse_cost
 
 
 _SETTINGS = {}
-FULL = {}  # name -> largest distance: the overlap terms, for variant_term
+MAX_DISTANCE = {}  # name -> the term's largest distance (every 3D overlap term's name)
 # The pair functions by BEV intersection: "edges" (association's, boxes3d.FAST) and
 # "sutherland_hodgman" (eq. 9's clipper, which the loss and the evaluation use; benchmarks compare).
 PAIR = {"edges": boxes3d.FAST,
@@ -90,7 +90,7 @@ def _register(name: str, max_distance: float, default_gate: float, doc: str):
 
   Settings.__name__ = Settings.__qualname__ = f"{name}_settings"
   _SETTINGS[name] = Settings
-  FULL[name] = max_distance
+  MAX_DISTANCE[name] = max_distance
 
   def build(s, ctx):
     return variant_term(name, s, getattr(ctx, "stages", ()))
@@ -105,8 +105,10 @@ def variant_term(name: str, settings, stages=(), *, pregate: bool = True,
   that benchmarks and tests measure it against: ``pregate=False`` the polygon code on every
   slot x detection pair, ``clipper="sutherland_hodgman"`` eq. 9's clipper in place of the
   clipped-edge intersection; every variant gives the same decisions."""
+  if clipper not in PAIR:
+    raise ValueError(f"clipper: expected one of {sorted(PAIR)}, got {clipper!r}")
   fn = _cost_fn(name, settings, stages, pregate=pregate, clipper=clipper)
-  return CostTerm(name, None, fn, accept=FULL[name], gate=settings.gate, strict=True)
+  return CostTerm(name, None, fn, accept=MAX_DISTANCE[name], gate=settings.gate, strict=True)
 
 
 # AB3DMOT's KITTI thresholds as defaults: 3D IoU > 0.01, GIoU > -0.2.
