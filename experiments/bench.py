@@ -202,8 +202,9 @@ def _timed_appearance_run(config, frames, size, overrides=()):
   (name, ex), = tracker.extras.items()  # one appearance term
   crop = _Timer(ex.prepare)
   tracker.extras[name] = dataclasses.replace(ex, prepare=crop)
-  embed, step = _Timer(tracker._embed[name]), _Timer(tracker._step)
-  tracker._embed[name], tracker._step = embed, step
+  (embed_fn, traces), step = tracker._embed[name], _Timer(tracker._step)
+  embed = _Timer(embed_fn)
+  tracker._embed[name], tracker._step = (embed, traces), step
   tracker.run(frames[:3], size)  # compile the buckets the first frames need
   for t in (crop, embed, step):
     t.seconds = 0.0

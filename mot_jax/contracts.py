@@ -153,6 +153,19 @@ class Observation(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
+class Embedding:
+  """A feature stage's device function with its static config bound: ``fn(params, config,
+  aux)`` called as ``(params, aux)``. Equal and hashed by value, so every tracker built with
+  the same embedding shares one compiled feature stage (a sweep's grid, a test's rebuilds:
+  MobileNetV2's trace alone is about half a second per crop bucket)."""
+  fn: Callable
+  config: Any  # hashable (a frozen dataclass)
+
+  def __call__(self, params, aux):
+    return self.fn(params, self.config, aux)
+
+
+@dataclasses.dataclass(frozen=True)
 class SlotExtras:
   """Per-slot state beside the motion state, with an optional per-detection feature stage.
 
@@ -167,7 +180,9 @@ class SlotExtras:
     prepare: host, ``(image [H, W, 3] uint8 or None, user_boxes [n, B]) -> aux`` NumPy pytree
       with leading axis n (e.g. the resized crops), or None when the features need no host work.
     embed: device, ``(params, aux with leading axis n_pad) -> features [n_pad, ...]``, batched
-      over the frame's detections in one jitted call (stage 1 of the paper's two).
+      over the frame's detections in one jitted call (stage 1 of the paper's two); trackers
+      whose ``embed`` compare equal share that call's compilations (an :class:`Embedding`
+      compares by value, a plain function by identity).
     needs_image: ``prepare`` reads the frame's pixels (the frame source decodes it lazily).
     needs_occluders: below-threshold detections are passed along as occluders (eq. 6's gamma
       counts them), though they are never matched.

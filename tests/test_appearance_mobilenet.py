@@ -239,7 +239,8 @@ def test_mobilenet_no_recompilation_within_a_bucket(small_net):
   tr.run(frames([5, 6, 7, 8, 5]), (320, 240))
   first = (tr.compile_count, tr.embed_compile_count)
   tr.run(frames([8, 7, 6, 5, 6, 7]), (320, 240))
-  assert first == (tr.compile_count, tr.embed_compile_count) == (1, 1)
+  # (the feature stage is shared: 0 when an earlier tracker compiled its bucket of 8)
+  assert first == (tr.compile_count, tr.embed_compile_count) and first[0] == 1 and first[1] <= 1
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from mot_jax.appearance import parts, siamese
 from mot_jax.config import build_tracker, load_config
 from mot_jax.contracts import Observation, PairInputs
 from mot_jax.errors import ConfigError
+from mot_jax.tracking.tracker import check_step_inputs
 from occlusion_scene import scene as _scene
 
 
@@ -108,7 +109,8 @@ def test_no_recompilation_as_detection_counts_vary_within_a_bucket(gallery_size)
   traces.append((tr.compile_count, tr.embed_compile_count))
   tr.run(frames([8, 7, 6, 5, 6, 7]), (320, 240))
   traces.append((tr.compile_count, tr.embed_compile_count))
-  assert traces[0] == traces[1] == (1, 1)
+  # (the feature stage is shared: 0 when an earlier tracker compiled its bucket of 8)
+  assert traces[0] == traces[1] and traces[0][0] == 1 and traces[0][1] <= 1
 
 
 @pytest.mark.slow
@@ -178,3 +180,22 @@ def test_occluders_setting_is_checked():
   with pytest.raises(ConfigError, match="siamese.occluders is only read with siamese.update_mode"):
     load_config("kalman_appearance", ["siamese.update_mode=replace",
                                       "siamese.occluders=detections"])
+
+
+def test_trackers_with_the_same_embedding_share_one_compiled_feature_stage():
+  """A rebuilt tracker (a sweep's next entry, other weights) does not trace its network again;
+  another network config does, and each tracker still embeds with its own weights."""
+  cfg = siamese.SiameseConfig(crop_size=24, channels=(3, 5), strides=(2, 1))  # this test's own
+  rng = np.random.default_rng(3)
+  img = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+  boxes = np.column_stack([rng.uniform(0, 100, (3, 2)), np.full((3, 2), 20.0)])
+  feats, counts = [], []
+  for net, seed in ((cfg, 0), (cfg, 1), (dataclasses.replace(cfg, crop_size=32), 0)):
+    tr = _siamese_tracker(net, siamese.init_params(net, jax.random.key(seed)))
+    state = tr.init((160, 120))
+    tr.step(state, boxes, np.full(3, 0.9), None, img)
+    counts.append(tr.embed_compile_count)
+    dets = tr._detections(*check_step_inputs(tr.geometry, boxes, np.full(3, 0.9), None), 32)[1]
+    feats.append(np.asarray(tr._features(dets, img, 32, (160, 120))["siamese"]))
+  assert counts == [1, 0, 1]
+  assert not np.allclose(feats[0], feats[1])  # the second tracker's own weights

@@ -51,6 +51,26 @@ def test_det_any_order_and_sorted(tmp_path):
   assert [len(b) for b, _ in per] == [1, 1, 0]
 
 
+@pytest.mark.parametrize("text,sep", [
+    ("1,2,3.5\n\n 4 , 5,6e-3\n   \n7,8,-9\n", ","),  # blank lines, spaces in fields
+    ("1,2,3,\n4,5,6,\n", ","),  # a trailing separator (line by line only)
+    ("1 2  3.25\n\n4\t5 6\n", None),
+    ("0.1,0.2,0.30000000000000004\n", ","),
+])
+def test_numeric_table_fast_path_reads_as_line_by_line(tmp_path, text, sep):
+  """read_numeric_table's NumPy parser and its line-by-line reader give the same values and
+  line numbers (what the fast path rejects, the other reads)."""
+  from mot_jax.data import table
+  p = write(tmp_path, "t.txt", text)
+  got = table.read_numeric_table(p, (3,), sep=sep)
+  lines = table.read_lines(p)
+  rows = [[float(f) for f in table.split_fields(line, sep)] for _, line in lines]
+  np.testing.assert_array_equal(got[0], np.asarray(rows))
+  assert got[1].tolist() == [n for n, _ in lines] and got[1].dtype == np.int64
+  fast = table._parse_fast(lines, sep, (3,))
+  assert (fast is None) == text.startswith("1,2,3,")
+
+
 def test_boxes_partly_outside_image_are_legal(tmp_path):
   d = mc.read_det(write(tmp_path, "det.txt", "1,-1,-50,-20,100,80,0.9\n"), 5)
   assert d.boxes[0, 0] == -50

@@ -26,7 +26,7 @@ from mot_jax import boxes as bx
 from mot_jax import crops
 from mot_jax.errors import ConfigError
 from mot_jax.appearance import mobilenet, siamese
-from mot_jax.contracts import CostTerm, SlotExtras
+from mot_jax.contracts import CostTerm, Embedding, SlotExtras
 
 
 def _ring_gallery(k: int, shape: tuple[int, ...], write):
@@ -89,7 +89,7 @@ def template_extras(params, config: siamese.SiameseConfig, gallery_size: int = 1
       empty_features=lambda p: jnp.zeros(shape, jnp.float32),
       prepare=lambda image, boxes_xywh: crops.crop_and_resize(image, boxes_xywh,
                                                               config.crop_size),
-      embed=lambda p, c: siamese.embed(p, config, c),
+      embed=Embedding(siamese.embed, config),
       needs_image=True,
       # eq. 6's gamma counts below-threshold detections as occluders
       needs_occluders=config.update_mode == "occlusion",
@@ -216,7 +216,7 @@ def feature_gallery_extras(params, net: mobilenet.MobileNetConfig, cfg: FeatureC
       empty_features=lambda p: jnp.zeros((dim,), jnp.float32),
       prepare=lambda image, boxes_xywh: crops.crop_and_resize(
           image, boxes_xywh, size, interpolation=net.interpolation, window=net.window),
-      embed=lambda p, c: mobilenet.embed(p, net, c),
+      embed=Embedding(mobilenet.embed, net),
       needs_image=True,
       needs_occluders=cfg.update_mode == "occlusion",
       coasting_occlude=coasting_occlude)

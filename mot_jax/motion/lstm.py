@@ -223,10 +223,20 @@ def resolve_anchors(config: LSTMConfig, deltas: np.ndarray) -> LSTMConfig:
   if config.anchor_mode == "kmeans":
     for j in range(4):
       c = table[:, j].copy()
+      # In 1-D each centre's points are the sorted values between the midpoints to its
+      # neighbours (a value on a midpoint goes to the lower centre), so an iteration is P
+      # binary searches and prefix sums instead of an [M, P] distance matrix.
+      xs = np.sort(x[:, j])
+      prefix = np.concatenate([[0.0], np.cumsum(xs)])
       for _ in range(100):
-        assign = np.argmin(np.abs(x[:, j, None] - c[None, :]), axis=1)
-        sums = np.bincount(assign, x[:, j], minlength=p)
-        counts = np.bincount(assign, minlength=p)
+        order = np.argsort(c, kind="stable")
+        cs = c[order]
+        mids = cs[:-1] + (cs[1:] - cs[:-1]) / 2
+        ends = np.concatenate([[0], np.searchsorted(xs, mids, side="right"), [len(xs)]])
+        counts = np.zeros(p, np.int64)
+        sums = np.zeros(p)
+        counts[order] = np.diff(ends)
+        sums[order] = prefix[ends[1:]] - prefix[ends[:-1]]
         new = np.where(counts > 0, sums / np.maximum(counts, 1), c)
         if np.allclose(new, c):
           break

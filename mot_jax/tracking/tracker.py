@@ -303,11 +303,20 @@ def _fetch(out) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(x) for x in out)
 
 
-def _embed_fn(extras, trace_counter, params, aux, det_capacity: int):
+def _embed_fn(embed, trace_counter, params, aux, det_capacity: int):
   trace_counter[0] += 1  # once per trace (= compile) of the feature stage
-  feats = extras.embed(params, aux)
+  feats = embed(params, aux)
   pad = det_capacity - jax.tree.leaves(feats)[0].shape[0]
   return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
+
+
+@functools.lru_cache(maxsize=32)
+def _feature_stage(embed):
+  """The jitted feature stage of one embedding (``SlotExtras.embed``) and its trace counter,
+  shared by every tracker whose ``embed`` compares equal (:class:`~mot_jax.contracts.
+  Embedding`): a rebuilt tracker does not trace and compile its network again."""
+  traces = [0]
+  return jax.jit(functools.partial(_embed_fn, embed, traces), static_argnums=(2,)), traces
 
 
 class Tracker:
@@ -380,9 +389,8 @@ class Tracker:
     self._step = jax.jit(functools.partial(
         _device_step, unravel=unravel, geometry=geometry, model=model, extras=self.extras,
         blocks=blocks, output=output, trace_counter=self._traces), donate_argnums=(1,))
-    self._embed_traces = [0]
-    self._embed = {n: jax.jit(functools.partial(_embed_fn, ex, self._embed_traces),
-                              static_argnums=(2,))
+    self._embed_traces = 0  # traces of the shared feature stages that this tracker's calls made
+    self._embed = {n: _feature_stage(ex.embed)
                    for n, ex in self.extras.items() if ex.embed is not None}
 
   @property
@@ -421,8 +429,10 @@ class Tracker:
 
   @property
   def embed_compile_count(self) -> int:
-    """Traces of the feature stage (appearance): one per (crop bucket, D) seen."""
-    return self._embed_traces[0]
+    """Traces of the feature stage (appearance) that this tracker's frames caused: one per
+    (crop bucket, D) first seen, 0 for those a tracker with the same embedding compiled
+    before (the stage is shared, :func:`_feature_stage`)."""
+    return self._embed_traces
 
   # ------------------------------------------------------------------ state
   def _plan_at(self, max_age: int):
@@ -647,7 +657,10 @@ class Tracker:
       aux = ex.prepare(image, user_boxes) if ex.prepare else None
       aux = jax.tree.map(lambda x: np.concatenate(
           [x, np.zeros((b - len(x),) + x.shape[1:], x.dtype)]), aux)
-      feats[name] = self._embed[name](ex.params, aux, d)
+      fn, traces = self._embed[name]
+      before = traces[0]
+      feats[name] = fn(ex.params, aux, d)
+      self._embed_traces += traces[0] - before
     return feats
 
   # ------------------------------------------------------------------ whole sequences
