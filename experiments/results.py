@@ -159,6 +159,14 @@ def _diff(d) -> str:
   return sign(point) if lo != lo else f"{sign(point)} [{sign(lo)}, {sign(hi)}]"
 
 
+# What d is in the 3D tables (mot_jax/sweep/tables.py): not the columns' difference.
+_D3 = ("the per-fold differences from `ab3dmot` averaged with the class's gt count in each fold "
+       "as weights, with the 95 % bootstrap interval of that mean over the 5 folds. KITTI 3D "
+       "pools folds by evaluating their result files together (sAMOTA sweeps the score "
+       "thresholds over all of them, MOTA is at the pool's best threshold), so the pooled "
+       "difference (the columns') cannot be resampled and is not what the interval is of.")
+
+
 def _cv3d(args, reuse: bool) -> dict:
   return _sweep(args, reuse, "experiments/sweeps/kitti3d_cv.py", "runs/kitti3d_cv_sweep",
                 "out/kitti3d_cv")
@@ -177,7 +185,7 @@ def kitti3d_cv_full(args, reuse: bool) -> str:
       lines.append(f"| {k.capitalize()} | {r} | {p['metrics'][sam]:.2f} | "
                    f"{_diff(d[sam]) if sam in d else ''} | {p['metrics'][mota]:.2f} | "
                    f"{_diff(d[mota]) if mota in d else ''} |")
-  return "d = row - `ab3dmot`.\n\n" + "\n".join(lines) + "\n"
+  return (f"d: {_D3}\n\n" + "\n".join(lines) + "\n")
 
 
 def kitti3d_cv(args, reuse: bool) -> str:
@@ -197,9 +205,7 @@ def kitti3d_cv(args, reuse: bool) -> str:
                  f"{_diff(sel['diff'][m])} | "
                  + ", ".join(f"{c} ({n})" for c, n in counts.items()) + " |")
   return ("sAMOTA pooled over the held-out folds of all 19 sequences (train + val seqmaps, 5 "
-          "folds by sequence); d with a 95 % bootstrap interval over the folds (of the "
-          "per-fold differences weighted by the class's gt count):\n\n" + "\n".join(lines)
-          + "\n")
+          f"folds by sequence); d: {_D3}\n\n" + "\n".join(lines) + "\n")
 
 
 # ---------------------------------------------------------------- 2D sweeps (mot-jax sweep)

@@ -363,5 +363,23 @@ def test_3d_bootstrap_never_pools_a_unit_twice(monkeypatch):
   ref = [[{"seq": f"s{i}", "v": 10.0}] for i in range(5)]
   point, lo, hi = tables.paired_bootstrap("kitti3d", row, ref, ["car.sAMOTA"], 500, 0)[
       "car.sAMOTA"]
-  assert point == pytest.approx(2.0)  # pooled: mean(10..14) - 10
-  assert 0.0 <= lo < 2.0 < hi <= 4.0  # the mean of 5 resampled per-fold differences (0..4)
+  assert point == pytest.approx(2.0)  # the mean per-fold difference (0..4)
+  assert 0.0 <= lo < 2.0 < hi <= 4.0  # the mean of 5 resampled per-fold differences
+
+
+def test_3d_difference_is_the_statistic_its_interval_is_of(monkeypatch):
+  """A pool that is not the units' mean (KITTI 3D's MOTA is at the pool's best threshold):
+  the reported difference is still the gt-weighted mean per-unit difference, inside its
+  interval, not the pooled difference (which an interval of the other statistic can miss)."""
+  import numpy as np
+  from mot_jax.sweep import scoring, tables
+
+  def pool(kind, cells):  # the pool's value: the best unit's, not the mean
+    return {"car": {"MOTA": float(max(c["v"] for c in cells)), "num_gt": len(cells) * 10}}
+  monkeypatch.setattr(scoring, "pool", pool)
+  row = [[{"seq": f"s{i}", "v": v}] for i, v in enumerate([50.0, 52.0, 51.0, 53.0, 90.0])]
+  ref = [[{"seq": f"s{i}", "v": v}] for i, v in enumerate([49.0, 50.0, 50.0, 51.0, 92.0])]
+  point, lo, hi = tables.paired_bootstrap("kitti3d", row, ref, ["car.MOTA"], 2000, 0)[
+      "car.MOTA"]
+  assert point == pytest.approx(np.mean([1.0, 2.0, 1.0, 2.0, -2.0]))  # 0.8; pooled: 90 - 92
+  assert lo <= point <= hi and lo > -2.0

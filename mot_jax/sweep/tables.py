@@ -7,8 +7,11 @@ sequences, metrics recomputed, as TrackEval combines sequences. The paired boots
 units (folds, or sequences without folds) with replacement, the same resample for a row and
 the reference, and recomputes the pooled difference; the interval is its 2.5 / 97.5
 percentiles (``bootstrap`` resamples, seeded). KITTI 3D's metrics pool by evaluating the
-result files together (sAMOTA sweeps its thresholds over all of them), so there the interval
-is the bootstrap of the per-unit differences' mean weighted by the class's ground-truth count.
+result files together (sAMOTA sweeps its thresholds over all of them, MOTA is taken at its best
+threshold), so a resample holding a unit twice cannot be pooled: there the difference reported
+is the per-unit differences' mean weighted by the class's ground-truth count, with the
+bootstrap interval of that same mean (the pooled difference is not that statistic, and an
+interval of one around the other can miss it: the columns' difference is the pooled one).
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ def choose(kind: str, candidates: Sequence[str], pooled: Callable[[str], Mapping
 
 def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequence[Sequence],
                      metrics: Sequence[str], num: int, seed: int) -> dict:
-  """{metric: (pooled difference, 2.5 %, 97.5 %)} of a row against the reference.
+  """{metric: (difference, 2.5 %, 97.5 %)} of a row against the reference: the pooled
+  difference, or for KITTI 3D the gt-weighted mean of the per-unit ones (module docstring).
 
   Args:
     row_units, ref_units: per unit, the cells (pool inputs) of the row and of the reference.
@@ -70,9 +74,10 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
   diffs = {m: np.empty(num) for m in metrics}
   if kind == "kitti3d":
     # sAMOTA sweeps its score thresholds over the pooled result files, so a resample with a
-    # unit twice cannot be pooled: the interval is of the per-unit differences' mean weighted
-    # by the class's ground-truth count in the unit (for MOTA, 1 - errors / gt, that weighted
-    # mean is the pooled difference; a unit with few objects of a class weighs little).
+    # unit twice cannot be pooled: the difference and its interval are of the per-unit
+    # differences' mean weighted by the class's ground-truth count in the unit (a unit with few
+    # objects of a class weighs little). Not the pooled difference even for MOTA: each unit's
+    # MOTA is at that unit's best score threshold, the pool's at one threshold for all.
     per_unit = {m: np.empty(n) for m in metrics}
     weight = {m: np.ones(n) for m in metrics}
     for i in allidx:
@@ -87,7 +92,9 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
     for m in metrics:
       d, w = np.nan_to_num(per_unit[m][idx], posinf=0.0, neginf=0.0), weight[m][idx]
       mean = (d * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12)
-      out[m] = (point[m], float(np.percentile(mean, 2.5)), float(np.percentile(mean, 97.5)))
+      d0, w0 = np.nan_to_num(per_unit[m], posinf=0.0, neginf=0.0), weight[m]
+      out[m] = (float((d0 * w0).sum() / max(w0.sum(), 1e-12)), float(np.percentile(mean, 2.5)),
+                float(np.percentile(mean, 97.5)))
     return out
   for k in range(num):
     idx = rng.integers(0, n, n)
@@ -144,9 +151,10 @@ def markdown(summary: Mapping) -> str:
   if ref:
     lines += [f"d = row - `{ref}`, with a paired bootstrap 95 % interval over "
               f"{s['unit_kind']} ({s['bootstrap']} resamples, seed {s['seed']})"
-              + (": of the per-fold differences' mean weighted by the class's ground-truth "
-                 "count (the 3D metrics pool by evaluating the result files together)"
-                 if s["kind"] == "kitti3d" else "")
+              + ("; for KITTI 3D, d is the per-fold differences' mean weighted by the "
+                 "class's ground-truth count and the interval that mean's (the 3D metrics pool "
+                 "by evaluating the result files together, so the columns' difference, the "
+                 "pooled one, cannot be resampled)" if s["kind"] == "kitti3d" else "")
               + ".", ""]
   head = "| set | row | units | " + " | ".join(report)
   head += (" | " + " | ".join(f"d {m}" for m in report)
