@@ -22,7 +22,8 @@
 #   make kitti3d-cv      the 3D per-class parts chosen by 5-fold CV over the 19 KITTI sequences
 #   make kitti2d-cv      the KITTI 2D settings by leave-one-sequence-out over the 19 sequences;
 #                    kitti2d-motion (the corner filter), kitti2d-ablate (kitti2d's settings one
-#                    at a time), kitti2d-pedestrian (Pedestrian's own per_class settings);
+#                    at a time), kitti2d-pedestrian (Pedestrian's own per_class settings),
+#                    kitti2d-pedestrian-diagnostics (the in-sample rows its grid came from);
 #                    motion-2d the corner filter on the 13 MOT sequences; fps-2d the
 #                    lifecycle's frame counts in time units (tracker.reference_fps);
 #                    byte-2d ByteTrack's low-score pass; cmc-2d camera-motion compensation; ocsort-2d /
@@ -53,7 +54,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-ablate motion-2d fps-2d max-age-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-pedestrian-diagnostics kitti2d-ablate motion-2d fps-2d max-age-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -191,6 +192,9 @@ kitti2d-motion: $(STAMP)
 
 kitti2d-pedestrian: $(STAMP)
 	$(call sweep,kitti2d_pedestrian,kitti2d_cv_sweep,kitti2d_pedestrian)
+
+kitti2d-pedestrian-diagnostics: $(STAMP)
+	$(call sweep,kitti2d_pedestrian_diagnostics,kitti2d_cv_sweep,kitti2d_pedestrian_diagnostics)
 
 kitti2d-ablate: $(STAMP)
 	$(call sweep,kitti2d_ablate,kitti2d_cv_sweep,kitti2d_ablate)

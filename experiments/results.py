@@ -279,6 +279,15 @@ def kitti2d_pedestrian(args, reuse: bool) -> str:
           + "\n" + _chosen(s, "grid"))
 
 
+def kitti2d_pedestrian_diagnostics(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/kitti2d_pedestrian_diagnostics.py",
+             "runs/kitti2d_cv_sweep", "out/kitti2d_pedestrian_diagnostics")
+  return ("All 19 sequences, in-sample (no folds; they chose the grid above, not a setting); "
+          "`per_class.pedestrian.` before each setting, `tracker.` before those without a part "
+          "name:\n\n" + _sweep_table(s, ("pedestrian.HOTA", "pedestrian.IDF1", "pedestrian.MOTA",
+                                          "car.HOTA"), ()))
+
+
 def kitti2d_ablate(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/kitti2d_ablate.py", "runs/kitti2d_cv_sweep",
              "out/kitti2d_ablate")
@@ -501,6 +510,8 @@ TABLES = {t.name: t for t in (
     Table("kitti2d-motion", "docs/results/kitti2d.md", "make kitti2d-motion", kitti2d_motion),
     Table("kitti2d-pedestrian", "docs/results/kitti2d.md", "make kitti2d-pedestrian",
           kitti2d_pedestrian),
+    Table("kitti2d-pedestrian-diagnostics", "docs/results/kitti2d.md",
+          "make kitti2d-pedestrian-diagnostics", kitti2d_pedestrian_diagnostics),
     Table("kitti2d-ablate", "docs/results/kitti2d.md", "make kitti2d-ablate", kitti2d_ablate),
     Table("motion-2d", "docs/results/motchallenge.md", "make motion-2d", motion_2d),
     Table("fps-2d", "docs/results/motchallenge.md", "make fps-2d", fps_2d),

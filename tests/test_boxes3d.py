@@ -253,10 +253,10 @@ def test_check_grads_generic_all_modes():
   with jax.enable_x64(True):
     a, b = _generic64()
     assert np.all(jax.jit(jax.vmap(boxes3d.bev_intersection))(a, b) > 0)
-    # Association's IoU / BEV IoU are these ratios on bev_intersection_edges: its own check
-    # covers them.
-    for fn in (boxes3d.bev_intersection, boxes3d.iou3d, boxes3d.bev_iou,
-               boxes3d.bev_intersection_edges):
+    # 3D IoU and BEV IoU are ratios of these intersections (nothing trains on their gradients;
+    # their gradients' finiteness at degenerate cases is checked below), so the finite-
+    # difference check covers the two intersections themselves.
+    for fn in (boxes3d.bev_intersection, boxes3d.bev_intersection_edges):
       check_grads(jax.jit(jax.vmap(fn)), (a, b), order=1, modes=("fwd", "rev"), eps=1e-6,
                   atol=1e-5, rtol=1e-5)
 

@@ -198,7 +198,7 @@ def test_definition_files_and_their_errors(seqs, tmp_path):
     with pytest.raises(ConfigError, match=match):
       load_sweep(js)
   for name in ("cv_2d", "appearance_select", "ablate_2d", "kitti3d_per_class",
-               "loss_weights_2d", "appearance_select_subset"):
+               "loss_weights_2d", "appearance_select_subset", "kitti2d_pedestrian_diagnostics"):
     path = Path(__file__).resolve().parents[1] / "experiments" / "sweeps" / f"{name}.py"
     assert load_sweep(path).entries, name
   # A bad key fails before any work, naming it.

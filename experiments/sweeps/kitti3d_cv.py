@@ -9,7 +9,9 @@ the per-class settings chosen on train.seqmap; the rows say "kalman3d") by one
 of this issue's parts: the score a coasting track reports (``tracker.coast_score_decay``),
 score-aware confirmation (``tracker.confirm_score``, where the class needs hits) and the
 second pass for low-score detections (``experiments/configs/kalman3d_two_stage.py``, with its
-score split; it changes every class, and a family reads only its own class's metrics). In
+score split; it changes every class, and a family reads only its own class's metrics); and
+AB3DMOT's own rules for the class (config ``ab3dmot``), alone, with the coasting score decay and
+(where it needs hits) score-aware confirmation. In
 each fold each family's best entry by that class's sAMOTA on the other four
 folds is scored on the held-out one; the "selected in folds" rows pool those. Reference:
 ``ab3dmot`` (AB3DMOT's own settings), so d is ours minus AB3DMOT's, per class. 3D metrics pool
@@ -32,14 +34,25 @@ VARIANTS = {
     "two-stage 0.5": (TWO_STAGE, ()),
     "two-stage 0.5, coast decay 0.5": (TWO_STAGE, ("tracker.coast_score_decay=0.5",)),
 }
+# AB3DMOT's own per-class rules (config ``ab3dmot``) in every class's family, alone and with the
+# parts above that apply to them: the protocol keeps AB3DMOT's setting unless another is
+# chosen, and an entry can only be chosen if it is in the family.
+AB3DMOT_VARIANTS = {
+    "ab3dmot": ("ab3dmot", ()),
+    "ab3dmot, coast decay 0.5": ("ab3dmot", ("tracker.coast_score_decay=0.5",)),
+    "ab3dmot, coast decay 0.8": ("ab3dmot", ("tracker.coast_score_decay=0.8",)),
+    "ab3dmot, confirm >= 0.9": ("ab3dmot", ("tracker.confirm_score=0.9",)),
+}
 NEEDS_HITS = ("pedestrian", "cyclist")  # kalman3d confirms Car tracks at birth (n_init 1)
+AB3DMOT_NEEDS_HITS = ("car", "cyclist")  # AB3DMOT's min_hits 3 (Pedestrian: 1)
 
 
 def entries_of(cls: str) -> list[Entry]:
   out = [Entry(name=f"{cls}: kalman3d", config=PRE_CV, family=cls,
                metric=f"{cls}.sAMOTA")]
-  for label, (config, keys) in VARIANTS.items():
-    if "confirm" in label and cls not in NEEDS_HITS:
+  for label, (config, keys) in (VARIANTS | AB3DMOT_VARIANTS).items():
+    hits = AB3DMOT_NEEDS_HITS if config == "ab3dmot" else NEEDS_HITS
+    if "confirm" in label and cls not in hits:
       continue
     over = tuple(f"per_class.{cls}.{k}" for k in keys)
     out.append(Entry(name=f"{cls}: {label}", config=config, family=cls, overrides=over,
