@@ -27,7 +27,8 @@
 #                    motion-2d the corner filter on the 13 MOT sequences; fps-2d the
 #                    lifecycle's frame counts in time units (tracker.reference_fps);
 #                    byte-2d ByteTrack's low-score pass; cmc-2d camera-motion compensation; ocsort-2d /
-#                    kitti2d-ocsort OC-SORT's OCR, OCM, ORU on MOT / KITTI 2D (sweeps)
+#                    kitti2d-ocsort OC-SORT's OCR, OCM, ORU on MOT / KITTI 2D; cues-2d
+#                    Hybrid-SORT's HMIoU and BoostTrack's shape term (sweeps)
 #   make results     regenerate docs/results/*.md and the README's tables (experiments/results.py;
 #                    ONLY="speed kitti2d" for some, REUSE=1 to render from outputs already there)
 #   make sweep-ray RAY=ADDRESS   the CV sweep on an existing Ray cluster (installs the [ray] extra)
@@ -54,7 +55,7 @@ CHECK_PYTHON := $(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 
 MOBILENET := $(if $(MOT_JAX_CACHE),$(MOT_JAX_CACHE),$(HOME)/.cache/mot_jax)/mobilenetv2_imagenet.npz
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-pedestrian-diagnostics kitti2d-ablate motion-2d fps-2d max-age-2d byte-2d cmc-2d ocsort-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
+.PHONY: venv lock test-fast test-floors setup-mobilenet appearance-select kitti3d-select kitti3d-cv kitti2d-cv kitti2d-motion kitti2d-pedestrian kitti2d-pedestrian-diagnostics kitti2d-ablate motion-2d fps-2d max-age-2d byte-2d cmc-2d ocsort-2d cues-2d kitti2d-ocsort results sweep-ray demo test bench baselines train-2d eval-motion-2d ablate-2d kitti kitti3d \
 	train-bev export-2d export-bev export-siamese eval-motion-bev train-siamese eval-reid appearance cv-2d deepsort deepsort-ablation clean
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -216,6 +217,9 @@ cmc-2d: $(STAMP)
 
 ocsort-2d: $(STAMP)
 	$(call sweep,ocsort_2d,ocsort_sweep,ocsort_2d)
+
+cues-2d: $(STAMP)
+	$(call sweep,cues_2d,cues_sweep,cues_2d)
 
 kitti2d-ocsort: $(STAMP)
 	$(call sweep,kitti2d_ocsort,kitti2d_ocsort_sweep,kitti2d_ocsort)

@@ -362,6 +362,14 @@ def ocsort_2d(args, reuse: bool) -> str:
           + _mot_table(s, MOT4[:3], family="ocsort"))
 
 
+def cues_2d(args, reuse: bool) -> str:
+  s = _sweep(args, reuse, "experiments/sweeps/cues_2d.py", "runs/cues_sweep", "out/cues_2d")
+  return ("Leave one sequence out over the 13 MOT sequences; each cue at its authors' setting "
+          "(nothing tuned); d = row - `kalman`, 95 % paired bootstrap interval over the "
+          "folds:\n\n"
+          + _mot_table(s, MOT4[:3], family="cues"))
+
+
 def kitti2d_ocsort(args, reuse: bool) -> str:
   s = _sweep(args, reuse, "experiments/sweeps/kitti2d_ocsort.py", "runs/kitti2d_ocsort_sweep",
              "out/kitti2d_ocsort")
@@ -519,6 +527,7 @@ TABLES = {t.name: t for t in (
     Table("byte-2d", "docs/results/motchallenge.md", "make byte-2d", byte_2d),
     Table("cmc-2d", "docs/results/motchallenge.md", "make cmc-2d", cmc_2d),
     Table("ocsort-2d", "docs/results/motchallenge.md", "make ocsort-2d", ocsort_2d),
+    Table("cues-2d", "docs/results/motchallenge.md", "make cues-2d", cues_2d),
     Table("kitti2d-ocsort", "docs/results/kitti2d.md", "make kitti2d-ocsort", kitti2d_ocsort),
     Table("motchallenge", "docs/results/motchallenge.md", "make baselines", motchallenge),
     Table("motchallenge-offline", "docs/results/motchallenge.md", "make baselines",
