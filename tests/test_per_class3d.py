@@ -27,8 +27,9 @@ def test_per_class_override_reaches_that_class_tracker():
   # Keys not overridden on the command line keep the config's per-class or shared value.
   pedestrian = class_config(base, "pedestrian")
   assert trackers["Pedestrian"].costs["giou3d"].gate == pedestrian.settings("giou3d").gate
-  assert trackers["Pedestrian"].cfg.n_init == pedestrian.tracker.n_init != base.tracker.n_init
-  assert trackers["Car"].cfg.n_init == base.tracker.n_init
+  assert (trackers["Pedestrian"].cfg.output_max_misses == pedestrian.tracker.output_max_misses
+          != base.tracker.output_max_misses)
+  assert trackers["Car"].cfg.output_max_misses == base.tracker.output_max_misses
   one = class_config(cfg, "Pedestrian")
   assert one.per_class == () and one.tracker.max_age == 7
 

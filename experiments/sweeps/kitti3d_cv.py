@@ -15,9 +15,10 @@ AB3DMOT's own rules for the class (config ``ab3dmot``), alone, with the coasting
 each fold each family's best entry by that class's sAMOTA on the other four
 folds is scored on the held-out one; the "selected in folds" rows pool those. Reference:
 ``ab3dmot`` (AB3DMOT's own settings), so d is ours minus AB3DMOT's, per class. 3D metrics pool
-by evaluating the result files together, so the intervals bootstrap the mean per-fold
+by evaluating the result files together, so d and its interval are of the mean per-fold
 difference weighted by the class's gt count (mot_jax.sweep.tables). ``kalman3d`` now ships
-the majority choices (Car and Cyclist the second pass, Pedestrian ``confirm_score`` 0.9).
+the majority choices (Car and Cyclist the second pass, Pedestrian AB3DMOT's rules with the
+coasting decay 0.8).
 """
 
 from mot_jax.sweep import Entry, Sweep

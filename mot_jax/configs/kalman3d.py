@@ -30,7 +30,7 @@ TRACKER_3D = dataclasses.replace(TrackerConfig(), capacity=16, min_det_bucket=16
                                  det_score_threshold=0.0)
 # Chosen by 5-fold cross-validation over the 19 KITTI sequences (experiments/sweeps/
 # kitti3d_cv.py, docs/results/kitti3d.md): Car and Cyclist take the second pass for detections
-# scoring below 0.5 (chosen in 4 of 5 folds for Car, 5 of 5 for Cyclist).
+# scoring below 0.5 (chosen in 3 of 5 folds for Car, 4 of 5 for Cyclist).
 TRACKER_3D_CV = dataclasses.replace(TRACKER_3D, det_score_threshold=0.5, low_score_threshold=0.0)
 
 
@@ -71,13 +71,17 @@ PER_CLASS_3D = (
     # GIoU > -0.6 in place of AB3DMOT's 2 m centre distance, its min_hits 3, max_age 2 (train).
     ("cyclist", use_metric("giou3d", 1.6) + lifecycle(3, 2, 2)),
 )
-# The cross-validation's per-class choices on top: Pedestrian without the second pass (every
-# detection high) but confirmed at once by a detection scoring >= 0.9 (chosen in 3 of 5
-# folds; the other two chose a coasting score decay); Cyclist's second pass on its GIoU.
+# The cross-validation's per-class choices on top: Pedestrian takes AB3DMOT's own rules (one
+# greedy assignment of every track on GIoU-3D > -0.4, confirmed at birth, deleted at the 4th
+# consecutive miss and reported while missed, as config ab3dmot) with the reported score of a
+# coasting track decaying by 0.8 per miss (chosen in 4 of 5 folds; the fifth chose the
+# pre-CV rules with that decay); Cyclist's second pass on its GIoU.
+AB3DMOT_PEDESTRIAN = ("stages.main.matcher=greedy",
+                      "stages.tentative.enabled=false", "stages.low.enabled=false",
+                      "giou3d.gate=1.4", "tracker.det_score_threshold=0.0") + lifecycle(1, 3, 3)
 PER_CLASS_3D_CV = (
-    ("pedestrian", PER_CLASS_3D[0][1] + ("stages.low.enabled=false",
-                                         "tracker.det_score_threshold=0.0",
-                                         "tracker.confirm_score=0.9")),
+    ("pedestrian", ("stages.main.cost=giou3d", "stages.main.gates=giou3d")
+     + AB3DMOT_PEDESTRIAN + ("tracker.coast_score_decay=0.8",)),
     ("cyclist", PER_CLASS_3D[1][1] + ("stages.low.cost=giou3d", "stages.low.gates=giou3d")),
 )
 
