@@ -117,7 +117,8 @@ def _check_parts(cfg: Config, specs) -> None:
   if len(set(names)) != len(names):
     raise ConfigError(f"stages: two stages share a name in {names}")
   if not any(s.enabled for s in cfg.stages):
-    raise ConfigError("stages: every stage is disabled; the association needs one")
+    raise ConfigError(f"stages: every stage is disabled ({', '.join(names)}: "
+                      f"stages.NAME.enabled=false); the association needs one")
   for spec in specs:
     if spec.geometries and cfg.geometry not in spec.geometries:
       raise ConfigError(f"the {spec.kind} part {spec.name!r} works with geometry "
