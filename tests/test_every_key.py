@@ -78,13 +78,17 @@ def other_weights(tmp_path_factory):
   from mot_jax.appearance import mobilenet, siamese
   from mot_jax.motion import bev_lstm, lstm
   out = tmp_path_factory.mktemp("weights")
-  key = jax.random.key(7)
-  _, cfg = lstm.load_weights(lstm.DEFAULT_WEIGHTS)
-  lstm.save_weights(out / "lstm", lstm.init_params(cfg, key), cfg)
-  _, cfg = bev_lstm.load_weights(bev_lstm.DEFAULT_WEIGHTS)
-  bev_lstm.save_weights(out / "bev_lstm", bev_lstm.init_params(cfg, key), cfg)
-  _, cfg = siamese.load_default()
-  siamese.save_weights(out / "siamese", siamese.init_params(cfg, key), cfg)
+  rng = np.random.default_rng(7)
+
+  def other(params):  # the committed weights, each perturbed (no network init to compile)
+    return jax.tree.map(lambda x: np.asarray(x) + 0.3 * rng.standard_normal(np.shape(x))
+                        .astype(np.asarray(x).dtype), params)
+  params, cfg = lstm.load_weights(lstm.DEFAULT_WEIGHTS)
+  lstm.save_weights(out / "lstm", other(params), cfg)
+  params, cfg = bev_lstm.load_weights(bev_lstm.DEFAULT_WEIGHTS)
+  bev_lstm.save_weights(out / "bev_lstm", other(params), cfg)
+  params, cfg = siamese.load_default()
+  siamese.save_weights(out / "siamese", other(params), cfg)
   path = mobilenet.default_weights_path()
   mine = out / path.name
   if path.is_file():  # the first convolution negated: other features
