@@ -199,3 +199,12 @@ def test_trackers_with_the_same_embedding_share_one_compiled_feature_stage():
     feats.append(np.asarray(tr._features(dets, img, 32, (160, 120))["siamese"]))
   assert counts == [1, 0, 1]
   assert not np.allclose(feats[0], feats[1])  # the second tracker's own weights
+
+
+def test_an_unhashable_embedding_gets_a_feature_stage_of_its_own():
+  from mot_jax.contracts import Embedding
+  from mot_jax.tracking import tracker as tracker_module
+  emb = Embedding(lambda p, config, x: x * config["scale"], {"scale": 2.0})  # a dict: unhashable
+  fn, traces = tracker_module._feature_stage(emb)
+  out = fn(None, np.ones((2, 3), np.float32), 4)
+  assert out.shape == (4, 3) and float(out[0, 0]) == 2.0 and traces[0] == 1

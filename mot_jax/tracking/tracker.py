@@ -310,13 +310,24 @@ def _embed_fn(embed, trace_counter, params, aux, det_capacity: int):
   return jax.tree.map(lambda f: jnp.pad(f, [(0, pad)] + [(0, 0)] * (f.ndim - 1)), feats)
 
 
-@functools.lru_cache(maxsize=32)
+def _new_feature_stage(embed):
+  traces = [0]
+  return jax.jit(functools.partial(_embed_fn, embed, traces), static_argnums=(2,)), traces
+
+
+_shared_feature_stage = functools.lru_cache(maxsize=32)(_new_feature_stage)
+
+
 def _feature_stage(embed):
   """The jitted feature stage of one embedding (``SlotExtras.embed``) and its trace counter,
   shared by every tracker whose ``embed`` compares equal (:class:`~mot_jax.contracts.
-  Embedding`): a rebuilt tracker does not trace and compile its network again."""
-  traces = [0]
-  return jax.jit(functools.partial(_embed_fn, embed, traces), static_argnums=(2,)), traces
+  Embedding`): a rebuilt tracker does not trace and compile its network again. An embedding
+  that cannot be hashed (an Embedding with a mutable config) gets a stage of its own."""
+  try:
+    hash(embed)
+  except TypeError:
+    return _new_feature_stage(embed)
+  return _shared_feature_stage(embed)
 
 
 class Tracker:
