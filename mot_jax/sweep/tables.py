@@ -66,36 +66,14 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
 
   n = len(row_units)
   allidx = list(range(n))
+  if kind == "kitti3d":
+    return _per_unit_bootstrap(pooled, row_units, ref_units, metrics, num, seed)
   a, b = pooled(row_units, allidx), pooled(ref_units, allidx)
   point = {m: scoring.value(kind, a, m) - scoring.value(kind, b, m) for m in metrics}
   if num <= 0 or n < 2:
     return {m: (point[m], math.nan, math.nan) for m in metrics}
   rng = np.random.default_rng(seed)
   diffs = {m: np.empty(num) for m in metrics}
-  if kind == "kitti3d":
-    # sAMOTA sweeps its score thresholds over the pooled result files, so a resample with a
-    # unit twice cannot be pooled: the difference and its interval are of the per-unit
-    # differences' mean weighted by the class's ground-truth count in the unit (a unit with few
-    # objects of a class weighs little). Not the pooled difference even for MOTA: each unit's
-    # MOTA is at that unit's best score threshold, the pool's at one threshold for all.
-    per_unit = {m: np.empty(n) for m in metrics}
-    weight = {m: np.ones(n) for m in metrics}
-    for i in allidx:
-      pa, pb = pooled(row_units, [i]), pooled(ref_units, [i])
-      for m in metrics:
-        per_unit[m][i] = scoring.value(kind, pa, m) - scoring.value(kind, pb, m)
-        cls = m.split(".")[0] if "." in m else "all"
-        if isinstance(pb.get(cls), Mapping) and "num_gt" in pb[cls]:
-          weight[m][i] = float(pb[cls]["num_gt"])
-    idx = rng.integers(0, n, (num, n))
-    out = {}
-    for m in metrics:
-      d, w = np.nan_to_num(per_unit[m][idx], posinf=0.0, neginf=0.0), weight[m][idx]
-      mean = (d * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12)
-      d0, w0 = np.nan_to_num(per_unit[m], posinf=0.0, neginf=0.0), weight[m]
-      out[m] = (float((d0 * w0).sum() / max(w0.sum(), 1e-12)), float(np.percentile(mean, 2.5)),
-                float(np.percentile(mean, 97.5)))
-    return out
   for k in range(num):
     idx = rng.integers(0, n, n)
     pa, pb = pooled(row_units, idx), pooled(ref_units, idx)
@@ -103,6 +81,39 @@ def paired_bootstrap(kind: str, row_units: Sequence[Sequence], ref_units: Sequen
       diffs[m][k] = scoring.value(kind, pa, m) - scoring.value(kind, pb, m)
   return {m: (point[m], float(np.percentile(diffs[m], 2.5)),
               float(np.percentile(diffs[m], 97.5))) for m in metrics}
+
+
+def _per_unit_bootstrap(pooled, row_units, ref_units, metrics, num: int, seed: int) -> dict:
+  """KITTI 3D's :func:`paired_bootstrap`: sAMOTA sweeps its score thresholds over the pooled
+  result files, so a resample with a unit twice cannot be pooled; the difference and its
+  interval are of the per-unit differences' mean weighted by the class's ground-truth count in
+  the unit (a unit with few objects of a class weighs little). Not the pooled difference even
+  for MOTA: each unit's MOTA is at that unit's best score threshold, the pool's at one
+  threshold for all."""
+  n = len(row_units)
+  kind = "kitti3d"
+  per_unit = {m: np.empty(n) for m in metrics}
+  weight = {m: np.ones(n) for m in metrics}
+  for i in range(n):
+    pa, pb = pooled(row_units, [i]), pooled(ref_units, [i])
+    for m in metrics:
+      per_unit[m][i] = scoring.value(kind, pa, m) - scoring.value(kind, pb, m)
+      cls = m.split(".")[0] if "." in m else "all"
+      if isinstance(pb.get(cls), Mapping) and "num_gt" in pb[cls]:
+        weight[m][i] = float(pb[cls]["num_gt"])
+
+  def mean(d, w):  # over the last axis
+    d = np.nan_to_num(d, posinf=0.0, neginf=0.0)
+    return (d * w).sum(axis=-1) / np.maximum(w.sum(axis=-1), 1e-12)
+  if num <= 0 or n < 2:
+    return {m: (float(mean(per_unit[m], weight[m])), math.nan, math.nan) for m in metrics}
+  idx = np.random.default_rng(seed).integers(0, n, (num, n))
+  out = {}
+  for m in metrics:
+    boot = mean(per_unit[m][idx], weight[m][idx])
+    out[m] = (float(mean(per_unit[m], weight[m])), float(np.percentile(boot, 2.5)),
+              float(np.percentile(boot, 97.5)))
+  return out
 
 
 _COUNTS = ("IDsw", "FP", "FN", "Frag", "MT", "ML", "PT", "TP", "IDTP", "IDFP", "IDFN")
