@@ -17,7 +17,7 @@ Run: ``mot-jax track3d --kitti-root ../shared/data/KITTI --seqs val --out runs/a
 import dataclasses
 
 from mot_jax.config import Config
-from mot_jax.configs.kalman3d import TRACKER_3D, lifecycle
+from mot_jax.configs.kalman3d import AB3DMOT_PEDESTRIAN, TRACKER_3D, lifecycle
 from mot_jax.costs.overlaps3d import settings_of
 from mot_jax.tracking.stages import Stage
 
@@ -25,7 +25,7 @@ TRACKER = dataclasses.replace(TRACKER_3D, n_init=3, max_age=1, output_max_misses
                               report_tentative_at_start=True)
 STAGES = (Stage("main", tracks="all", cost="giou3d", gates=("giou3d",), matcher="hungarian"),)
 PER_CLASS = (
-    ("pedestrian", ("stages.main.matcher=greedy", "giou3d.gate=1.4") + lifecycle(1, 3, 3)),
+    ("pedestrian", AB3DMOT_PEDESTRIAN),
     ("cyclist", ("stages.main.cost=centre3d", "stages.main.gates=centre3d", "centre3d.gate=2.0")
      + lifecycle(3, 3, 3)),
 )

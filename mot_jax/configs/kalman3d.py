@@ -76,12 +76,13 @@ PER_CLASS_3D = (
 # consecutive miss and reported while missed, as config ab3dmot) with the reported score of a
 # coasting track decaying by 0.8 per miss (chosen in 4 of 5 folds; the fifth chose the
 # pre-CV rules with that decay); Cyclist's second pass on its GIoU.
-AB3DMOT_PEDESTRIAN = ("stages.main.matcher=greedy",
-                      "stages.tentative.enabled=false", "stages.low.enabled=false",
-                      "giou3d.gate=1.4", "tracker.det_score_threshold=0.0") + lifecycle(1, 3, 3)
+# (config ab3dmot's Pedestrian entry too; it reads lifecycle from here, so it lives here)
+AB3DMOT_PEDESTRIAN = ("stages.main.matcher=greedy", "giou3d.gate=1.4") + lifecycle(1, 3, 3)
 PER_CLASS_3D_CV = (
-    ("pedestrian", ("stages.main.cost=giou3d", "stages.main.gates=giou3d")
-     + AB3DMOT_PEDESTRIAN + ("tracker.coast_score_decay=0.8",)),
+    ("pedestrian", ("stages.main.cost=giou3d", "stages.main.gates=giou3d",
+                    "stages.tentative.enabled=false", "stages.low.enabled=false",
+                    "tracker.det_score_threshold=0.0") + AB3DMOT_PEDESTRIAN
+     + ("tracker.coast_score_decay=0.8",)),
     ("cyclist", PER_CLASS_3D[1][1] + ("stages.low.cost=giou3d", "stages.low.gates=giou3d")),
 )
 
