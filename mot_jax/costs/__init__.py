@@ -6,6 +6,6 @@ must admit a pair (:mod:`mot_jax.tracking.stages`). 2D: ``iou`` (eq. 5's IoU dis
 ``mobilenet`` (cosine distance of MobileNetV2 features), and OC-SORT's observation-centric
 ``iou_last`` (the IoU distance of a track's last observed box, its recovery stage OCR) and
 ``ocm`` (its velocity-direction consistency), Hybrid-SORT's ``hmiou`` (height-modulated IoU
-distance) and BoostTrack's ``shape`` (width / height similarity, added to an IoU cost). 3D: ``iou3d``, ``bev_iou``,
-``giou3d``.
+distance) and BoostTrack's ``shape`` (width / height similarity, added to an IoU cost). 3D:
+``iou3d``, ``bev_iou``, ``giou3d``.
 """
